@@ -1,0 +1,25 @@
+"""clearmon: streaming condition monitoring of ball-bearing radial clearance in gearboxes.
+
+This package holds only the command-line front end; the system lives in four packages:
+
+============== ==============================================================
+``schemas``    pydantic models and wire formats shared by every process
+``service``    the monitor: DSP indicators, windows, Zenoh and MCAP edges
+``simulator``  the 14-DOF gearbox physics, dataset synthesis and publishers
+``dashboard_api`` the FastAPI service and web dashboard
+============== ==============================================================
+
+Modules here:
+
+- ``cli``: the ``clearmon`` entry point; builds the argument parser from ``commands``.
+- ``commands``: one module per subcommand (argument parsing only, then a call into the
+  package that does the work).
+- ``progress``: a dependency-free progress bar for long work (synthesis, replay).
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("clearmon")
+except PackageNotFoundError:  # running from a source tree without installation
+    __version__ = "0.0.0+unknown"

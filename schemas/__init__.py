@@ -1,0 +1,20 @@
+"""Shared models and wire formats: every process of clearmon speaks these.
+
+This package imports nothing else of the project (a test walks the imports).
+
+============== ================================================================
+``errors``     the exception tree: :class:`SchemaError`, :class:`ConfigError`
+``kinematics`` bearing fault orders and mesh frequencies (pure functions)
+``machine``    the machine configuration (TOML, pydantic) and presets
+``presets/``   ``paper-spur``, ``huddersfield-2stage``, ``cwru-de``, ``femto``, ``ims``
+``records``    indicator records, trend replies and monitor status (JSON)
+``keys``       the Zenoh key expressions
+``frames``     the binary accelerometer frame format
+``dataset``    the manifest of a run-to-failure dataset directory
+============== ================================================================
+"""
+
+from schemas.errors import ConfigError, SchemaError
+from schemas.machine import MachineConfig, load_machine
+
+__all__ = ["ConfigError", "MachineConfig", "SchemaError", "load_machine"]

@@ -1,0 +1,57 @@
+"""Zenoh key expressions of clearmon, in one place.
+
+==============================================  =============================================
+``clearmon/<machine>/<sensor>/frames``          accelerometer frames (:mod:`schemas.frames`)
+``clearmon/<machine>/<bearing>/indicators``     :class:`~schemas.records.IndicatorRecord` JSON
+``clearmon/<machine>/<bearing>/trend``          queryable: parameters ``indicator``,
+                                                ``start_ns``, ``end_ns``, ``limit``, ``offset``;
+                                                replies :class:`~schemas.records.TrendReply`
+``clearmon/<machine>/@status/<monitor>``        :class:`~schemas.records.MonitorStatus` JSON,
+                                                published periodically and on change
+``clearmon/<machine>/@monitor/<monitor>/info``  queryable: the machine config (TOML) and the
+                                                monitor's algorithm parameters
+``clearmon/<machine>/@alive/<monitor>``         liveliness token held while a monitor runs
+==============================================  =============================================
+
+Segments starting with ``@`` cannot collide with sensor or bearing ids, which are
+``[A-Za-z0-9_.-]+``.
+"""
+
+from __future__ import annotations
+
+ROOT = "clearmon"
+
+
+def frames(machine: str, sensor: str = "*") -> str:
+    """Key of a sensor's frames (``*`` for every sensor)."""
+    return f"{ROOT}/{machine}/{sensor}/frames"
+
+
+def indicators(machine: str, bearing: str = "*") -> str:
+    """Key of a bearing's indicator records (``*`` for every bearing)."""
+    return f"{ROOT}/{machine}/{bearing}/indicators"
+
+
+def trend(machine: str, bearing: str = "*") -> str:
+    """Key of a bearing's trend queryable."""
+    return f"{ROOT}/{machine}/{bearing}/trend"
+
+
+def status(machine: str = "*", monitor: str = "*") -> str:
+    """Key of a monitor's status messages."""
+    return f"{ROOT}/{machine}/@status/{monitor}"
+
+
+def monitor_info(machine: str = "*", monitor: str = "*") -> str:
+    """Key of a monitor's info queryable (config and parameters)."""
+    return f"{ROOT}/{machine}/@monitor/{monitor}/info"
+
+
+def alive(machine: str = "*", monitor: str = "*") -> str:
+    """Key of a monitor's liveliness token."""
+    return f"{ROOT}/{machine}/@alive/{monitor}"
+
+
+def split(key: str) -> list[str]:
+    """Split a concrete key into its segments (``clearmon/m/B1/trend`` -> 4 parts)."""
+    return str(key).split("/")

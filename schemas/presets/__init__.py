@@ -1,0 +1,1 @@
+"""Machine presets shipped with clearmon (TOML)."""

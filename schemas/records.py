@@ -1,0 +1,96 @@
+"""Indicator records, trend points and monitor status: the JSON messages between processes.
+
+Records are pydantic models; they travel as JSON over Zenoh and are stored as JSON (with a
+JSON Schema) in MCAP. Values are plain floats (numpy scalars are converted at the edge).
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: Indicator names every bearing record carries, in display order.
+INDICATOR_NAMES: tuple[str, ...] = (
+    "msb_se",
+    "msb_coherence",
+    "bpfo_envelope",
+    "rms",
+    "kurtosis",
+    "crest_factor",
+    "peak",
+)
+
+
+class BearingIndicators(BaseModel):
+    """Indicators of one bearing over one window (units of the sensor where dimensional)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    msb_se: float = Field(description="sum of |MSB-SE| over fault x carrier harmonics (unit^2)")
+    msb_coherence: float = Field(description="mean MSB coherence of those pairs, 0..1")
+    bpfo_envelope: float = Field(description="envelope amplitude at BPFO harmonics, summed (unit)")
+    rms: float = Field(description="root mean square of the window (unit)")
+    kurtosis: float = Field(description="Pearson kurtosis of the window (3 for Gaussian)")
+    crest_factor: float = Field(description="peak / rms")
+    peak: float = Field(description="largest absolute sample (unit)")
+
+
+class IndicatorRecord(BaseModel):
+    """One bearing's indicators over one window, as published and logged by a monitor."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: int = 1
+    machine: str
+    sensor: str
+    bearing: str
+    window_start_ns: int = Field(description="absolute start of the window, ns since the epoch")
+    window_s: float = Field(gt=0, description="window length (s)")
+    rpm: float | None = Field(default=None, description="reference shaft speed used (rpm)")
+    first_seq: int = Field(ge=0, description="sequence number of the first frame in the window")
+    last_seq: int = Field(ge=0, description="sequence number of the last frame in the window")
+    monitor: str = Field(default="", description="id of the monitor that computed it")
+    indicators: BearingIndicators
+
+    @property
+    def time(self) -> datetime:
+        """Window start as an aware UTC datetime."""
+        return datetime.fromtimestamp(self.window_start_ns / 1e9, tz=UTC)
+
+
+class TrendPoint(BaseModel):
+    """One point of a trend: the window start (ns since the epoch) and the value."""
+
+    t_ns: int
+    value: float
+
+
+class TrendReply(BaseModel):
+    """A monitor's answer to a trend query (see :mod:`schemas.keys`)."""
+
+    machine: str
+    bearing: str
+    indicator: str
+    points: list[TrendPoint]
+    total: int = Field(description="points matching the query before the limit was applied")
+
+
+class MonitorStatus(BaseModel):
+    """A monitor's counters and state, published periodically on its status key."""
+
+    monitor: str
+    machine: str
+    started_ns: int
+    updated_ns: int
+    sensors: list[str] = Field(default_factory=list)
+    bearings: list[str] = Field(default_factory=list)
+    frames_received: int = 0
+    frames_dropped: dict[str, int] = Field(default_factory=dict)
+    windows_computed: int = 0
+    windows_skipped: dict[str, int] = Field(default_factory=dict)
+    queue_depth: int = 0
+    lag_s: float = 0.0
+    storage_ok: bool = True
+    storage_error: str | None = None
+    last_window_ns: int | None = None

@@ -1,0 +1,117 @@
+"""Offline analysis of recordings: what ``clearmon analyze`` computes, as rows.
+
+Each record read by :mod:`service.readers` is one run: windows are cut inside it (the grid of
+docs/CONTRACTS.md), never across records. Rows are plain dicts ready for JSON.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Iterator
+from datetime import UTC, datetime
+from typing import Any
+
+from schemas.machine import MachineConfig
+from service.analysis import WindowAnalyzer, analyze_array
+from service.readers import RawRecord, ReaderError, read_path
+
+log = logging.getLogger(__name__)
+
+
+def iso_utc(ns: int | None) -> str | None:
+    """ISO 8601 UTC (second resolution unless sub-second) of ns since the epoch, or None."""
+    if ns is None:
+        return None
+    t = datetime.fromtimestamp(ns / 1e9, tz=UTC)
+    if ns % 10**9 == 0:
+        return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+    return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def _sensor_columns(
+    machine: MachineConfig, rec: RawRecord, sensor: str | None, channel: int | None
+) -> list[tuple[str, int]]:
+    n_cols = rec.data.shape[1]
+    if sensor is not None:
+        col = channel if channel is not None else machine.sensor(sensor).channel
+        if n_cols == 1 and channel is None:
+            col = 0
+        if col >= n_cols:
+            raise ReaderError(rec.source, f"has {n_cols} column(s); channel {col} requested")
+        return [(sensor, col)]
+    if channel is not None:
+        if channel >= n_cols:
+            raise ReaderError(rec.source, f"has {n_cols} column(s); channel {channel} requested")
+        return [(machine.sensors[0].id, channel)]
+    if n_cols == 1:
+        return [(machine.sensors[0].id, 0)]
+    cols = [(s.id, s.channel) for s in machine.sensors if s.channel < n_cols]
+    if not cols:
+        raise ReaderError(rec.source, f"none of the machine's sensor channels in {n_cols} columns")
+    return cols
+
+
+def analyze_paths(
+    paths: Iterable[str],
+    machine: MachineConfig,
+    *,
+    sensor: str | None = None,
+    channel: int | None = None,
+    fs_hz: float | None = None,
+    rpm: float | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Yield one row per window per sensor over every record of ``paths``.
+
+    Parameters
+    ----------
+    paths : iterable of str
+        Files or directories (see :mod:`service.readers`).
+    machine : MachineConfig
+        The machine the recordings come from.
+    sensor : str, optional
+        Analyse only this sensor (default: every sensor whose channel the file has).
+    channel : int, optional
+        Column to read for the sensor (default: the sensor's configured channel).
+    fs_hz : float, optional
+        Sample rate (Hz), overriding the file's and the configuration's.
+    rpm : float, optional
+        Reference-shaft speed (rpm), overriding the file's and the configuration's.
+
+    Raises
+    ------
+    ReaderError
+        For unreadable input.
+    KeyError
+        For an unknown sensor.
+    """
+    if sensor is not None:
+        machine.sensor(sensor)  # KeyError early
+    analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
+    for path in paths:
+        for rec in read_path(path):
+            for sid, col in _sensor_columns(machine, rec, sensor, channel):
+                fs = fs_hz or rec.fs_hz or machine.sensor(sid).sample_rate_hz
+                key = (sid, fs)
+                if key not in analyzers:
+                    analyzers[key] = WindowAnalyzer(machine, sid, fs)
+                use_rpm = rpm if rpm is not None else rec.rpm
+                results = analyze_array(
+                    rec.data[:, col],
+                    fs,
+                    machine,
+                    sid,
+                    rpm=use_rpm,
+                    start_ns=rec.start_ns,
+                    analyzer=analyzers[key],
+                )
+                for w in results:
+                    row: dict[str, Any] = {
+                        "source": rec.source,
+                        "sensor": sid,
+                        "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
+                        "window_s": round(w.window_s, 6),
+                        "time": iso_utc(w.start_ns),
+                        "rpm": w.rpm,
+                        "bearings": {b: v.model_dump() for b, v in w.bearings.items()},
+                    }
+                    yield row

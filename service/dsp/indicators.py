@@ -1,0 +1,254 @@
+"""Bearing indicators from one window: MSB-SE, MSB coherence, envelope BPFO, time statistics.
+
+The functions take spectra and predicted frequencies, not machine configurations: the mapping
+from a machine to these numbers lives in :mod:`service.analysis`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from service.dsp.bispectrum import msb_terms
+from service.dsp.spectra import hann_gain, refine_line, segment_spectra
+
+__all__ = [
+    "SidebandResult",
+    "envelope_line_sum",
+    "line_amplitude",
+    "msb_se_band",
+    "msb_se_lines",
+    "time_indicators",
+]
+
+
+@dataclass(frozen=True)
+class SidebandResult:
+    """MSB-SE summed over fault harmonics x carriers, with per-pair values.
+
+    Attributes
+    ----------
+    msb_se : float
+        Sum of ``|MSB-SE|`` over every (carrier, fault harmonic) pair (unit^2).
+    coherence : float
+        Mean MSB coherence of the pairs (0..1).
+    values : ndarray, shape (n_carriers, n_harmonics)
+        ``|MSB-SE|`` of each pair, scalloping-corrected (unit^2).
+    """
+
+    msb_se: float
+    coherence: float
+    values: NDArray[np.float64]
+
+
+def _band_bins(f_hz: float, half_width_hz: float, df: float) -> tuple[int, int]:
+    return int(np.floor((f_hz - half_width_hz) / df)), int(np.ceil((f_hz + half_width_hz) / df))
+
+
+def msb_se_lines(
+    X: NDArray[np.complex128],
+    df_hz: float,
+    carriers_hz: ArrayLike,
+    fault_hz: ArrayLike,
+    *,
+    tolerance: float = 0.005,
+    amp: NDArray[np.float64] | None = None,
+) -> SidebandResult:
+    """MSB-SE of fault lines modulated on discrete carriers (gear-mesh harmonics).
+
+    Each carrier is located in the mean amplitude spectrum within ``+-tolerance`` of its
+    prediction (at least one bin); each sideband ``fc_found +- fx`` likewise, and its
+    scalloping loss is undone with :func:`~service.dsp.spectra.hann_gain` of its offset from
+    the bin, so a sideband between bins reads its true amplitude. The carrier's own loss
+    cancels in MSB-SE.
+
+    Parameters
+    ----------
+    X : ndarray, shape (K, n_bins), complex
+        Segment spectra, amplitude-scaled.
+    df_hz : float
+        Bin spacing (Hz).
+    carriers_hz : array_like, shape (C,)
+        Predicted carrier frequencies (Hz), e.g. ``k * f_m``.
+    fault_hz : array_like, shape (H,)
+        Predicted modulation frequencies (Hz), e.g. ``h * BPFO``.
+    tolerance : float
+        Relative half-width of the search band around each predicted frequency.
+    amp : ndarray, optional
+        ``mean(|X|, axis=0)`` if already computed.
+
+    Returns
+    -------
+    SidebandResult
+
+    References
+    ----------
+    Paper Eq. (29) and Sec. 3.2 (the nine pairs (1,2,3) x BPFO on (1,2,3) x f_m).
+    """
+    fc = np.atleast_1d(np.asarray(carriers_hz, dtype=np.float64))
+    fx = np.atleast_1d(np.asarray(fault_hz, dtype=np.float64))
+    if amp is None:
+        amp = np.abs(X).mean(axis=0)
+    kc, kp, km, gain = [], [], [], []
+    for c in fc:
+        k0, d0 = refine_line(amp, *_band_bins(c, max(tolerance * c, df_hz), df_hz))
+        fc_found = (k0 + d0) * df_hz
+        for x in fx:
+            half = max(tolerance * x, 0.6 * df_hz)
+            k1, d1 = refine_line(amp, *_band_bins(fc_found + x, half, df_hz))
+            k2, d2 = refine_line(amp, *_band_bins(fc_found - x, half, df_hz))
+            kc.append(k0)
+            kp.append(k1)
+            km.append(k2)
+            gain.append(float(hann_gain(d1) * hann_gain(d2)))
+    t = msb_terms(X, kc, kp, km)
+    vals = (np.abs(t.msb_se) / np.asarray(gain)).reshape(fc.size, fx.size)
+    return SidebandResult(float(vals.sum()), float(t.coherence.mean()), vals)
+
+
+def msb_se_band(
+    X: NDArray[np.complex128],
+    df_hz: float,
+    band_hz: tuple[float, float],
+    fault_hz: ArrayLike,
+    *,
+    tolerance: float = 0.005,
+) -> SidebandResult:
+    """MSB-SE of fault lines modulated on every bin of a carrier band (rigs without gears).
+
+    For each fault harmonic, the bin shift ``k_x`` within ``+-tolerance`` (at least one bin)
+    whose summed ``|MSB-SE|`` over the band is largest is taken; every bin ``k_c`` of the band
+    is a carrier with sidebands ``k_c +- k_x``. Segment lengths are chosen (in
+    :mod:`service.analysis`) so that BPFO falls on a bin, so no scalloping correction applies.
+
+    Parameters
+    ----------
+    X : ndarray, shape (K, n_bins), complex
+        Segment spectra.
+    df_hz : float
+        Bin spacing (Hz).
+    band_hz : (float, float)
+        Carrier band (Hz).
+    fault_hz : array_like, shape (H,)
+        Predicted modulation frequencies (Hz).
+    tolerance : float
+        Relative half-width of the search band around each fault frequency.
+
+    Returns
+    -------
+    SidebandResult
+        ``values`` has shape (1, H): the band sums per harmonic.
+    """
+    fx = np.atleast_1d(np.asarray(fault_hz, dtype=np.float64))
+    n_bins = X.shape[1]
+    k_lo = max(int(np.ceil(band_hz[0] / df_hz)), 0)
+    k_hi = min(int(np.floor(band_hz[1] / df_hz)), n_bins - 1)
+    kc_all = np.arange(k_lo, k_hi + 1)
+    vals, cohs = [], []
+    for x in fx:
+        lo, hi = _band_bins(x, max(tolerance * x, 0.6 * df_hz), df_hz)
+        best = (-1.0, 0.0)
+        for kx in range(max(lo, 1), hi + 1):
+            kc = kc_all[(kc_all - kx >= 0) & (kc_all + kx < n_bins)]
+            if kc.size == 0:
+                continue
+            t = msb_terms(X, kc, kc + kx, kc - kx)
+            s = float(np.abs(t.msb_se).sum())
+            if s > best[0]:
+                best = (s, float(t.coherence.mean()))
+        vals.append(max(best[0], 0.0))
+        cohs.append(best[1])
+    v = np.asarray(vals)[None, :]
+    return SidebandResult(float(v.sum()), float(np.mean(cohs)), v)
+
+
+def line_amplitude(
+    amp: NDArray[np.float64], df_hz: float, f_hz: float, *, tolerance: float = 0.005
+) -> float:
+    """Amplitude of a line near ``f_hz`` in a Hann amplitude spectrum, scalloping-corrected.
+
+    Parameters
+    ----------
+    amp : ndarray
+        Amplitude spectrum (mean ``|X|`` over segments).
+    df_hz : float
+        Bin spacing (Hz).
+    f_hz : float
+        Predicted frequency (Hz).
+    tolerance : float
+        Relative half-width of the search band (at least 0.6 bin).
+    """
+    k, d = refine_line(amp, *_band_bins(f_hz, max(tolerance * f_hz, 0.6 * df_hz), df_hz))
+    return float(amp[k] / hann_gain(d))
+
+
+def envelope_line_sum(
+    envelope: ArrayLike,
+    fs_env_hz: float,
+    nperseg: int,
+    noverlap: int,
+    fault_hz: ArrayLike,
+    *,
+    tolerance: float = 0.005,
+) -> float:
+    """Sum of envelope-spectrum amplitudes at the fault harmonics (unit of the envelope).
+
+    Parameters
+    ----------
+    envelope : array_like
+        Envelope samples (e.g. from :func:`service.dsp.envelope.band_envelope`).
+    fs_env_hz : float
+        Envelope sample rate (Hz).
+    nperseg, noverlap : int
+        Segmenting of the envelope (samples at ``fs_env_hz``).
+    fault_hz : array_like
+        Fault harmonics (Hz).
+    tolerance : float
+        Relative search half-width.
+
+    References
+    ----------
+    Randall & Antoni, MSSP 25 (2011) 485-520 (envelope spectrum at the fault frequency).
+    """
+    E = segment_spectra(envelope, nperseg, noverlap)
+    amp = np.abs(E).mean(axis=0)
+    df = fs_env_hz / nperseg
+    return float(
+        sum(line_amplitude(amp, df, f, tolerance=tolerance) for f in np.atleast_1d(fault_hz))
+    )
+
+
+def time_indicators(x: ArrayLike) -> dict[str, float]:
+    """RMS, Pearson kurtosis, crest factor and peak of a window (mean removed).
+
+    Parameters
+    ----------
+    x : array_like
+        Window samples (any unit).
+
+    Returns
+    -------
+    dict
+        ``rms`` (unit), ``kurtosis`` (3 for a Gaussian signal), ``crest_factor`` (peak/rms),
+        ``peak`` (largest absolute sample, unit).
+
+    Examples
+    --------
+    >>> d = time_indicators(np.sin(2 * np.pi * np.arange(1000) / 100))
+    >>> round(d["rms"], 4), round(d["kurtosis"], 3), round(d["crest_factor"], 4)
+    (0.7071, 1.5, 1.4142)
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = x - x.mean()
+    m2 = float(np.dot(y, y) / y.size)
+    rms = float(np.sqrt(m2))
+    peak = float(np.max(np.abs(y))) if y.size else 0.0
+    if m2 > 0:
+        y2 = y * y
+        kurt = float(np.dot(y2, y2) / y.size / (m2 * m2))
+        crest = peak / rms
+    else:
+        kurt, crest = 0.0, 0.0
+    return {"rms": rms, "kurtosis": kurt, "crest_factor": crest, "peak": peak}
