@@ -146,10 +146,11 @@ def _read_ims(path: Path) -> RawRecord:
 
 def _read_mat(path: Path) -> RawRecord:
     from scipy.io import loadmat
+    from scipy.io.matlab import MatReadError
 
     try:
         d = loadmat(path)
-    except (ValueError, OSError, NotImplementedError, TypeError) as exc:
+    except (MatReadError, ValueError, OSError, NotImplementedError, TypeError) as exc:
         raise ReaderError(path, f"not a readable MATLAB file ({exc})") from None
     keys = [k for k in d if not k.startswith("__")]
     chans = sorted(k for k in keys if re.search(r"_(DE|FE|BA)_time$", k))

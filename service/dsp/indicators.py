@@ -118,10 +118,14 @@ def msb_se_band(
 ) -> SidebandResult:
     """MSB-SE of fault lines modulated on every bin of a carrier band (rigs without gears).
 
-    For each fault harmonic, the bin shift ``k_x`` within ``+-tolerance`` (at least one bin)
-    whose summed ``|MSB-SE|`` over the band is largest is taken; every bin ``k_c`` of the band
-    is a carrier with sidebands ``k_c +- k_x``. Segment lengths are chosen (in
-    :mod:`service.analysis`) so that BPFO falls on a bin, so no scalloping correction applies.
+    Every bin ``k_c`` of the band is a carrier with sidebands ``k_c +- k_x``. Amplitude
+    modulation of a broadband carrier, ``(1 + m cos(2 pi fx t + p)) n(t)``, gives every bin the
+    same expected MSB-SE, ``(m/2)^2 E|N(fc)|^2`` with zero phase whatever ``p``, while noise
+    gives random phases: so the complex values are summed over the band before the magnitude
+    is taken (coherent gain ~ sqrt(number of bins) over summing magnitudes). For each fault
+    harmonic the bin shift ``k_x`` within ``+-tolerance`` (at least one bin) with the largest
+    result is taken. Segment lengths are chosen (in :mod:`service.analysis`) so that BPFO
+    falls on a bin, so no scalloping correction applies.
 
     Parameters
     ----------
@@ -139,7 +143,8 @@ def msb_se_band(
     Returns
     -------
     SidebandResult
-        ``values`` has shape (1, H): the band sums per harmonic.
+        ``msb_se`` is the sum over harmonics of ``|sum over the band of MSB-SE|``;
+        ``values`` has shape (1, H), one band value per harmonic.
     """
     fx = np.atleast_1d(np.asarray(fault_hz, dtype=np.float64))
     n_bins = X.shape[1]
@@ -155,7 +160,7 @@ def msb_se_band(
             if kc.size == 0:
                 continue
             t = msb_terms(X, kc, kc + kx, kc - kx)
-            s = float(np.abs(t.msb_se).sum())
+            s = float(np.abs(t.msb_se.sum()))
             if s > best[0]:
                 best = (s, float(t.coherence.mean()))
         vals.append(max(best[0], 0.0))

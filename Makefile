@@ -1,0 +1,29 @@
+# One-line entry points. `make demo` and `make test` each build .venv from nothing first.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+
+.PHONY: demo test lint bench venv clean
+
+$(BIN)/clearmon: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $@
+
+venv: $(BIN)/clearmon
+
+demo: venv
+	$(BIN)/clearmon demo
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+lint: venv
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
+
+bench: venv
+	$(BIN)/clearmon bench
+
+clean:
+	rm -rf $(VENV) clearmon-data build *.egg-info
