@@ -15,12 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import fft as sp_fft
 
 from schemas.machine import MachineConfig
 from schemas.records import BearingIndicators
 from service.dsp.envelope import band_envelope
 from service.dsp.indicators import (
-    envelope_line_sum,
+    line_amplitude,
     msb_se_band,
     msb_se_lines,
     time_indicators,
@@ -32,6 +33,8 @@ log = logging.getLogger(__name__)
 
 #: Fewest samples a window may have to be analysed at all.
 MIN_WINDOW_SAMPLES = 64
+#: Decimation factors tried before segmenting (5-smooth, so FFT sizes stay fast).
+DECIMATIONS = (2, 4, 5, 8, 10, 16, 20, 32)
 
 
 class AnalysisError(ValueError):
@@ -51,6 +54,7 @@ class BearingPlan:
     carriers_per_ref_hz: tuple[float, ...]  # mesh fundamentals per Hz of reference speed
     carrier_band_hz: tuple[float, float] | None
     envelope_band_hz: tuple[float, float]
+    top_hz: float  # highest line the MSB needs at nominal speed (Hz)
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,7 @@ class WindowAnalyzer:
         self.hop_samples = max(1, round(ind.hop_s * self.fs_hz))
         self.bearing_ids = machine.sensor_bearings(sensor_id)
         self.plans = {b: self._plan(b) for b in self.bearing_ids}
+        self.decimation = self._decimation()
 
     # ---- planning ---------------------------------------------------------------------
     def _plan(self, bearing_id: str) -> BearingPlan:
@@ -152,14 +157,26 @@ class WindowAnalyzer:
         return BearingPlan(
             bearing=bearing_id,
             nperseg=nperseg,
-            noverlap=int(round(ind.overlap * nperseg)),
+            noverlap=round(ind.overlap * nperseg),
             segment_s=nperseg / self.fs_hz,
             resolved=resolved,
             bpfo_per_ref_hz=bpfo / f_ref,
             carriers_per_ref_hz=tuple(c / f_ref for c in carriers),
             carrier_band_hz=b.carrier_band_hz,
             envelope_band_hz=env_band,
+            top_hz=top,
         )
+
+    def _decimation(self) -> int:
+        """Largest factor in DECIMATIONS whose rate keeps every line below 0.45 x rate."""
+        top = max(p.top_hz for p in self.plans.values())
+        q = 1
+        for cand in DECIMATIONS:
+            if top < 0.45 * self.fs_hz / cand and all(
+                (p.nperseg % cand == 0 and p.nperseg // cand >= 8) for p in self.plans.values()
+            ):
+                q = cand
+        return q
 
     def params(self) -> dict[str, object]:
         """The algorithm parameters in force (for logs and audit)."""
@@ -173,6 +190,7 @@ class WindowAnalyzer:
             "carrier_harmonics": ind.carrier_harmonics,
             "tolerance": ind.tolerance,
             "overlap": ind.overlap,
+            "decimation": self.decimation,
             "bearings": {
                 b: {
                     "nperseg": p.nperseg,
@@ -219,19 +237,29 @@ class WindowAnalyzer:
         f_ref = rpm / 60.0
         ind = self.machine.indicator
         td = time_indicators(x)
+        # One FFT of the window serves the decimation (brick wall at the new Nyquist, every
+        # line the MSB needs lies below 0.45 x the new rate) and every envelope band.
+        full = sp_fft.rfft(x - x.mean())
+        q = self.decimation
+        if q > 1:
+            m = n // q
+            xd = sp_fft.irfft(full[: m // 2 + 1], m) * (m / n)
+        else:
+            m, xd = n, x
+        fs_d = self.fs_hz * m / n
         spectra: dict[int, tuple[NDArray[np.complex128], NDArray[np.float64]]] = {}
         envelopes: dict[tuple[float, float], tuple[NDArray[np.float64], float]] = {}
-        full = None
+        env_amps: dict[tuple[tuple[float, float], int], NDArray[np.float64]] = {}
         out: dict[str, BearingIndicators] = {}
         h = np.arange(1, ind.fault_harmonics + 1)
         for bid, p in self.plans.items():
-            nperseg = min(p.nperseg, n - n % 2)
-            noverlap = p.noverlap if nperseg == p.nperseg else int(round(ind.overlap * nperseg))
+            nperseg = min(p.nperseg // q, m - m % 2)
+            noverlap = round(ind.overlap * nperseg)
             if nperseg not in spectra:
-                X = segment_spectra(x, nperseg, noverlap)
+                X = segment_spectra(xd, nperseg, noverlap)
                 spectra[nperseg] = (X, np.abs(X).mean(axis=0))
             X, amp = spectra[nperseg]
-            df = self.fs_hz / nperseg
+            df = fs_d / nperseg
             fx = h * p.bpfo_per_ref_hz * f_ref
             if p.carrier_band_hz is not None:
                 sb = msb_se_band(X, df, p.carrier_band_hz, fx, tolerance=ind.tolerance)
@@ -242,21 +270,18 @@ class WindowAnalyzer:
                     * f_ref
                 ).T.ravel()
                 sb = msb_se_lines(X, df, fc, fx, tolerance=ind.tolerance, amp=amp)
-            if p.envelope_band_hz not in envelopes:
-                if full is None:
-                    full = np.fft.rfft(x - x.mean())
-                envelopes[p.envelope_band_hz] = band_envelope(
-                    x, self.fs_hz, p.envelope_band_hz, spectrum=full
-                )
-            env, fs_env = envelopes[p.envelope_band_hz]
-            env_nperseg = max(8, min(round(nperseg * fs_env / self.fs_hz), env.size - env.size % 2))
-            env_amp = envelope_line_sum(
-                env,
-                fs_env,
-                env_nperseg,
-                int(round(ind.overlap * env_nperseg)),
-                fx,
-                tolerance=ind.tolerance,
+            band = p.envelope_band_hz
+            if band not in envelopes:
+                envelopes[band] = band_envelope(x, self.fs_hz, band, spectrum=full)
+            env, fs_env = envelopes[band]
+            env_nperseg = max(8, min(round(nperseg * fs_env / fs_d), env.size - env.size % 2))
+            key = (band, env_nperseg)
+            if key not in env_amps:
+                E = segment_spectra(env, env_nperseg, round(ind.overlap * env_nperseg))
+                env_amps[key] = np.abs(E).mean(axis=0)
+            env_df = fs_env / env_nperseg
+            env_amp = float(
+                sum(line_amplitude(env_amps[key], env_df, f, tolerance=ind.tolerance) for f in fx)
             )
             out[bid] = BearingIndicators(
                 msb_se=sb.msb_se, msb_coherence=sb.coherence, bpfo_envelope=env_amp, **td

@@ -59,7 +59,9 @@ class TestAnalyze:
 
     def test_more_modulation_more_msb_se(self):
         an = WindowAnalyzer(load_machine("paper-spur"), "acc1", FS)
-        vals = [an.analyze(gearbox_signal(8, m=m, noise=0.3))["B1"].msb_se for m in (0.05, 0.1, 0.2)]
+        vals = [
+            an.analyze(gearbox_signal(8, m=m, noise=0.3))["B1"].msb_se for m in (0.05, 0.1, 0.2)
+        ]
         assert vals[0] < vals[1] < vals[2]
         assert vals[2] / vals[1] == pytest.approx(4.0, rel=0.2)
 

@@ -35,7 +35,13 @@ def test_json_lines(am_file, capsys):
     assert r["sensor"] == "acc1" and r["window_s"] == 8.0 and r["time"] is None
     assert r["bearings"]["B1"]["msb_se"] == pytest.approx(0.15**2, rel=0.05)
     assert set(r["bearings"]["B1"]) == {
-        "msb_se", "msb_coherence", "bpfo_envelope", "rms", "kurtosis", "crest_factor", "peak"
+        "msb_se",
+        "msb_coherence",
+        "bpfo_envelope",
+        "rms",
+        "kurtosis",
+        "crest_factor",
+        "peak",
     }
 
 
@@ -52,12 +58,15 @@ def test_dataset_directory_rows_have_times(tmp_path, capsys):
         x = (1 + 0.1 * (i + 1) * np.cos(2 * np.pi * 89.416 * t)) * np.cos(2 * np.pi * 625 * t)
         np.save(tmp_path / f"r{i}.npy", x.astype(np.float32))
         recs.append(DatasetRecord(file=f"r{i}.npy", start_ns=(1333354455 + 3600 * i) * 10**9))
-    write_manifest(tmp_path, Manifest(machine="paper-spur", sample_rate_hz=FS, channels=["acc1"],
-                                      records=recs))
+    write_manifest(
+        tmp_path, Manifest(machine="paper-spur", sample_rate_hz=FS, channels=["acc1"], records=recs)
+    )
     assert main(["analyze", str(tmp_path), "--machine", "paper-spur", "--json"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["time"] for r in rows] == [
-        "2012-04-02T08:14:15Z", "2012-04-02T09:14:15Z", "2012-04-02T10:14:15Z"
+        "2012-04-02T08:14:15Z",
+        "2012-04-02T09:14:15Z",
+        "2012-04-02T10:14:15Z",
     ]
     v = [r["bearings"]["B1"]["msb_se"] for r in rows]
     assert v[0] < v[1] < v[2]

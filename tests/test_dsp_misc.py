@@ -89,7 +89,10 @@ class TestTimeIndicators:
 
     def test_constant(self):
         assert time_indicators(np.ones(100)) == {
-            "rms": 0.0, "kurtosis": 0.0, "crest_factor": 0.0, "peak": 0.0
+            "rms": 0.0,
+            "kurtosis": 0.0,
+            "crest_factor": 0.0,
+            "peak": 0.0,
         }
 
 

@@ -58,9 +58,7 @@ class TestAnalytic:
     def test_doubling_the_carrier_leaves_msb_se_unchanged(self):
         fc, fx = 700.3, 89.42
         t = np.arange(round(8 * FS)) / FS
-        side = (A * M / 2) * (
-            np.cos(2 * np.pi * (fc + fx) * t) + np.cos(2 * np.pi * (fc - fx) * t)
-        )
+        side = (A * M / 2) * (np.cos(2 * np.pi * (fc + fx) * t) + np.cos(2 * np.pi * (fc - fx) * t))
         one = A * np.cos(2 * np.pi * fc * t) + side
         two = 2 * A * np.cos(2 * np.pi * fc * t) + side
         v1 = msb_se_lines(*spectra(one), [fc], [fx]).values[0, 0]
@@ -139,8 +137,9 @@ class TestCoherence:
         x = rng.standard_normal(round(32 * FS))
         n = round(FS)
         X = segment_spectra(x, n, 0)
-        t = msb_terms(X, np.arange(2000, 2400), np.arange(2000, 2400) + 90,
-                      np.arange(2000, 2400) - 90)
+        t = msb_terms(
+            X, np.arange(2000, 2400), np.arange(2000, 2400) + 90, np.arange(2000, 2400) - 90
+        )
         assert 0.3 / 32 < t.coherence.mean() < 3.0 / 32
         assert np.all((t.coherence >= 0) & (t.coherence <= 1))
 
@@ -180,8 +179,11 @@ def test_cross_check_with_pybispectra():
     data = np.stack([X, Y], axis=1)  # epochs x channels x freqs
     bs = pyb.Bispectrum(data, freqs, fs, verbose=False)
     kc, kx = 50, np.arange(2, 12)
-    bs.compute(indices=((0,), (0,), (1,)), f1s=(freqs[kc - kx.max()], freqs[kc]),
-               f2s=(freqs[kc], freqs[kc + kx.max()]))
+    bs.compute(
+        indices=((0,), (0,), (1,)),
+        f1s=(freqs[kc - kx.max()], freqs[kc]),
+        f2s=(freqs[kc], freqs[kc + kx.max()]),
+    )
     res = bs.results.get_results()
     f1 = bs.results.f1s
     f2 = bs.results.f2s

@@ -19,17 +19,35 @@ BASE = {
     "reference_speed_rpm": 1500,
     "reference_shaft": "in",
     "stages": [
-        {"id": "s1", "driver_shaft": "in", "driven_shaft": "out", "driver_teeth": 25,
-         "driven_teeth": 53}
+        {
+            "id": "s1",
+            "driver_shaft": "in",
+            "driven_shaft": "out",
+            "driver_teeth": 25,
+            "driven_teeth": 53,
+        }
     ],
     "bearings": [
-        {"id": "B1", "shaft": "in", "designation": "6205", "n_balls": 9,
-         "ball_diameter_mm": 7.90, "pitch_diameter_mm": 38.5, "contact_angle_deg": 0.0,
-         "carrier_stages": ["s1"]}
+        {
+            "id": "B1",
+            "shaft": "in",
+            "designation": "6205",
+            "n_balls": 9,
+            "ball_diameter_mm": 7.90,
+            "pitch_diameter_mm": 38.5,
+            "contact_angle_deg": 0.0,
+            "carrier_stages": ["s1"],
+        }
     ],
     "sensors": [{"id": "acc1", "sample_rate_hz": 20480, "bearings": ["B1"]}],
-    "indicator": {"window_s": 10.0, "hop_s": 10.0, "segment_s": 1.0, "overlap": 0.5,
-                  "fault_harmonics": 3, "carrier_harmonics": 3},
+    "indicator": {
+        "window_s": 10.0,
+        "hop_s": 10.0,
+        "segment_s": 1.0,
+        "overlap": 0.5,
+        "fault_harmonics": 3,
+        "carrier_harmonics": 3,
+    },
 }
 
 
@@ -88,8 +106,13 @@ class TestValidation:
     def test_cycle_and_conflict(self):
         d = copy.deepcopy(BASE)
         d["stages"].append(
-            {"id": "s2", "driver_shaft": "out", "driven_shaft": "in", "driver_teeth": 53,
-             "driven_teeth": 25}
+            {
+                "id": "s2",
+                "driver_shaft": "out",
+                "driven_shaft": "in",
+                "driver_teeth": 53,
+                "driven_teeth": 25,
+            }
         )
         with pytest.raises(ConfigError, match="cycle"):
             machine_from_dict(d)
@@ -138,10 +161,16 @@ class TestFrequencies:
         shaft_i = f.bearings["B1"]
         shaft_ii = f.bearings["B3"]
         table6 = [  # (ours, paper) pairs, paper Table 6
-            (shaft_i.shaft_hz, 25.0), (shaft_i.bpfo_hz, 89.42), (shaft_i.bpfi_hz, 135.58),
-            (shaft_i.ftf_hz, 9.94), (shaft_i.bsf_hz, 58.35),
-            (shaft_ii.shaft_hz, 11.79), (shaft_ii.bpfo_hz, 42.18), (shaft_ii.bpfi_hz, 63.95),
-            (shaft_ii.ftf_hz, 4.69), (shaft_ii.bsf_hz, 27.52),
+            (shaft_i.shaft_hz, 25.0),
+            (shaft_i.bpfo_hz, 89.42),
+            (shaft_i.bpfi_hz, 135.58),
+            (shaft_i.ftf_hz, 9.94),
+            (shaft_i.bsf_hz, 58.35),
+            (shaft_ii.shaft_hz, 11.79),
+            (shaft_ii.bpfo_hz, 42.18),
+            (shaft_ii.bpfi_hz, 63.95),
+            (shaft_ii.ftf_hz, 4.69),
+            (shaft_ii.bsf_hz, 27.52),
         ]
         for ours, paper in table6:
             assert rel(ours, paper) < 1e-3, (ours, paper)
@@ -167,20 +196,41 @@ class TestFrequencies:
             "reference_speed_rpm": rpm,
             "reference_shaft": "1",
             "stages": [
-                {"id": "a", "driver_shaft": "1", "driven_shaft": "2", "driver_teeth": 23,
-                 "driven_teeth": 39},
-                {"id": "b", "driver_shaft": "2", "driven_shaft": "3", "driver_teeth": 25,
-                 "driven_teeth": 53},
+                {
+                    "id": "a",
+                    "driver_shaft": "1",
+                    "driven_shaft": "2",
+                    "driver_teeth": 23,
+                    "driven_teeth": 39,
+                },
+                {
+                    "id": "b",
+                    "driver_shaft": "2",
+                    "driven_shaft": "3",
+                    "driver_teeth": 25,
+                    "driven_teeth": 53,
+                },
             ],
-            "bearings": [{"id": "B", "shaft": "2", "n_balls": 9, "ball_diameter_mm": 7.94004,
-                          "pitch_diameter_mm": 39.0398}],
+            "bearings": [
+                {
+                    "id": "B",
+                    "shaft": "2",
+                    "n_balls": 9,
+                    "ball_diameter_mm": 7.94004,
+                    "pitch_diameter_mm": 39.0398,
+                }
+            ],
             "sensors": [{"id": "s", "sample_rate_hz": 10240}],
         }
         f = machine_from_dict(d).frequencies()
         # Table 7 prints two decimals: 0.1 % or the rounding of the last digit.
         for ours, paper in [
-            (f.shafts_hz["1"], fr1), (f.shafts_hz["2"], fr2), (f.shafts_hz["3"], fr3),
-            (f.meshes_hz["a"], fm1), (f.meshes_hz["b"], fm2), (f.bearings["B"].bpfo_hz, bpfo),
+            (f.shafts_hz["1"], fr1),
+            (f.shafts_hz["2"], fr2),
+            (f.shafts_hz["3"], fr3),
+            (f.meshes_hz["a"], fm1),
+            (f.meshes_hz["b"], fm2),
+            (f.bearings["B"].bpfo_hz, bpfo),
         ]:
             assert abs(ours - paper) <= max(1e-3 * paper, 0.006), (ours, paper)
         if rpm == 700:  # "shaft 2, 412.82 rpm" in the text of Sec. 2.4
@@ -190,8 +240,14 @@ class TestFrequencies:
         f = load_machine("huddersfield-2stage").frequencies()
         s, m = f.shafts_hz, f.meshes_hz
         table9 = [
-            (s["sh1"], 17.28), (s["sh2"], 15.39), (s["sh3"], 3.39), (s["sh4"], 15.39),
-            (s["sh5"], 12.48), (m["g12"], 846.72), (m["g34"], 200.07), (m["g56"], 200.07),
+            (s["sh1"], 17.28),
+            (s["sh2"], 15.39),
+            (s["sh3"], 3.39),
+            (s["sh4"], 15.39),
+            (s["sh5"], 12.48),
+            (m["g12"], 846.72),
+            (m["g34"], 200.07),
+            (m["g56"], 200.07),
             (m["g78"], 723.33),
         ]
         for ours, paper in table9:

@@ -32,8 +32,14 @@ def test_csv_and_txt(tmp_path):
 
 
 def test_mat_cwru_layout(tmp_path):
-    savemat(tmp_path / "r.mat", {"X001_DE_time": np.ones((500, 1)), "X001_FE_time": np.zeros((500, 1)),
-                                "X001RPM": np.array([[1797]])})
+    savemat(
+        tmp_path / "r.mat",
+        {
+            "X001_DE_time": np.ones((500, 1)),
+            "X001_FE_time": np.zeros((500, 1)),
+            "X001RPM": np.array([[1797]]),
+        },
+    )
     r = read_file(tmp_path / "r.mat")
     assert r.rpm == 1797.0
     assert r.data.shape == (500, 2) and r.data[0, 0] == 1.0  # DE first
@@ -60,9 +66,18 @@ def test_femto_time_of_day_and_midnight(tmp_path):
 def test_dataset_directory(tmp_path):
     for i in range(3):
         np.save(tmp_path / f"r{i}.npy", np.full(100, i, dtype=np.float32))
-    write_manifest(tmp_path, Manifest(machine="paper-spur", sample_rate_hz=1000, channels=["acc1"],
-                                      records=[DatasetRecord(file=f"r{i}.npy", start_ns=i * 3600 * 10**9,
-                                                             rpm=1500.0) for i in range(3)]))
+    write_manifest(
+        tmp_path,
+        Manifest(
+            machine="paper-spur",
+            sample_rate_hz=1000,
+            channels=["acc1"],
+            records=[
+                DatasetRecord(file=f"r{i}.npy", start_ns=i * 3600 * 10**9, rpm=1500.0)
+                for i in range(3)
+            ],
+        ),
+    )
     recs = list(read_path(tmp_path))
     assert [r.start_ns for r in recs] == [0, 3600 * 10**9, 7200 * 10**9]
     assert recs[2].data[0, 0] == 2.0 and recs[0].fs_hz == 1000.0

@@ -54,7 +54,7 @@ def band_envelope(
     if not (0.0 <= lo < hi <= fs_hz / 2.0 + 1e-9):
         raise ValueError(f"band must satisfy 0 <= low < high <= fs/2, got {band_hz} at {fs_hz} Hz")
     n = x.size
-    X = np.fft.rfft(x) if spectrum is None else spectrum
+    X = sp_fft.rfft(x) if spectrum is None else spectrum
     k_lo = int(np.ceil(lo * n / fs_hz))
     k_hi = min(int(np.floor(hi * n / fs_hz)), X.size - 1)
     if k_hi < k_lo:
@@ -66,5 +66,5 @@ def band_envelope(
     Z[:width] = X[k_lo : k_hi + 1]
     if k_lo == 0:
         Z[0] *= 0.5  # the DC bin is shared by the positive and negative halves
-    z = np.fft.ifft(Z) * (2.0 * m / n)
+    z = sp_fft.ifft(Z) * (2.0 * m / n)
     return np.abs(z), fs_hz * m / n

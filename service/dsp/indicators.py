@@ -247,11 +247,11 @@ def time_indicators(x: ArrayLike) -> dict[str, float]:
     """
     x = np.asarray(x, dtype=np.float64)
     y = x - x.mean()
-    m2 = float(np.dot(y, y) / y.size)
+    y2 = y * y
+    m2 = float(y2.sum() / y.size)
     rms = float(np.sqrt(m2))
-    peak = float(np.max(np.abs(y))) if y.size else 0.0
+    peak = float(max(y.max(), -y.min())) if y.size else 0.0
     if m2 > 0:
-        y2 = y * y
         kurt = float(np.dot(y2, y2) / y.size / (m2 * m2))
         crest = peak / rms
     else:

@@ -6,8 +6,11 @@ a bin reads ``|X| = a`` at that bin. Segments use the periodic Hann window.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import fft as sp_fft
 
 __all__ = [
     "hann_gain",
@@ -69,8 +72,11 @@ def segment_spectra(
     return _segment_spectra(x, nperseg, noverlap, n_seg, detrend)
 
 
+@lru_cache(maxsize=32)
 def _hann(nperseg: int) -> NDArray[np.float64]:
-    return 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    w.flags.writeable = False
+    return w
 
 
 def _segment_spectra(
@@ -83,7 +89,7 @@ def _segment_spectra(
     w = _hann(nperseg)
     if detrend:
         segs = segs - segs.mean(axis=1, keepdims=True)
-    X = np.fft.rfft(segs * w, axis=1)
+    X = sp_fft.rfft(segs * w, axis=1)
     X *= 2.0 / w.sum()
     X[:, 0] *= 0.5
     if nperseg % 2 == 0:
