@@ -26,7 +26,7 @@ from service.dsp.indicators import (
     msb_se_lines,
     time_indicators,
 )
-from service.dsp.segments import choose_segment_s
+from service.dsp.segments import blocked_pairs, choose_segment_s
 from service.dsp.spectra import segment_spectra
 
 log = logging.getLogger(__name__)
@@ -54,6 +54,7 @@ class BearingPlan:
     carriers_per_ref_hz: tuple[float, ...]  # mesh fundamentals per Hz of reference speed
     carrier_band_hz: tuple[float, float] | None
     envelope_band_hz: tuple[float, float]
+    excluded: tuple[tuple[bool, ...], ...]  # (carrier stage x harmonic, fault harmonic) pairs
     top_hz: float  # highest line the MSB needs at nominal speed (Hz)
 
 
@@ -108,6 +109,8 @@ class WindowAnalyzer:
         f_ref = m.reference_speed_rpm / 60.0
         bpfo = f.bearings[bearing_id].bpfo_hz
         carriers = m.carrier_frequencies_hz(bearing_id)
+        k = np.arange(1, ind.carrier_harmonics + 2)
+        mesh_lines = [float(kk * f_m) for f_m in f.meshes_hz.values() for kk in k]
         nyq = self.fs_hz / 2.0
         top_fault = ind.fault_harmonics * bpfo
         if b.carrier_band_hz is not None:
@@ -133,6 +136,7 @@ class WindowAnalyzer:
                 carrier_harmonics=ind.carrier_harmonics,
                 min_segment_s=ind.min_segment_s,
                 max_segment_s=ind.max_segment_s,
+                other_lines_hz=mesh_lines,
             )
             seg, resolved = choice.segment_s, choice.resolved
             if not resolved:
@@ -147,6 +151,15 @@ class WindowAnalyzer:
             # Put BPFO on a bin: the band carriers are not lines, so no scalloping correction.
             seg = max(round(bpfo * seg), 3) / bpfo
         nperseg = max(8, round(seg * self.fs_hz))
+        fc_all = [kk * c for c in carriers for kk in range(1, ind.carrier_harmonics + 1)]
+        excluded = blocked_pairs(bpfo, fc_all, mesh_lines, nperseg / self.fs_hz, ind.fault_harmonics)
+        if excluded.any():
+            log.info(
+                "bearing %s: %d of %d MSB-SE pairs left out (sideband on an unresolved mesh line)",
+                bearing_id,
+                int(excluded.sum()),
+                excluded.size,
+            )
         if b.envelope_band_hz is not None:
             env_band = b.envelope_band_hz
         elif b.carrier_band_hz is not None:
@@ -164,6 +177,7 @@ class WindowAnalyzer:
             carriers_per_ref_hz=tuple(c / f_ref for c in carriers),
             carrier_band_hz=b.carrier_band_hz,
             envelope_band_hz=env_band,
+            excluded=tuple(tuple(bool(v) for v in row) for row in excluded),
             top_hz=top,
         )
 
@@ -197,6 +211,9 @@ class WindowAnalyzer:
                     "segment_s": p.segment_s,
                     "resolved": p.resolved,
                     "envelope_band_hz": list(p.envelope_band_hz),
+                    "excluded_pairs": [
+                        [i, j] for i, row in enumerate(p.excluded) for j, v in enumerate(row) if v
+                    ],
                 }
                 for b, p in self.plans.items()
             },
@@ -269,7 +286,8 @@ class WindowAnalyzer:
                     * np.asarray(p.carriers_per_ref_hz)[None, :]
                     * f_ref
                 ).T.ravel()
-                sb = msb_se_lines(X, df, fc, fx, tolerance=ind.tolerance, amp=amp)
+                excl = np.asarray(p.excluded, dtype=bool) if p.excluded else None
+                sb = msb_se_lines(X, df, fc, fx, tolerance=ind.tolerance, amp=amp, exclude=excl)
             band = p.envelope_band_hz
             if band not in envelopes:
                 envelopes[band] = band_envelope(x, self.fs_hz, band, spectrum=full)

@@ -55,6 +55,7 @@ def msb_se_lines(
     *,
     tolerance: float = 0.005,
     amp: NDArray[np.float64] | None = None,
+    exclude: NDArray[np.bool_] | None = None,
 ) -> SidebandResult:
     """MSB-SE of fault lines modulated on discrete carriers (gear-mesh harmonics).
 
@@ -78,6 +79,9 @@ def msb_se_lines(
         Relative half-width of the search band around each predicted frequency.
     amp : ndarray, optional
         ``mean(|X|, axis=0)`` if already computed.
+    exclude : ndarray of bool, shape (C, H), optional
+        Pairs left out of the sum and the mean coherence (their ``values`` are 0), e.g. from
+        :func:`service.dsp.segments.blocked_pairs`.
 
     Returns
     -------
@@ -105,7 +109,14 @@ def msb_se_lines(
             gain.append(float(hann_gain(d1) * hann_gain(d2)))
     t = msb_terms(X, kc, kp, km)
     vals = (np.abs(t.msb_se) / np.asarray(gain)).reshape(fc.size, fx.size)
-    return SidebandResult(float(vals.sum()), float(t.coherence.mean()), vals)
+    coh = t.coherence.reshape(fc.size, fx.size)
+    if exclude is not None and exclude.any():
+        keep = ~exclude
+        vals = np.where(keep, vals, 0.0)
+        mean_coh = float(coh[keep].mean()) if keep.any() else 0.0
+    else:
+        mean_coh = float(coh.mean())
+    return SidebandResult(float(vals.sum()), mean_coh, vals)
 
 
 def msb_se_band(

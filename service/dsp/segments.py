@@ -24,8 +24,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["SegmentChoice", "choose_segment_s", "min_line_separation_hz"]
+__all__ = ["SegmentChoice", "blocked_pairs", "choose_segment_s", "min_line_separation_hz"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ def min_line_separation_hz(
     fault_harmonics: int = 3,
     carrier_harmonics: int = 3,
     shaft_orders: int = 3,
+    other_lines_hz: Sequence[float] = (),
 ) -> float:
     """Smallest distance (Hz) from any of a bearing's target lines to a predicted neighbour.
 
@@ -58,6 +60,8 @@ def min_line_separation_hz(
         Every shaft frequency of the machine (Hz).
     fault_harmonics, carrier_harmonics, shaft_orders : int
         H, C and the highest shaft order considered.
+    other_lines_hz : sequence of float
+        Further predicted lines (Hz), e.g. the mesh harmonics of every other stage.
 
     Examples
     --------
@@ -78,6 +82,7 @@ def min_line_separation_hz(
         k = np.arange(0, carrier_harmonics + 2)[:, None, None] * fm
         jj = np.arange(0, shaft_orders + 1)[None, :, None] * np.asarray(shafts_hz)[None, None, :]
         lines += [(k + jj).ravel(), (k - jj).ravel()]
+    lines.append(np.asarray(other_lines_hz, dtype=float))
     L = np.concatenate(lines)
     L = L[L > 0]
     d = np.abs(t[:, None] - L[None, :])
@@ -104,6 +109,7 @@ def choose_segment_s(
     carrier_harmonics: int = 3,
     min_segment_s: float = 0.25,
     max_segment_s: float = 4.0,
+    other_lines_hz: Sequence[float] = (),
 ) -> SegmentChoice:
     """Choose a bearing's segment length by the rule of this module's docstring.
 
@@ -121,6 +127,8 @@ def choose_segment_s(
         H and C.
     min_segment_s, max_segment_s : float
         Bounds (s).
+    other_lines_hz : sequence of float
+        Further predicted lines (Hz): the mesh harmonics of every stage of the machine.
 
     Returns
     -------
@@ -132,7 +140,12 @@ def choose_segment_s(
     3.0
     """
     sep = min_line_separation_hz(
-        bpfo_hz, carriers_hz, shafts_hz, fault_harmonics, carrier_harmonics
+        bpfo_hz,
+        carriers_hz,
+        shafts_hz,
+        fault_harmonics,
+        carrier_harmonics,
+        other_lines_hz=other_lines_hz,
     )
     required = max(2.0 / sep if sep > 0 else math.inf, 3.0 / bpfo_hz)
     hi = min(max_segment_s, window_s / 2.0)
@@ -142,3 +155,49 @@ def choose_segment_s(
     return SegmentChoice(
         segment_s=t, required_s=required, separation_hz=sep, resolved=t >= required - 1e-9
     )
+
+
+def blocked_pairs(
+    bpfo_hz: float,
+    carriers_hz: Sequence[float],
+    mesh_lines_hz: Sequence[float],
+    segment_s: float,
+    fault_harmonics: int = 3,
+) -> NDArray[np.bool_]:
+    """Which (carrier, fault harmonic) pairs have a sideband on an unresolved mesh line.
+
+    A sideband ``fc +- h BPFO`` closer than two bins (``2 / segment_s``) to a mesh harmonic of
+    the machine other than ``fc`` itself reads that strong line, not the bearing: the pair is
+    left out of the MSB-SE sum. (``huddersfield-2stage``: ``f_m1 - 2 BPFO_B1 = 723.4 Hz``
+    lies 0.16 Hz from ``f_m4 = 723.6 Hz``.)
+
+    Parameters
+    ----------
+    bpfo_hz : float
+        BPFO (Hz).
+    carriers_hz : sequence of float
+        The bearing's carriers (Hz), harmonics included.
+    mesh_lines_hz : sequence of float
+        Every mesh harmonic of the machine (Hz).
+    segment_s : float
+        Segment length (s).
+    fault_harmonics : int
+        H.
+
+    Returns
+    -------
+    ndarray of bool, shape (len(carriers_hz), H)
+        True where the pair is left out.
+    """
+    fc = np.asarray(carriers_hz, dtype=float)[:, None]
+    h = np.arange(1, fault_harmonics + 1)[None, :] * bpfo_hz
+    lines = np.asarray(mesh_lines_hz, dtype=float)
+    blocked = np.zeros((fc.shape[0], fault_harmonics), dtype=bool)
+    if lines.size == 0:
+        return blocked
+    for side in (fc + h, fc - h):
+        d = np.abs(side[:, :, None] - lines[None, None, :])
+        own = np.abs(lines[None, None, :] - fc[:, :, None]) < 1e-6 * np.maximum(fc[:, :, None], 1)
+        d = np.where(own, np.inf, d)
+        blocked |= d.min(axis=2) < 2.0 / segment_s
+    return blocked

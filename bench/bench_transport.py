@@ -1,0 +1,293 @@
+"""Transport throughput: what one monitor ingests over Zenoh, against a bare subscriber.
+
+Every run uses the same publisher, a separate process (``python -m bench.bench_transport
+--publisher ...``) sending 0.1 s frames of 25.6 kHz float32 noise (10 306 bytes each) for
+many sensors of a machine built from ``huddersfield-2stage`` (each sensor watches its six
+bearings; 20 s windows), over TCP on loopback (shared memory as Zenoh's default decides).
+
+1. ``bare``: a Zenoh subscriber whose callback only counts frames and bytes (the ceiling).
+2. ``monitor_ingest``: a :class:`service.monitor.Monitor` with the publisher at ``max`` rate,
+   without MCAP, indicators off (decode, validate, reorder, window) and on.
+3. ``realtime``: ``N`` sensors published at real time into a monitor with indicators on;
+   the monitor keeps up when every window is computed, nothing is dropped and the backlog
+   left after the publisher's last frame clears within one hop.
+
+The sustained capacity in sensors is ``sensors x data seconds / wall seconds`` of the
+indicators-on ingest run (what one monitor computes per second of wall time).
+
+Run: ``python -m bench.bench_transport [--quick]`` or ``clearmon bench``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from schemas import keys
+from schemas.frames import encode_frame
+from schemas.machine import MachineConfig, load_machine, machine_from_dict
+
+log = logging.getLogger(__name__)
+
+FS = 25600.0
+FRAME_S = 0.1
+REPO = Path(__file__).resolve().parents[1]
+
+
+def bench_machine(n_sensors: int) -> MachineConfig:
+    """``huddersfield-2stage`` with ``n_sensors`` 25.6 kHz accelerometers ``s000``..."""
+    base = load_machine("huddersfield-2stage").model_dump(mode="json", exclude_none=True)
+    base["machine"] = "bench"
+    base["sensors"] = [
+        {"id": f"s{i:03d}", "sample_rate_hz": FS, "unit": "m/s^2"} for i in range(n_sensors)
+    ]
+    return machine_from_dict(base, "bench machine")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# ---- the publisher process --------------------------------------------------------------------
+def publisher_main(port: int, n_sensors: int, seconds: float, rate: str) -> dict[str, Any]:
+    """Publish ``seconds`` of frames for ``n_sensors`` sensors to ``tcp/127.0.0.1:port``."""
+    from service.zenoh_io import loopback_options, open_node
+
+    rng = np.random.default_rng(0)
+    n = round(FRAME_S * FS)
+    blocks = [rng.standard_normal(n).astype(np.float32) for _ in range(7)]
+    n_frames = round(seconds / FRAME_S)
+    t_start = 1_700_000_000 * 10**9
+    behind = 0.0
+    with open_node(loopback_options(port, serve=False)) as node:
+        pubs = [node.publisher(keys.frames("bench", f"s{i:03d}")) for i in range(n_sensors)]
+        deadline = time.monotonic() + 30
+        while not all(p.matching for p in pubs):
+            if time.monotonic() > deadline:
+                raise SystemExit("no subscriber")
+            time.sleep(0.01)
+        t0 = time.monotonic()
+        for k in range(n_frames):
+            if rate == "realtime":
+                delay = t0 + (k + 1) * FRAME_S - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    behind = max(behind, -delay)
+            start = t_start + round(k * n * 1e9 / FS)
+            for i, p in enumerate(pubs):
+                p.put(
+                    encode_frame(
+                        "bench", f"s{i:03d}", k, start, FS, blocks[(k + i) % 7], unit="m/s^2"
+                    )
+                )
+        wall = time.monotonic() - t0
+        time.sleep(0.5)
+    return {"frames": n_frames * n_sensors, "wall_s": wall, "max_behind_s": behind}
+
+
+def _spawn_publisher(port: int, n_sensors: int, seconds: float, rate: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bench.bench_transport",
+            "--publisher",
+            str(port),
+            str(n_sensors),
+            str(seconds),
+            rate,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _finish(proc: subprocess.Popen, timeout: float) -> dict[str, Any]:
+    out, err = proc.communicate(timeout=timeout)
+    if proc.returncode != 0:
+        raise RuntimeError(f"publisher failed ({proc.returncode}): {err[-2000:]}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
+# ---- measurements -----------------------------------------------------------------------------
+def bare(n_sensors: int, seconds: float) -> dict[str, Any]:
+    """A subscriber that only counts: frames/s and MB/s from first to last frame."""
+    from service.zenoh_io import loopback_options, open_node
+
+    port = _free_port()
+    total = n_sensors * round(seconds / FRAME_S)
+    state = {"n": 0, "bytes": 0, "t0": 0.0, "t1": 0.0}
+    done = threading.Event()
+
+    def cb(key: str, payload: bytes) -> None:
+        t = time.monotonic()
+        if state["n"] == 0:
+            state["t0"] = t
+        state["n"] += 1
+        state["bytes"] += len(payload)
+        state["t1"] = t
+        if state["n"] >= total:
+            done.set()
+
+    with open_node(loopback_options(port, serve=True)) as node:
+        node.subscribe(keys.frames("bench", "*"), cb)
+        proc = _spawn_publisher(port, n_sensors, seconds, "max")
+        done.wait(120)
+        pub = _finish(proc, 60)
+    dt = max(state["t1"] - state["t0"], 1e-9)
+    return {
+        "frames": state["n"],
+        "expected": total,
+        "frames_per_s": round(state["n"] / dt),
+        "mb_per_s": round(state["bytes"] / dt / 1e6, 1),
+        "publisher_wall_s": round(pub["wall_s"], 3),
+    }
+
+
+def monitor_ingest(n_sensors: int, seconds: float, indicators: bool) -> dict[str, Any]:
+    """A monitor fed at ``max`` rate: frames/s and MB/s from first frame to last processed."""
+    from service.monitor import Monitor, MonitorSettings
+    from service.zenoh_io import loopback_options
+
+    port = _free_port()
+    machine = bench_machine(n_sensors)
+    total = n_sensors * round(seconds / FRAME_S)
+    settings = MonitorSettings(
+        monitor_id="bench", status_interval_s=3600, compute_indicators=indicators
+    )
+    with Monitor(machine, loopback_options(port, serve=True), settings) as mon:
+        proc = _spawn_publisher(port, n_sensors, seconds, "max")
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            c = mon.core.counters.snapshot()
+            if c["frames_received"] >= total and mon.idle():
+                break
+            time.sleep(0.01)
+        pub = _finish(proc, 60)
+        c = mon.core.counters.snapshot()
+        t0, t1 = mon.first_frame_at or 0.0, mon.last_done_at or 0.0
+    dt = max(t1 - t0, 1e-9)
+    frame_bytes = len(encode_frame("bench", "s000", 0, 0, FS, np.zeros(round(FRAME_S * FS))))
+    data_s = c["frames_accepted"] * FRAME_S / n_sensors
+    return {
+        "indicators": indicators,
+        "frames": c["frames_received"],
+        "dropped": c["frames_dropped"],
+        "windows": c["windows_computed"]
+        if indicators
+        else c["windows_skipped"].get("not_computed", 0),
+        "frames_per_s": round(c["frames_received"] / dt),
+        "mb_per_s": round(c["frames_received"] * frame_bytes / dt / 1e6, 1),
+        "wall_s": round(dt, 3),
+        "realtime_factor": round(data_s / dt, 2),
+        "capacity_sensors": round(n_sensors * data_s / dt),
+        "publisher_wall_s": round(pub["wall_s"], 3),
+    }
+
+
+def realtime(n_sensors: int, seconds: float) -> dict[str, Any]:
+    """``n_sensors`` at real time into a monitor with indicators on: does it keep up?"""
+    from service.monitor import Monitor, MonitorSettings
+    from service.zenoh_io import loopback_options
+
+    port = _free_port()
+    machine = bench_machine(n_sensors)
+    hop_s = machine.indicator.hop_s
+    expected_windows = n_sensors * int((seconds - machine.indicator.window_s) // hop_s + 1)
+    settings = MonitorSettings(monitor_id="bench", status_interval_s=3600)
+    max_queue = 0
+    with Monitor(machine, loopback_options(port, serve=True), settings) as mon:
+        proc = _spawn_publisher(port, n_sensors, seconds, "realtime")
+        while proc.poll() is None:
+            max_queue = max(max_queue, mon.status().queue_depth)
+            time.sleep(0.2)
+        t_end = time.monotonic()
+        while not mon.idle() and time.monotonic() - t_end < 120:
+            time.sleep(0.02)
+        catch_up = time.monotonic() - t_end - 0.5  # the publisher lingers 0.5 s
+        pub = _finish(proc, 10)
+        c = mon.core.counters.snapshot()
+    kept_up = (
+        c["windows_computed"] == expected_windows
+        and not c["frames_dropped"]
+        and catch_up < hop_s
+        and pub["max_behind_s"] < hop_s
+    )
+    return {
+        "sensors": n_sensors,
+        "data_s": seconds,
+        "windows": c["windows_computed"],
+        "expected_windows": expected_windows,
+        "dropped": c["frames_dropped"],
+        "max_queue_depth": max_queue,
+        "publisher_max_behind_s": round(pub["max_behind_s"], 3),
+        "backlog_after_end_s": round(max(catch_up, 0.0), 3),
+        "kept_up": kept_up,
+    }
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """Run the transport benchmarks; ``quick`` shortens them (about 1 minute instead of 3).
+
+    Returns
+    -------
+    dict
+        ``bare``, ``monitor_no_indicators``, ``monitor`` (ingest at max rate), ``ratio``
+        (monitor frames/s over bare), ``realtime`` (one or two sensor counts) and ``goals``.
+    """
+    logging.getLogger("service").setLevel(logging.WARNING)
+    n_ingest, s_ingest = (20, 20.0) if quick else (40, 40.0)
+    b = bare(n_ingest, s_ingest)
+    plain = monitor_ingest(n_ingest, s_ingest, indicators=False)
+    full = monitor_ingest(n_ingest, s_ingest, indicators=True)
+    rt_counts = [100] if quick else [100, 150]
+    rt = [realtime(n, 21.0 if quick else 41.0) for n in rt_counts]
+    out = {
+        "frame": {"fs_hz": FS, "frame_s": FRAME_S, "machine": "huddersfield-2stage x N"},
+        "bare": b,
+        "monitor_no_indicators": plain,
+        "monitor": full,
+        "ratio_no_indicators": round(plain["frames_per_s"] / max(b["frames_per_s"], 1), 3),
+        "ratio": round(full["frames_per_s"] / max(b["frames_per_s"], 1), 3),
+        "realtime": rt,
+    }
+    out["goals"] = {
+        "ingest_ge_50pct_of_bare": out["ratio"] >= 0.5,
+        "realtime_ge_100_sensors": any(r["kept_up"] and r["sensors"] >= 100 for r in rt),
+    }
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``--quick``, or the internal ``--publisher PORT N SECONDS RATE``."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--publisher", nargs=4, metavar=("PORT", "N", "SECONDS", "RATE"))
+    args = p.parse_args(argv)
+    if args.publisher:
+        port, n, sec, rate = args.publisher
+        res = publisher_main(int(port), int(n), float(sec), rate)
+        sys.stdout.write(json.dumps(res) + "\n")
+        return 0
+    logging.basicConfig(level=logging.WARNING)
+    sys.stdout.write(json.dumps(run(args.quick), indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

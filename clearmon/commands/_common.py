@@ -1,0 +1,74 @@
+"""Flag groups shared by several subcommands: the Zenoh transport and the machine.
+
+Every process that joins the Zenoh network takes the same transport flags (``--mode``,
+``--listen``, ``--connect``, ``--zenoh-config``); the default is a loopback-only peer (see
+:mod:`service.zenoh_io`). These helpers only declare flags; turning them into options is
+:func:`service.zenoh_io.transport_from_args` (imported lazily, so commands that never touch
+the network do not load Zenoh).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def add_transport_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the shared Zenoh transport flags to ``parser``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser; the flags land in ``args.mode``, ``args.listen``,
+        ``args.connect`` and ``args.zenoh_config``.
+    """
+    g = parser.add_argument_group(
+        "transport",
+        "Zenoh network. Default: loopback-only peer; serving processes (monitor) listen on "
+        f"{DEFAULT_ENDPOINT}, the others connect to it. Multicast and gossip scouting are off.",
+    )
+    g.add_argument(
+        "--mode",
+        choices=["peer", "client", "router"],
+        default="peer",
+        help="Zenoh session mode (default peer)",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-config",
+        default=None,
+        metavar="FILE",
+        help="Zenoh JSON5 config file (flags above override its values)",
+    )
+
+
+def add_machine_argument(parser: argparse.ArgumentParser, *, required: bool = True) -> None:
+    """Add ``--machine NAME|FILE`` (a preset name or a TOML file) to ``parser``."""
+    parser.add_argument(
+        "--machine",
+        required=required,
+        metavar="NAME|FILE",
+        help="machine preset (paper-spur, huddersfield-2stage, cwru-de, femto, ims) or TOML file",
+    )
+
+
+def transport_options(args: Any, *, serve: bool) -> Any:
+    """Shortcut to :func:`service.zenoh_io.transport_from_args` (lazy import)."""
+    from service.zenoh_io import transport_from_args
+
+    return transport_from_args(args, serve=serve)

@@ -1,0 +1,90 @@
+"""``clearmon monitor``: watch a machine's frames on Zenoh, publish indicators, log MCAP."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from clearmon.commands._common import (
+    add_machine_argument,
+    add_transport_arguments,
+    transport_options,
+)
+
+NAME = "monitor"
+HELP = "receive frames over Zenoh, compute indicators, serve trends and write MCAP logs"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the flags of ``clearmon monitor``."""
+    add_machine_argument(parser)
+    parser.add_argument(
+        "--log-dir",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="MCAP log directory (files under DIR/<machine>/); history is rebuilt from it",
+    )
+    parser.add_argument(
+        "--sensors",
+        default=None,
+        metavar="KEYEXPR",
+        help="sensor pattern (e.g. 'acc*') or full key expression of the frames "
+        "(default clearmon/<machine>/*/frames)",
+    )
+    parser.add_argument(
+        "--monitor-id", default=None, metavar="ID", help="monitor id (default: the host name)"
+    )
+    parser.add_argument(
+        "--status-interval",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="seconds between status messages and counter logs (default 5)",
+    )
+    parser.add_argument(
+        "--flush-s",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="longest time logged data stays unflushed (default 5 s)",
+    )
+    parser.add_argument(
+        "--rotate-mb", type=float, default=None, metavar="MB", help="rotate MCAP files by size"
+    )
+    parser.add_argument(
+        "--rotate-s", type=float, default=None, metavar="S", help="rotate MCAP files by age"
+    )
+    parser.add_argument(
+        "--queue-size",
+        type=int,
+        default=4096,
+        metavar="N",
+        help="frames buffered between the network and the worker (default 4096)",
+    )
+    add_transport_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the monitor until SIGTERM/SIGINT."""
+    from schemas.errors import ConfigError
+    from schemas.machine import load_machine
+    from service.monitor import MonitorSettings, default_monitor_id, run_monitor
+
+    try:
+        machine = load_machine(args.machine)
+    except ConfigError as exc:
+        print(f"clearmon monitor: {exc}", file=sys.stderr)
+        return 2
+    settings = MonitorSettings(
+        monitor_id=args.monitor_id or default_monitor_id(),
+        log_dir=args.log_dir,
+        sensors=args.sensors,
+        status_interval_s=args.status_interval,
+        flush_s=args.flush_s,
+        rotate_bytes=None if args.rotate_mb is None else int(args.rotate_mb * 1024 * 1024),
+        rotate_s=args.rotate_s,
+        queue_size=args.queue_size,
+    )
+    return run_monitor(machine, transport_options(args, serve=True), settings)

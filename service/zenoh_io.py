@@ -1,0 +1,350 @@
+"""The Zenoh edge: session configuration, and the few verbs the rest of clearmon uses.
+
+Only this module (in ``service``) imports ``zenoh``. The monitor, the publisher and the
+benchmarks talk to the network through :class:`Node`, a thin owner of one session that
+declares subscribers (callbacks receiving ``bytes``), publishers (reliable, congestion control
+BLOCK by default), queryables (a handler returning a reply or an error message), liveliness
+tokens and queries.
+
+The default configuration is **loopback only**: peer mode, multicast and gossip scouting off,
+and either a listener on ``tcp/127.0.0.1:7447`` (processes that serve: the monitor) or a
+connection to it (processes that feed or ask: the simulator, replay, the API). Peers retry a
+connection that is not up yet, so start order does not matter. Nothing listens on other
+interfaces unless an endpoint says so (``--listen tcp/0.0.0.0:7447``).
+
+Sessions must always be closed (an unclosed session can hang the interpreter at exit):
+:class:`Node` is a context manager, and :func:`open_node` is the way to get one.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+log = logging.getLogger(__name__)
+
+#: Endpoint used when no ``--listen`` / ``--connect`` is given.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MODES: tuple[str, ...] = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class TransportOptions:
+    """How a process joins the Zenoh network.
+
+    Attributes
+    ----------
+    mode : str
+        ``peer`` (default), ``client`` or ``router``.
+    listen, connect : tuple of str
+        Endpoints such as ``tcp/127.0.0.1:7447``. When both are empty and no config file is
+        given, the role decides: ``serve`` listens on :data:`DEFAULT_ENDPOINT`, otherwise the
+        process connects to it.
+    config_file : str, optional
+        A Zenoh JSON5 configuration file; explicit flags override its values.
+    serve : bool
+        Role used for the default endpoint (see above).
+    """
+
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config_file: str | None = None
+    serve: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def endpoints(self) -> tuple[list[str], list[str]]:
+        """Listen and connect endpoints after applying the default role."""
+        listen, connect = list(self.listen), list(self.connect)
+        if not listen and not connect and self.config_file is None:
+            if self.serve:
+                listen = [DEFAULT_ENDPOINT]
+            else:
+                connect = [DEFAULT_ENDPOINT]
+        return listen, connect
+
+
+def loopback_options(port: int, *, serve: bool) -> TransportOptions:
+    """Options for a process on ``tcp/127.0.0.1:port`` (listening if ``serve``, else connecting)."""
+    ep = f"tcp/127.0.0.1:{int(port)}"
+    return TransportOptions(listen=(ep,) if serve else (), connect=() if serve else (ep,))
+
+
+def build_config(opts: TransportOptions) -> zenoh.Config:
+    """Build a Zenoh configuration from transport options.
+
+    Parameters
+    ----------
+    opts : TransportOptions
+
+    Returns
+    -------
+    zenoh.Config
+        Scouting by multicast and gossip is always off unless the config file turns it on;
+        endpoints default to loopback (see :class:`TransportOptions`).
+
+    Raises
+    ------
+    ValueError
+        Unknown mode, or an unreadable config file.
+    """
+    if opts.mode not in MODES:
+        raise ValueError(f"mode {opts.mode!r} must be one of {', '.join(MODES)}")
+    listen, connect = opts.endpoints()
+    if opts.config_file is not None:
+        path = Path(opts.config_file)
+        try:
+            cfg = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises its own error type
+            raise ValueError(f"{path}: cannot load Zenoh config: {exc}") from None
+        cfg.insert_json5("mode", json.dumps(opts.mode))
+        if listen:
+            cfg.insert_json5("listen/endpoints", json.dumps(listen))
+        if connect:
+            cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps(opts.mode))
+        cfg.insert_json5("listen/endpoints", json.dumps(listen))
+        cfg.insert_json5("connect/endpoints", json.dumps(connect))
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("scouting/gossip/enabled", "false")
+    for key, value in opts.extra.items():
+        cfg.insert_json5(key, json.dumps(value))
+    return cfg
+
+
+# ---- the node -------------------------------------------------------------------------------
+class FramePublisher:
+    """A declared publisher on one key (reliable; congestion control BLOCK by default)."""
+
+    def __init__(self, pub: Any):
+        self._pub = pub
+
+    def put(self, payload: bytes | bytearray) -> None:
+        """Publish one payload (blocks while the network is congested, with BLOCK)."""
+        self._pub.put(payload)
+
+    @property
+    def matching(self) -> bool:
+        """Whether at least one subscriber matches the key right now."""
+        return bool(self._pub.matching_status.matching)
+
+    def undeclare(self) -> None:
+        """Release the publisher."""
+        try:
+            self._pub.undeclare()
+        except Exception:  # already closed with the session
+            log.debug("publisher undeclare failed", exc_info=True)
+
+
+class QueryRequest:
+    """What a queryable handler sees of a query: its key and parameters."""
+
+    def __init__(self, key: str, params: list[tuple[str, str]]):
+        self.key = key
+        self.params = params
+
+    def as_dict(self) -> dict[str, str]:
+        """Parameters as a dict (last value wins)."""
+        return dict(self.params)
+
+
+#: A queryable handler returns ``(True, payload)`` to reply, or ``(False, message)`` to reply
+#: with an error.
+QueryHandler = Callable[[QueryRequest], tuple[bool, bytes | str]]
+
+
+@dataclass(frozen=True)
+class QueryReply:
+    """One reply to :meth:`Node.get`: ``ok`` and the payload (the error message if not ok)."""
+
+    ok: bool
+    key: str | None
+    payload: bytes
+
+
+class Node:
+    """One Zenoh session and the entities declared on it; close it (or use ``with``).
+
+    Parameters
+    ----------
+    opts : TransportOptions
+        How to join the network.
+    """
+
+    def __init__(self, opts: TransportOptions):
+        self.opts = opts
+        self._session = zenoh.open(build_config(opts))
+        self._entities: list[Any] = []
+        self._lock = threading.Lock()
+        self._closed = False
+
+    # -- context manager
+    def __enter__(self) -> Node:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def zid(self) -> str:
+        """The session's Zenoh id."""
+        return str(self._session.zid())
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            entities, self._entities = self._entities, []
+        for ent in reversed(entities):
+            try:
+                ent.undeclare()
+            except Exception:
+                log.debug("undeclare failed", exc_info=True)
+        try:
+            self._session.close()
+        except Exception:
+            log.warning("closing the Zenoh session failed", exc_info=True)
+
+    def _keep(self, ent: Any) -> Any:
+        with self._lock:
+            self._entities.append(ent)
+        return ent
+
+    # -- verbs
+    def subscribe(self, key_expr: str, callback: Callable[[str, bytes], None]) -> None:
+        """Call ``callback(key, payload_bytes)`` on a Zenoh thread for every sample.
+
+        The callback must return quickly (hand the bytes to a queue); exceptions are logged.
+        """
+
+        def _cb(sample: zenoh.Sample) -> None:
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception:
+                log.exception("subscriber callback on %s failed", key_expr)
+
+        self._keep(self._session.declare_subscriber(key_expr, _cb))
+
+    def publisher(self, key_expr: str, *, block: bool = True) -> FramePublisher:
+        """Declare a reliable publisher (congestion control BLOCK unless ``block=False``)."""
+        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        pub = self._session.declare_publisher(
+            key_expr, congestion_control=cc, reliability=zenoh.Reliability.RELIABLE
+        )
+        self._keep(pub)
+        return FramePublisher(pub)
+
+    def put(self, key_expr: str, payload: bytes | str, *, block: bool = False) -> None:
+        """Publish one payload without declaring a publisher."""
+        data = payload.encode() if isinstance(payload, str) else payload
+        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        self._session.put(key_expr, data, congestion_control=cc)
+
+    def queryable(self, key_expr: str, handler: QueryHandler) -> None:
+        """Serve queries on ``key_expr`` with ``handler`` (runs on a Zenoh thread; keep it short).
+
+        A handler exception becomes an error reply naming the exception.
+        """
+
+        concrete = "*" not in key_expr and "$" not in key_expr
+
+        def _cb(query: zenoh.Query) -> None:
+            key = str(query.key_expr)
+            # reply on the queryable's own key, so that replies of several queryables to one
+            # wildcard query are not consolidated into one
+            reply_key = key_expr if concrete else key
+            try:
+                req = QueryRequest(key, [(str(k), str(v)) for k, v in query.parameters])
+                ok, payload = handler(req)
+            except Exception as exc:
+                log.exception("queryable %s failed", key_expr)
+                ok, payload = False, f"internal error: {type(exc).__name__}: {exc}"
+            data = payload.encode() if isinstance(payload, str) else payload
+            try:
+                if ok:
+                    query.reply(reply_key, data)
+                else:
+                    query.reply_err(data)
+            except Exception:
+                log.warning("replying to a query on %s failed", key, exc_info=True)
+
+        self._keep(self._session.declare_queryable(key_expr, _cb))
+
+    def liveliness_token(self, key_expr: str) -> None:
+        """Hold a liveliness token on ``key_expr`` until the node closes."""
+        self._keep(self._session.liveliness().declare_token(key_expr))
+
+    def alive(self, key_expr: str, timeout_s: float = 2.0) -> list[str]:
+        """Keys of the liveliness tokens currently matching ``key_expr``."""
+        out = []
+        for reply in self._session.liveliness().get(key_expr, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(str(reply.ok.key_expr))
+        return out
+
+    def get(
+        self,
+        key_expr: str,
+        params: dict[str, Any] | None = None,
+        timeout_s: float = 5.0,
+    ) -> list[QueryReply]:
+        """Query ``key_expr`` with ``params`` and collect the replies (ok or error)."""
+        sel = zenoh.Selector(
+            key_expr, zenoh.Parameters({k: str(v) for k, v in (params or {}).items()})
+        )
+        out: list[QueryReply] = []
+        for reply in self._session.get(sel, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(QueryReply(True, str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
+            else:
+                out.append(QueryReply(False, None, reply.err.payload.to_bytes()))
+        return out
+
+
+@contextmanager
+def open_node(opts: TransportOptions) -> Iterator[Node]:
+    """Open a :class:`Node` and always close it."""
+    node = Node(opts)
+    try:
+        yield node
+    finally:
+        node.close()
+
+
+def transport_from_args(args: Any, *, serve: bool) -> TransportOptions:
+    """Transport options from parsed ``--mode/--listen/--connect/--zenoh-config`` flags.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed by a parser extended with ``clearmon.commands._common.add_transport_arguments``.
+    serve : bool
+        Role for the default endpoint (see :class:`TransportOptions`).
+    """
+    return TransportOptions(
+        mode=getattr(args, "mode", "peer") or "peer",
+        listen=split_endpoints(getattr(args, "listen", None) or ()),
+        connect=split_endpoints(getattr(args, "connect", None) or ()),
+        config_file=getattr(args, "zenoh_config", None),
+        serve=serve,
+    )
+
+
+def split_endpoints(values: Sequence[str]) -> tuple[str, ...]:
+    """Flatten repeated or comma-separated endpoint flags."""
+    out: list[str] = []
+    for v in values:
+        out.extend(p.strip() for p in v.split(",") if p.strip())
+    return tuple(out)
