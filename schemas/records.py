@@ -23,9 +23,13 @@ INDICATOR_NAMES: tuple[str, ...] = (
 
 
 class BearingIndicators(BaseModel):
-    """Indicators of one bearing over one window (units of the sensor where dimensional)."""
+    """Indicators of one bearing over one window (units of the sensor where dimensional).
 
-    model_config = ConfigDict(frozen=True)
+    Every value is finite: NaN and infinity are rejected, so a record's JSON is always
+    valid JSON that reads back into the same record.
+    """
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
 
     msb_se: float = Field(description="sum of |MSB-SE| over fault x carrier harmonics (unit^2)")
     msb_coherence: float = Field(description="mean MSB coherence of those pairs, 0..1")

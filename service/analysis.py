@@ -152,7 +152,9 @@ class WindowAnalyzer:
             seg = max(round(bpfo * seg), 3) / bpfo
         nperseg = max(8, round(seg * self.fs_hz))
         fc_all = [kk * c for c in carriers for kk in range(1, ind.carrier_harmonics + 1)]
-        excluded = blocked_pairs(bpfo, fc_all, mesh_lines, nperseg / self.fs_hz, ind.fault_harmonics)
+        excluded = blocked_pairs(
+            bpfo, fc_all, mesh_lines, nperseg / self.fs_hz, ind.fault_harmonics
+        )
         if excluded.any():
             log.info(
                 "bearing %s: %d of %d MSB-SE pairs left out (sideband on an unresolved mesh line)",
@@ -301,9 +303,16 @@ class WindowAnalyzer:
             env_amp = float(
                 sum(line_amplitude(env_amps[key], env_df, f, tolerance=ind.tolerance) for f in fx)
             )
-            out[bid] = BearingIndicators(
-                msb_se=sb.msb_se, msb_coherence=sb.coherence, bpfo_envelope=env_amp, **td
-            )
+            values = {
+                "msb_se": sb.msb_se,
+                "msb_coherence": sb.coherence,
+                "bpfo_envelope": env_amp,
+                **td,
+            }
+            bad = [k for k, v in values.items() if not math.isfinite(v)]
+            if bad:
+                raise AnalysisError(f"bearing {bid}: non-finite indicator(s) {bad}")
+            out[bid] = BearingIndicators(**values)
         return out
 
 

@@ -26,7 +26,6 @@ event, and always closes the MCAP files and the Zenoh session.
 
 from __future__ import annotations
 
-import inspect
 import json
 import logging
 import queue
@@ -35,7 +34,7 @@ import signal
 import socket
 import threading
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +46,8 @@ from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import BearingIndicators, IndicatorRecord, MonitorStatus
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, WindowAnalyzer
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
+from service.mcap_log import McapLogger
+from service.mcap_read import load_history
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -63,6 +64,8 @@ from service.zenoh_io import Node, QueryRequest, TransportOptions
 log = logging.getLogger(__name__)
 
 _ID_RE = re.compile(r"[^A-Za-z0-9_.-]+")
+#: Analyzers (one per sample rate) cached per sensor; least recently used ones are rebuilt.
+MAX_ANALYZERS_PER_SENSOR = 4
 
 
 def software_version() -> str:
@@ -163,8 +166,10 @@ class MonitorCore:
         self.counters = Counters()
         self._sensor_ids = {s.id for s in machine.sensors}
         self._streams: dict[str, SensorStream] = {}
-        self._analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
-        self._bad_rates: dict[tuple[str, float], str] = {}
+        # bounded: a peer cycling through sample rates must not grow them without end
+        self._analyzers: OrderedDict[tuple[str, float], WindowAnalyzer] = OrderedDict()
+        self._bad_rates: OrderedDict[tuple[str, float], str] = OrderedDict()
+        self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
         #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
         self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
 
@@ -190,8 +195,14 @@ class MonitorCore:
                 an = WindowAnalyzer(self.machine, sensor, fs_hz)
             except AnalysisError as exc:
                 self._bad_rates[key] = str(exc)
+                if len(self._bad_rates) > self._max_analyzers:
+                    self._bad_rates.popitem(last=False)
                 raise
             self._analyzers[key] = an
+            if len(self._analyzers) > self._max_analyzers:
+                self._analyzers.popitem(last=False)  # least recently used
+        else:
+            self._analyzers.move_to_end(key)
         return an
 
     def _sizes(self, sensor: str) -> Callable[[float], WindowSizes]:
@@ -395,14 +406,7 @@ def open_storage(
     """Open the MCAP writer, or a :class:`NullStorage` carrying the reason it is unavailable."""
     if log_dir is None:
         return NullStorage()
-    try:
-        from service.mcap_log import McapLogger
-    except ImportError as exc:
-        log.error("MCAP logging unavailable: %s", exc)
-        return NullStorage(f"MCAP logging unavailable: {exc}")
-    kwargs: dict[str, Any] = {"flush_s": settings.flush_s}
-    if "monitor_id" in inspect.signature(McapLogger).parameters:
-        kwargs["monitor_id"] = settings.monitor_id
+    kwargs: dict[str, Any] = {"flush_s": settings.flush_s, "monitor_id": settings.monitor_id}
     if settings.rotate_bytes is not None:
         kwargs["rotate_bytes"] = settings.rotate_bytes
     if settings.rotate_s is not None:
@@ -416,17 +420,8 @@ def open_storage(
 
 def load_logged_history(log_dir: Path, machine_id: str) -> list[IndicatorRecord]:
     """Indicator records of earlier runs, from the MCAP logs (empty when none or unreadable)."""
-    loader = None
     try:
-        from service.mcap_log import load_history as loader  # type: ignore[no-redef]
-    except ImportError:
-        try:
-            from service.mcap_read import load_history as loader  # type: ignore[no-redef]
-        except ImportError:
-            log.warning("no MCAP reader available: trend history starts empty")
-            return []
-    try:
-        return list(loader(log_dir, machine_id))
+        return list(load_history(log_dir, machine_id))
     except Exception as exc:
         log.error("rebuilding the trend history from %s failed: %s", log_dir, exc)
         return []

@@ -5,9 +5,10 @@ The rules are those of ``docs/CONTRACTS.md`` ("Window grid"), shared with ``clea
 
 - :class:`Reorderer` puts frames back in sequence order within a small horizon (default 8
   frames). A frame older than the horizon or already seen is dropped (``late_or_duplicate``,
-  ``duplicate``); a sequence number far behind the expected one is a publisher restart
-  (``seq_reset``); when the horizon fills up, or a frame has waited longer than a timeout, the
-  missing numbers are given up (``missing_seq``).
+  ``duplicate``); a sequence number far behind the expected one that the stream neither
+  released nor gave up is a publisher restart (``seq_reset``); when the horizon fills up, or
+  a frame has waited longer than a timeout, the missing numbers are given up
+  (``missing_seq``).
 - :class:`RunWindower` cuts windows ``[k*hop, k*hop + window)`` over a *run* of contiguous
   samples. A run ends at every gap: a sequence gap from the reorderer, a frame start time off by
   more than half a sample period plus 1 ms (``time_jump`` forwards, ``time_backwards``), a
@@ -23,6 +24,7 @@ Only channel 0 of a frame is windowed (one accelerometer axis per sensor id).
 from __future__ import annotations
 
 import time
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -36,6 +38,13 @@ DEFAULT_HORIZON = 8
 DEFAULT_REORDER_TIMEOUT_S = 1.0
 #: Tolerance on a frame's start time beyond half a sample period (ns).
 TIME_TOLERANCE_NS = 1_000_000
+#: Released frames a :class:`Reorderer` remembers (seq -> start time), to tell a late or
+#: duplicate frame far behind from a publisher restart.
+RECENT_FRAMES = 4096
+#: Ranges of given-up sequence numbers a :class:`Reorderer` remembers.
+RECENT_GAPS = 64
+#: Sample rates whose window sizes one :class:`RunWindower` caches.
+MAX_CACHED_RATES = 16
 
 
 # ---- events ---------------------------------------------------------------------------------
@@ -121,6 +130,13 @@ class Reorderer:
     first frames may arrive out of order too. :meth:`push` and the flush methods return
     ``(frame, gap_reason, missing)`` tuples in release order; ``gap_reason`` is None for a
     frame that follows its predecessor directly.
+
+    A frame more than ``horizon`` behind is a publisher restart (``seq_reset``) unless this
+    stream has already accounted for its number: a number given up as missing (the frame
+    arrives after the reorderer stopped waiting for it) or a recently released frame with the
+    same start time (a duplicate). Those are dropped as ``late_or_duplicate``, so one stray
+    frame cannot break the run. The last :data:`RECENT_FRAMES` released frames and
+    :data:`RECENT_GAPS` given-up ranges are remembered.
     """
 
     def __init__(
@@ -132,6 +148,8 @@ class Reorderer:
         self.timeout_s = float(timeout_s)
         self.next_seq: int | None = None
         self._pending: dict[int, tuple[Frame, float]] = {}
+        self._released: OrderedDict[int, int] = OrderedDict()  # seq -> start_ns
+        self._given_up: deque[tuple[int, int]] = deque(maxlen=RECENT_GAPS)  # [lo, hi)
 
     @property
     def pending(self) -> int:
@@ -156,11 +174,14 @@ class Reorderer:
                 out.extend(self._drain())
             return out, None
         if s < self.next_seq:
-            if self.next_seq - s <= self.horizon:
+            if self.next_seq - s <= self.horizon or self._accounted_for(frame):
                 return out, "late_or_duplicate"
-            # far behind: the publisher restarted its numbering
+            # far behind and never seen: the publisher restarted its numbering
             out.extend(self.flush_all())
+            self._released.clear()
+            self._given_up.clear()
             self.next_seq = s + 1
+            self._released[s] = frame.start_ns
             out.append((frame, "seq_reset", 0))
             return out, None
         if s in self._pending:
@@ -171,12 +192,22 @@ class Reorderer:
             out.extend(self._skip_to_oldest())
         return out, None
 
+    def _accounted_for(self, frame: Frame) -> bool:
+        """Whether a frame far behind was given up as missing, or is a recent duplicate."""
+        s = frame.seq
+        if self._released.get(s) == frame.start_ns:
+            return True
+        return any(lo <= s < hi for lo, hi in self._given_up)
+
     def _drain(
         self, gap: str | None = None, missing: int = 0
     ) -> list[tuple[Frame, str | None, int]]:
         out = []
         while self.next_seq in self._pending:
             frame, _ = self._pending.pop(self.next_seq)
+            self._released[frame.seq] = frame.start_ns
+            if len(self._released) > RECENT_FRAMES:
+                self._released.popitem(last=False)
             out.append((frame, gap, missing))
             gap, missing = None, 0
             self.next_seq += 1
@@ -188,6 +219,8 @@ class Reorderer:
             self.next_seq = first
             return self._drain()
         missing = first - self.next_seq
+        if missing > 0:
+            self._given_up.append((self.next_seq, first))
         self.next_seq = first
         return self._drain("missing_seq", missing)
 
@@ -257,6 +290,8 @@ class RunWindower:
         sz = self._sizes_cache.get(fs)
         if sz is None:
             sz = self._sizes_for(fs)
+            if len(self._sizes_cache) >= MAX_CACHED_RATES:  # a peer cycling through rates
+                self._sizes_cache.clear()
             self._sizes_cache[fs] = sz
         return sz
 

@@ -1,0 +1,115 @@
+"""``clearmon api``: serve the REST API and the web dashboard (FastAPI on uvicorn)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from typing import TYPE_CHECKING
+
+from clearmon.commands._common import add_transport_arguments, transport_options
+
+if TYPE_CHECKING:
+    from dashboard_api.settings import Settings
+    from service.zenoh_io import TransportOptions
+
+NAME = "api"
+HELP = "serve the REST API and web dashboard over the monitors (Zenoh)"
+
+log = logging.getLogger(__name__)
+
+#: Environment variable read for the token when ``--token`` is not given.
+TOKEN_ENV = "CLEARMON_API_TOKEN"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``clearmon api`` flags to ``parser``."""
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    parser.add_argument(
+        "--token",
+        default=None,
+        help=f"bearer token guarding every route but /healthz (default: ${TOKEN_ENV}, if set)",
+    )
+    parser.add_argument(
+        "--allow-insecure",
+        action="store_true",
+        help="allow binding a non-loopback address without a token",
+    )
+    parser.add_argument(
+        "--query-timeout",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="seconds to wait for monitors' replies (default 2)",
+    )
+    add_transport_arguments(parser)
+
+
+def serve(settings: Settings, transport: TransportOptions) -> int:
+    """Run the API until interrupted.
+
+    Parameters
+    ----------
+    settings : dashboard_api.settings.Settings
+        Host, port, token and limits; the bind is checked first.
+    transport : service.zenoh_io.TransportOptions
+        How to join the Zenoh network.
+
+    Returns
+    -------
+    int
+        0 after a clean shutdown.
+
+    Raises
+    ------
+    dashboard_api.errors.InsecureBindError
+        For a non-loopback host without a token or ``allow_insecure``.
+    """
+    import uvicorn
+
+    from dashboard_api.app import create_app
+    from dashboard_api.settings import check_bind
+    from service.zenoh_io import build_config
+
+    check_bind(settings)
+    app = create_app(settings, zenoh_config=build_config(transport))
+    host, port = settings.host, settings.port
+    shown = f"[{host}]" if ":" in host else host
+    log.info("dashboard at http://%s:%d/", shown, port)
+    # open event streams never end by themselves: give them 3 s at shutdown, then cancel
+    uvicorn.run(
+        app,
+        host=host,
+        port=port,
+        log_level="warning",
+        access_log=False,
+        timeout_graceful_shutdown=3,
+    )
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Parse the flags into settings and serve; 2 on a refused bind or bad settings."""
+    from pydantic import ValidationError
+
+    from dashboard_api.errors import InsecureBindError
+    from dashboard_api.settings import build_settings
+
+    token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
+    try:
+        settings = build_settings(
+            host=args.host,
+            port=args.port,
+            token=token,
+            allow_insecure=args.allow_insecure,
+            query_timeout_s=args.query_timeout,
+        )
+        return serve(settings, transport_options(args, serve=False))
+    except InsecureBindError as exc:
+        log.error("%s", exc)
+        return 2
+    except ValidationError as exc:
+        for err in exc.errors():
+            log.error("bad setting %s: %s", ".".join(map(str, err["loc"])), err["msg"])
+        return 2

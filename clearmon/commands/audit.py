@@ -1,0 +1,51 @@
+"""``clearmon audit``: recompute every logged indicator from the logged frames and compare."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "audit"
+HELP = "recompute the indicators of an MCAP log from its raw frames and compare (offline)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the flags of ``clearmon audit``."""
+    parser.add_argument("path", type=Path, metavar="PATH", help="MCAP file or log directory")
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        metavar="REL",
+        help="relative tolerance per value (default 1e-9)",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="also fail when a logged record cannot be recomputed (its frames are not in "
+        "PATH) or a recomputed window has no logged record",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Audit and print a summary: exit 0 if it matches, 1 on a mismatch, 2 on bad input."""
+    from service.audit import DEFAULT_TOLERANCE, AuditInputError, audit
+
+    tol = DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance
+    if not tol >= 0:
+        print(f"clearmon audit: --tolerance must be >= 0, got {tol}", file=sys.stderr)
+        return 2
+    try:
+        report = audit(args.path, tolerance=tol)
+    except AuditInputError as exc:
+        print(f"clearmon audit: {exc}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    ok = report.passed(strict=args.strict)
+    if report.records_compared == 0 and report.records_logged:
+        print("no logged record could be recomputed from the frames in this input")
+    verdict = "PASS" if ok else "FAIL"
+    exact = " (bit for bit)" if report.bit_identical else ""
+    print(f"{verdict}{exact}")
+    return 0 if ok else 1

@@ -1,0 +1,102 @@
+"""Server-Sent Events of a machine's new indicator records."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import AsyncIterator
+from typing import Annotated
+
+from fastapi import APIRouter, Query
+from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from dashboard_api.deps import ClientDep, MachineDep, SettingsDep
+from dashboard_api.errors import NotFound, Unavailable
+from dashboard_api.models import ErrorOut, ns_to_datetime
+from dashboard_api.queries import machine_view
+from dashboard_api.settings import Settings
+from dashboard_api.zenoh_client import MonitorClient
+from schemas.records import IndicatorRecord
+
+router = APIRouter(prefix="/api/machines/{machine}", tags=["events"])
+
+
+def event_text(rec: IndicatorRecord) -> str:
+    """One SSE message: ``event: indicators``, the record as JSON plus its ISO ``time``."""
+    data = rec.model_dump(mode="json")
+    data["time"] = ns_to_datetime(rec.window_start_ns).isoformat().replace("+00:00", "Z")
+    body = json.dumps(data, separators=(",", ":"), allow_nan=False, default=str)
+    return f"id: {rec.window_start_ns}\nevent: indicators\ndata: {body}\n\n"
+
+
+async def _stream(
+    client: MonitorClient, settings: Settings, machine: str, bearing: str | None
+) -> AsyncIterator[str]:
+    loop = asyncio.get_running_loop()
+    queue: asyncio.Queue[IndicatorRecord] = asyncio.Queue(maxsize=settings.stream_queue)
+
+    def offer(rec: IndicatorRecord) -> None:  # on the event loop
+        if queue.full():  # a slow reader loses the oldest records, never blocks Zenoh
+            queue.get_nowait()
+        queue.put_nowait(rec)
+
+    def on_record(rec: IndicatorRecord) -> None:  # on a Zenoh thread
+        if bearing is None or rec.bearing == bearing:
+            try:
+                loop.call_soon_threadsafe(offer, rec)
+            except RuntimeError:  # the loop is closing
+                pass
+
+    lid = client.add_listener(machine, on_record)
+    try:
+        yield "retry: 5000\n: connected\n\n"
+        while True:
+            try:
+                rec = await asyncio.wait_for(queue.get(), timeout=settings.heartbeat_s)
+            except TimeoutError:
+                yield ": keep-alive\n\n"
+                continue
+            try:
+                yield event_text(rec)
+            except ValueError:  # a non-finite value: JSON has none
+                continue
+    finally:
+        client.remove_listener(lid)
+
+
+@router.get(
+    "/events",
+    response_class=StreamingResponse,
+    responses={
+        200: {
+            "content": {"text/event-stream": {"example": "event: indicators\ndata: {...}\n\n"}},
+            "description": "one `indicators` event per new record; comments as keep-alive",
+        },
+        404: {"model": ErrorOut, "description": "unknown machine or bearing"},
+        503: {"model": ErrorOut, "description": "too many open streams"},
+    },
+    summary="Server-Sent Events of new indicator records",
+)
+async def get_events(
+    machine: MachineDep,
+    client: ClientDep,
+    settings: SettingsDep,
+    bearing: Annotated[
+        str | None, Query(pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="only this bearing")
+    ] = None,
+) -> StreamingResponse:
+    """A stream of the machine's new indicator records (``event: indicators``, JSON data).
+
+    Records a slow reader cannot take are dropped oldest first (queue of ``stream_queue``).
+    """
+    view = await run_in_threadpool(machine_view, client, machine)
+    if bearing is not None and bearing not in {b.id for b in view.config.bearings}:
+        raise NotFound(f"unknown bearing {bearing!r} of machine {machine!r}")
+    if client.listener_count() >= settings.max_streams:
+        raise Unavailable(f"too many event streams (at most {settings.max_streams})")
+    return StreamingResponse(
+        _stream(client, settings, machine, bearing),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )

@@ -1,0 +1,173 @@
+"""Trends of a bearing's indicators, their monotonicity, and the Table 11 comparison."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query
+
+from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
+from dashboard_api.errors import BadParameter
+from dashboard_api.models import (
+    CellOut,
+    ComparisonOut,
+    ComparisonRow,
+    ErrorOut,
+    MonotonicityOut,
+    PointOut,
+    TrendPage,
+    finite,
+    ns_to_datetime,
+)
+from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, trend_page
+from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE
+
+router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
+
+_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
+_LATEST = datetime(2262, 4, 11, tzinfo=UTC)  # int64 nanoseconds end here
+_ERRORS: dict[int | str, dict] = {
+    404: {"model": ErrorOut, "description": "unknown machine, bearing or indicator"},
+    422: {"description": "bad parameters"},
+}
+
+Indicator = Annotated[
+    str, Query(description="indicator name, e.g. msb_se, bpfo_envelope, rms, kurtosis")
+]
+Method = Annotated[
+    Literal["sign", "rank"],
+    Query(description="sign: Eq. (30) of the paper; rank: |Spearman correlation with time|"),
+]
+Smooth = Annotated[
+    int, Query(ge=1, le=1000, description="trailing moving average (points) applied first")
+]
+
+
+def to_ns(dt: datetime, name: str) -> int:
+    """An ISO 8601 time (naive = UTC) as ns since the epoch; 422 outside 1970-2262."""
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=UTC)
+    if not (_EPOCH <= dt < _LATEST):
+        raise BadParameter(f"{name} must be between 1970-01-01 and 2262-04-10 (UTC)")
+    return (dt - _EPOCH) // timedelta(microseconds=1) * 1000
+
+
+@router.get(
+    "/bearings/{bearing}/trend",
+    response_model=TrendPage,
+    responses=_ERRORS,
+    summary="One page of a bearing's indicator trend",
+)
+def get_trend(
+    machine: MachineDep,
+    bearing: BearingDep,
+    client: ClientDep,
+    settings: SettingsDep,
+    indicator: Indicator = "msb_se",
+    start: Annotated[
+        datetime | None, Query(description="ISO 8601, inclusive (naive = UTC)")
+    ] = None,
+    end: Annotated[datetime | None, Query(description="ISO 8601, exclusive (naive = UTC)")] = None,
+    limit: Annotated[
+        int | None,
+        Query(ge=1, le=HARD_MAX_PAGE, description=f"points per page (max {HARD_MAX_PAGE})"),
+    ] = None,
+    cursor: Annotated[
+        str | None,
+        Query(pattern=r"^[0-9]{1,12}$", description="the `next` of the previous page"),
+    ] = None,
+) -> TrendPage:
+    """Points of ``indicator`` with window start in ``[start, end)``, oldest first.
+
+    Pages hold at most ``limit`` points (default 1000, at most 5000); ``next`` is the cursor
+    of the following page, ``null`` on the last one. When both ends are given the range is
+    at most ``max_range_days`` (default 3660 days).
+    """
+    view = machine_view(client, machine)
+    view.check_bearing(bearing)
+    view.check_indicator(indicator)
+    start_ns = to_ns(start, "start") if start is not None else None
+    end_ns = to_ns(end, "end") if end is not None else None
+    if start_ns is not None and end_ns is not None:
+        if end_ns < start_ns:
+            raise BadParameter("end must not be before start")
+        if end_ns - start_ns > settings.max_range_days * 86400e9:
+            raise BadParameter(f"time range longer than {settings.max_range_days:g} days")
+    size = min(limit or settings.default_page, settings.max_page)
+    offset = int(cursor) if cursor is not None else 0
+    rep = trend_page(client, machine, bearing, indicator, start_ns, end_ns, size, offset)
+    points = rep.points[:size]
+    after = offset + len(points)
+    return TrendPage(
+        machine=machine,
+        bearing=bearing,
+        indicator=indicator,
+        points=[PointOut(time=ns_to_datetime(p.t_ns), value=finite(p.value)) for p in points],
+        total=rep.total,
+        next=str(after) if points and after < rep.total else None,
+    )
+
+
+@router.get(
+    "/bearings/{bearing}/monotonicity",
+    response_model=MonotonicityOut,
+    responses=_ERRORS,
+    summary="Monotonicity of a bearing's indicator trend",
+)
+def get_monotonicity(
+    machine: MachineDep,
+    bearing: BearingDep,
+    client: ClientDep,
+    settings: SettingsDep,
+    indicator: Indicator = "msb_se",
+    method: Method = "sign",
+    smooth: Smooth = 1,
+) -> MonotonicityOut:
+    """Monotonicity (0..1) over the trend's latest ``max_series`` points (default 50 000)."""
+    view = machine_view(client, machine)
+    view.check_bearing(bearing)
+    view.check_indicator(indicator)
+    points, _ = fetch_series(client, settings, machine, bearing, indicator)
+    values = [p.value for p in points]
+    return MonotonicityOut(
+        machine=machine,
+        bearing=bearing,
+        indicator=indicator,
+        method=method,
+        smooth=smooth,
+        value=monotonicity_of(values, method, smooth),
+        n=sum(1 for v in values if finite(v) is not None),
+    )
+
+
+@router.get(
+    "/monotonicity",
+    response_model=ComparisonOut,
+    responses={404: _ERRORS[404]},
+    summary="Table 11: monotonicity of every bearing x indicator",
+)
+def get_comparison(
+    machine: MachineDep,
+    client: ClientDep,
+    settings: SettingsDep,
+    method: Method = "sign",
+    smooth: Smooth = 1,
+) -> ComparisonOut:
+    """MSB-SE, envelope BPFO, RMS and kurtosis monotonicity of every bearing (Table 11)."""
+    view = machine_view(client, machine)
+    indicators = [i for i in COMPARED_INDICATORS if i in view.indicators]
+    rows = []
+    for b in view.config.bearings:
+        cells = {}
+        for ind in indicators:
+            points, _ = fetch_series(client, settings, machine, b.id, ind)
+            values = [p.value for p in points]
+            cells[ind] = CellOut(
+                value=monotonicity_of(values, method, smooth),
+                n=sum(1 for v in values if finite(v) is not None),
+            )
+        rows.append(ComparisonRow(bearing=b.id, cells=cells))
+    return ComparisonOut(
+        machine=machine, method=method, smooth=smooth, indicators=indicators, rows=rows
+    )

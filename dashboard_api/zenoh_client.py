@@ -1,0 +1,311 @@
+"""The API's only door to Zenoh: queries to monitors and a small cache of what they publish.
+
+:class:`MonitorClient` wraps a Zenoh session. It asks monitors' queryables (trend, info), and
+subscribes to their status messages, liveliness tokens and indicator records, keeping only the
+latest of each (a cache of what the network says, not a store). Callbacks run on Zenoh threads
+and only update dictionaries or hand records to listeners, which must be quick.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+import re
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+from pydantic import ValidationError
+
+from schemas import keys
+from schemas.records import IndicatorRecord, MonitorStatus, TrendReply
+
+log = logging.getLogger(__name__)
+
+#: Largest reply payload accepted from a monitor (bytes).
+MAX_REPLY_BYTES = 32 * 1024 * 1024
+#: Most entries kept in each cache (status per monitor, latest record per bearing).
+MAX_CACHE = 10_000
+
+Listener = Callable[[IndicatorRecord], None]
+
+_MACHINE_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
+_PART_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
+    """``(machine, monitor)`` of a concrete ``clearmon/<machine>/@x/<monitor>[/info]`` key.
+
+    None for keys that do not have the shape, or whose ids are not valid (wildcards
+    included): a reply on a key like ``clearmon/*/@monitor/*/info`` names no machine.
+    """
+    parts = keys.split(key)
+    if len(parts) != n_parts or parts[0] != keys.ROOT or parts[2] != marker:
+        return None
+    if not _MACHINE_RE.match(parts[1]) or not _PART_RE.match(parts[3]):
+        return None
+    return parts[1], parts[3]
+
+
+class MonitorReplyError(Exception):
+    """A monitor answered a query with an error (its message is kept)."""
+
+
+@dataclass(frozen=True)
+class MonitorInfo:
+    """One monitor's answer to its info queryable."""
+
+    machine: str
+    monitor: str
+    data: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class CachedStatus:
+    """The latest status of one monitor and when it arrived (monotonic seconds)."""
+
+    status: MonitorStatus
+    received: float
+
+
+def _selector(key: str, params: Mapping[str, object] | None) -> str:
+    if not params:
+        return key
+    return key + "?" + ";".join(f"{k}={v}" for k, v in params.items())
+
+
+def parse_trend_reply(payload: bytes) -> TrendReply:
+    """A :class:`TrendReply` from JSON; ``null`` values (a non-finite value sent as JSON by
+    pydantic) become NaN, and ``NaN``/``Infinity`` literals are accepted.
+
+    Raises
+    ------
+    ValueError
+        If the payload is not JSON or not a trend reply.
+    """
+    data = json.loads(payload)
+    if isinstance(data, dict) and isinstance(data.get("points"), list):
+        for p in data["points"]:
+            if isinstance(p, dict) and p.get("value", 0) is None:
+                p["value"] = float("nan")
+    return TrendReply.model_validate(data)
+
+
+class MonitorClient:
+    """Queries and caches of the monitors reachable through one Zenoh session.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        An open session; closed by :meth:`close` only if ``owns_session``.
+    timeout_s : float
+        Default time to wait for replies to one query (s).
+    owns_session : bool
+        Whether :meth:`close` closes the session too.
+    """
+
+    def __init__(self, session: zenoh.Session, timeout_s: float = 2.0, owns_session: bool = False):
+        self._session = session
+        self._owns = owns_session
+        self.timeout_s = float(timeout_s)
+        self._lock = threading.Lock()
+        self._status: dict[tuple[str, str], CachedStatus] = {}
+        self._alive: set[tuple[str, str]] = set()
+        self._latest: dict[tuple[str, str], IndicatorRecord] = {}
+        self._listeners: dict[int, tuple[str, Listener]] = {}
+        self._ids = itertools.count(1)
+        self._closed = False
+        self._subs = [
+            session.declare_subscriber(keys.status(), self._on_status),
+            session.declare_subscriber(keys.indicators("*"), self._on_record),
+        ]
+        self._subs.append(
+            session.liveliness().declare_subscriber(keys.alive(), self._on_alive, history=True)
+        )
+
+    @classmethod
+    def open(cls, config: zenoh.Config, timeout_s: float = 2.0) -> MonitorClient:
+        """Open a session with ``config`` and a client that owns it."""
+        return cls(zenoh.open(config), timeout_s=timeout_s, owns_session=True)
+
+    def close(self) -> None:
+        """Undeclare the subscribers (and close the session if owned). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except Exception:  # pragma: no cover - session already closed
+                log.debug("undeclare failed", exc_info=True)
+        if self._owns:
+            self._session.close()
+
+    # ---- subscriptions (Zenoh threads) ---------------------------------------------------
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        try:
+            st = MonitorStatus.model_validate_json(sample.payload.to_bytes())
+        except (ValidationError, ValueError):
+            log.warning("ignoring malformed status on %s", sample.key_expr)
+            return
+        ident = _ids(str(sample.key_expr), 4, "@status")
+        if ident is None:
+            return
+        with self._lock:
+            if ident in self._status or len(self._status) < MAX_CACHE:
+                self._status[ident] = CachedStatus(st, time.monotonic())
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        ident = _ids(str(sample.key_expr), 4, "@alive")
+        if ident is None:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._alive.discard(ident)
+            elif len(self._alive) < MAX_CACHE:
+                self._alive.add(ident)
+
+    def _on_record(self, sample: zenoh.Sample) -> None:
+        try:
+            rec = IndicatorRecord.model_validate_json(sample.payload.to_bytes())
+        except (ValidationError, ValueError):
+            log.warning("ignoring malformed indicator record on %s", sample.key_expr)
+            return
+        ident = (rec.machine, rec.bearing)
+        parts = keys.split(str(sample.key_expr))
+        if parts[1:3] != [rec.machine, rec.bearing] or not _MACHINE_RE.match(rec.machine):
+            log.warning("ignoring a record whose ids do not match its key %s", sample.key_expr)
+            return
+        with self._lock:
+            old = self._latest.get(ident)
+            if (old is None and len(self._latest) < MAX_CACHE) or (
+                old is not None and rec.window_start_ns >= old.window_start_ns
+            ):
+                self._latest[ident] = rec
+            listeners = [cb for m, cb in self._listeners.values() if m == rec.machine]
+        for cb in listeners:
+            try:
+                cb(rec)
+            except Exception:  # a listener must never break the subscriber
+                log.exception("indicator listener failed")
+
+    def add_listener(self, machine: str, callback: Listener) -> int:
+        """Call ``callback(record)`` (on a Zenoh thread) for each new record of ``machine``."""
+        with self._lock:
+            ident = next(self._ids)
+            self._listeners[ident] = (machine, callback)
+            return ident
+
+    def remove_listener(self, ident: int) -> None:
+        """Stop calling the listener ``ident`` (unknown ids are ignored)."""
+        with self._lock:
+            self._listeners.pop(ident, None)
+
+    def listener_count(self) -> int:
+        """Number of registered listeners (open event streams)."""
+        with self._lock:
+            return len(self._listeners)
+
+    # ---- caches --------------------------------------------------------------------------
+    def statuses(self) -> dict[tuple[str, str], CachedStatus]:
+        """Latest status per ``(machine, monitor)``."""
+        with self._lock:
+            return dict(self._status)
+
+    def alive(self) -> set[tuple[str, str]]:
+        """``(machine, monitor)`` pairs holding a liveliness token now."""
+        with self._lock:
+            return set(self._alive)
+
+    def latest_records(self) -> dict[tuple[str, str], IndicatorRecord]:
+        """Latest indicator record seen per ``(machine, bearing)``."""
+        with self._lock:
+            return dict(self._latest)
+
+    # ---- queries -------------------------------------------------------------------------
+    def _get(
+        self, key: str, params: Mapping[str, object] | None = None, timeout_s: float | None = None
+    ) -> list[tuple[str, bytes | None, str | None]]:
+        """Replies to one query as ``(key, payload, error)``; errors carry no payload."""
+        out: list[tuple[str, bytes | None, str | None]] = []
+        replies = self._session.get(
+            _selector(key, params),
+            timeout=self.timeout_s if timeout_s is None else timeout_s,
+            consolidation=zenoh.ConsolidationMode.NONE,
+        )
+        for reply in replies:
+            if reply.ok is not None:
+                payload = reply.ok.payload
+                if len(payload) > MAX_REPLY_BYTES:
+                    log.warning("dropping oversized reply on %s", reply.ok.key_expr)
+                    continue
+                out.append((str(reply.ok.key_expr), payload.to_bytes(), None))
+            else:
+                msg = reply.err.payload.to_bytes()[:1000].decode("utf-8", "replace")
+                out.append((key, None, msg))
+        return out
+
+    def monitor_infos(
+        self, machine: str = "*", timeout_s: float | None = None
+    ) -> list[MonitorInfo]:
+        """Ask every monitor of ``machine`` (``*``: all) for its info; malformed ones skipped."""
+        infos: list[MonitorInfo] = []
+        for key, payload, err in self._get(keys.monitor_info(machine), timeout_s=timeout_s):
+            ident = _ids(key, 5, "@monitor")
+            if err is not None or payload is None or ident is None or keys.split(key)[4] != "info":
+                continue
+            try:
+                data = json.loads(payload, parse_constant=lambda _c: None)
+            except ValueError:
+                log.warning("ignoring non-JSON info on %s", key)
+                continue
+            if isinstance(data, dict):
+                infos.append(MonitorInfo(ident[0], ident[1], data))
+        return infos
+
+    def trend(
+        self,
+        machine: str,
+        bearing: str,
+        indicator: str,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        limit: int | None = None,
+        offset: int = 0,
+    ) -> TrendReply | None:
+        """One page of a bearing's trend, or None if no monitor serves it.
+
+        When several monitors answer, the reply with the most points in the range wins.
+
+        Raises
+        ------
+        MonitorReplyError
+            If every answer was an error.
+        """
+        params: dict[str, object] = {"indicator": indicator, "offset": int(offset)}
+        if start_ns is not None:
+            params["start_ns"] = int(start_ns)
+        if end_ns is not None:
+            params["end_ns"] = int(end_ns)
+        if limit is not None:
+            params["limit"] = int(limit)
+        best: TrendReply | None = None
+        errors: list[str] = []
+        for key, payload, err in self._get(keys.trend(machine, bearing), params):
+            if err is not None or payload is None:
+                errors.append(err or "empty reply")
+                continue
+            try:
+                rep = parse_trend_reply(payload)
+            except (ValidationError, ValueError):
+                errors.append(f"malformed trend reply on {key}")
+                continue
+            if best is None or rep.total > best.total:
+                best = rep
+        if best is None and errors:
+            raise MonitorReplyError("; ".join(errors))
+        return best

@@ -1,0 +1,483 @@
+"""Offline audit of MCAP logs: recompute every indicator from the logged frames and compare.
+
+For each logging session (one :class:`~service.mcap_log.McapLogger`, possibly several rotated
+files) the logged raw frames are decoded with :func:`schemas.frames.decode_frame`, fed in
+logged order (the order the monitor received them) to the same streaming window grid the
+monitor uses (:class:`service.windows.SensorStream`, docs/CONTRACTS.md), with the reorder
+horizon and timeout read from the logged parameters and the receive times as the clock; every
+window is analysed with :class:`service.analysis.WindowAnalyzer` built from the logged machine
+TOML. Each recomputed record is matched with the logged one (same machine, sensor, bearing and
+window start) and every indicator, ``rpm``, ``window_s``, ``first_seq`` and ``last_seq`` are
+compared.
+
+Tolerance: an indicator matches when ``|a - b| <= tolerance * max(|a|, |b|)`` (both NaN also
+match); the default ``1e-9`` is far above the rounding of double precision and far below any
+physically meaningful change. With the same numpy/scipy build the recomputation is bit for bit
+identical (the report counts exact matches separately).
+
+Outcome classes: *mismatch* (a logged value differs: exit 1), *unverified* (a logged record
+with no recomputed window: its frames are not in the audited files, e.g. a window that starts
+in a file not given), *missing* (a recomputed window with no logged record: the record was lost
+in a crash after its frames were flushed). With ``strict`` the last two fail too.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from schemas.errors import SchemaError
+from schemas.frames import FrameError, decode_frame
+from schemas.machine import MachineConfig
+from schemas.records import INDICATOR_NAMES, IndicatorRecord
+from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, WindowAnalyzer
+from service.mcap_log import read_log_config
+from service.mcap_read import (
+    META_SOFTWARE,
+    LogReadError,
+    ScanResult,
+    decode_frame_message,
+    decode_record_message,
+    log_files,
+    read_metadata,
+    scan_file,
+)
+from service.windows import (
+    DEFAULT_HORIZON,
+    DEFAULT_REORDER_TIMEOUT_S,
+    SensorStream,
+    WindowReady,
+    WindowSizes,
+)
+
+logger = logging.getLogger(__name__)
+
+#: Default relative tolerance of the comparison.
+DEFAULT_TOLERANCE = 1e-9
+#: How the monitor calls ``flush_stale`` (s): every 0.2 s of its worker loop.
+_STALE_PERIOD_S = 0.2
+#: Mismatches kept in the report (all are counted).
+MAX_REPORTED = 50
+
+
+class AuditInputError(LogReadError):
+    """The input cannot be audited (no file, not MCAP, no machine metadata)."""
+
+
+@dataclass
+class Mismatch:
+    """One logged value that differs from the recomputed one."""
+
+    machine: str
+    sensor: str
+    bearing: str
+    window_start_ns: int
+    field: str
+    logged: Any
+    recomputed: Any
+    rel: float
+
+    def __str__(self) -> str:
+        return (
+            f"{self.machine}/{self.sensor}/{self.bearing} @ {self.window_start_ns}: "
+            f"{self.field} logged {self.logged!r} recomputed {self.recomputed!r} "
+            f"(rel {self.rel:.3g})"
+        )
+
+
+@dataclass
+class IndicatorStat:
+    """Comparison statistics of one indicator over every compared record."""
+
+    compared: int = 0
+    exact: int = 0
+    max_rel: float = 0.0
+
+
+@dataclass
+class AuditReport:
+    """What an audit found.
+
+    Attributes
+    ----------
+    files : int
+        Files read.
+    truncated_files : list of str
+        Files read only up to a cut (crash, full disk) with the reason.
+    frames, frames_invalid : int
+        Logged frames read, and those that did not decode.
+    records_logged : int
+        Logged indicator records (duplicates included).
+    records_compared : int
+        Logged records matched with a recomputed one.
+    records_exact : int
+        Compared records equal bit for bit in every field.
+    unverified : int
+        Logged records without a recomputed window.
+    missing : int
+        Recomputed records absent from the log.
+    duplicates : int
+        Logged records seen more than once (same key).
+    mismatches : int
+        Compared records with at least one field beyond the tolerance.
+    indicators : dict
+        :class:`IndicatorStat` per indicator name.
+    examples : list of Mismatch
+        The first mismatches.
+    tolerance : float
+        Relative tolerance used.
+    signal_s : float
+        Seconds of signal recomputed (windows x window length, per sensor summed).
+    elapsed_s : float
+        Wall time of the audit.
+    """
+
+    files: int = 0
+    truncated_files: list[str] = field(default_factory=list)
+    frames: int = 0
+    frames_invalid: int = 0
+    records_logged: int = 0
+    records_compared: int = 0
+    records_exact: int = 0
+    unverified: int = 0
+    missing: int = 0
+    duplicates: int = 0
+    mismatches: int = 0
+    windows: int = 0
+    indicators: dict[str, IndicatorStat] = field(
+        default_factory=lambda: {n: IndicatorStat() for n in INDICATOR_NAMES}
+    )
+    examples: list[Mismatch] = field(default_factory=list)
+    unverified_examples: list[str] = field(default_factory=list)
+    tolerance: float = DEFAULT_TOLERANCE
+    signal_s: float = 0.0
+    frame_signal_s: float = 0.0
+    elapsed_s: float = 0.0
+
+    def passed(self, strict: bool = False) -> bool:
+        """True when no value mismatches (and, if ``strict``, nothing is unverified/missing)."""
+        if self.mismatches:
+            return False
+        return not strict or (self.unverified == 0 and self.missing == 0)
+
+    @property
+    def bit_identical(self) -> bool:
+        """Every compared record reproduced exactly."""
+        return self.records_compared > 0 and self.records_exact == self.records_compared
+
+    def summary(self) -> str:
+        """A human-readable multi-line summary."""
+        lines = [
+            f"files read           {self.files}"
+            + (f" ({len(self.truncated_files)} cut short)" if self.truncated_files else ""),
+            f"frames               {self.frames}"
+            + (f" ({self.frames_invalid} invalid)" if self.frames_invalid else ""),
+            f"windows recomputed   {self.windows}",
+            f"records logged       {self.records_logged}"
+            + (f" ({self.duplicates} duplicates)" if self.duplicates else ""),
+            f"records compared     {self.records_compared}",
+            f"bit-for-bit equal    {self.records_exact}",
+            f"mismatches           {self.mismatches} (tolerance {self.tolerance:g} relative)",
+            f"unverified (no frames for the window)  {self.unverified}",
+            f"missing (recomputed, not logged)       {self.missing}",
+            "max relative difference per indicator:",
+        ]
+        for name, st in self.indicators.items():
+            lines.append(f"  {name:<14} {st.max_rel:.3g}  ({st.exact}/{st.compared} exact)")
+        if self.signal_s and self.elapsed_s:
+            lines.append(
+                f"speed                {self.frame_signal_s / self.elapsed_s:.0f}x real time "
+                f"({self.frame_signal_s:.1f} s of signal in {self.elapsed_s:.2f} s)"
+            )
+        for path in self.truncated_files:
+            lines.append(f"cut short: {path}")
+        for m in self.examples:
+            lines.append(f"MISMATCH {m}")
+        for u in self.unverified_examples:
+            lines.append(f"unverified {u}")
+        return "\n".join(lines)
+
+
+def _rel(a: float | None, b: float | None) -> float:
+    if a is None or b is None:
+        return 0.0 if a is b else math.inf
+    if math.isnan(a) and math.isnan(b):
+        return 0.0
+    if a == b:
+        return 0.0
+    scale = max(abs(a), abs(b))
+    return abs(a - b) / scale if scale > 0 and math.isfinite(scale) else math.inf
+
+
+def _same_bits(a: float | None, b: float | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+_Key = tuple[str, str, str, int]
+
+
+@dataclass
+class _Recomputed:
+    machine: str
+    sensor: str
+    start_ns: int
+    window_s: float
+    rpm: float
+    first_seq: int
+    last_seq: int
+    bearings: dict[str, Any]
+
+
+class _Session:
+    """One logging session: the streams of its sensors, fed in logged order."""
+
+    def __init__(self, machine: MachineConfig, params: dict[str, Any]):
+        self.machine = machine
+        self.horizon = int(params.get("reorder_horizon_frames", DEFAULT_HORIZON))
+        self.timeout_s = float(params.get("reorder_timeout_s", DEFAULT_REORDER_TIMEOUT_S))
+        self.streams: dict[str, SensorStream] = {}
+        self.analyzers: dict[tuple[str, float], WindowAnalyzer | None] = {}
+        self.next_stale = -math.inf
+
+    def analyzer(self, sensor: str, fs: float) -> WindowAnalyzer | None:
+        key = (sensor, fs)
+        if key not in self.analyzers:
+            try:
+                self.analyzers[key] = WindowAnalyzer(self.machine, sensor, fs)
+            except (AnalysisError, KeyError) as exc:
+                logger.warning("sensor %s at %g Hz cannot be analysed: %s", sensor, fs, exc)
+                self.analyzers[key] = None
+        return self.analyzers[key]
+
+    def stream(self, sensor: str) -> SensorStream:
+        st = self.streams.get(sensor)
+        if st is None:
+
+            def sizes(fs: float) -> WindowSizes:
+                an = self.analyzer(sensor, fs)
+                assert an is not None
+                return WindowSizes(an.window_samples, an.hop_samples, MIN_WINDOW_SAMPLES)
+
+            st = SensorStream(sensor, sizes, self.horizon, self.timeout_s)
+            self.streams[sensor] = st
+        return st
+
+
+class _Auditor:
+    def __init__(self, tolerance: float):
+        self.report = AuditReport(tolerance=tolerance)
+        self.logged: dict[_Key, IndicatorRecord] = {}
+        self.recomputed: dict[_Key, _Recomputed] = {}
+
+    # -- recomputation
+    def windows(self, sess: _Session, events: list[Any]) -> None:
+        for ev in events:
+            if not isinstance(ev, WindowReady):
+                continue
+            an = sess.analyzer(ev.sensor, ev.fs_hz)
+            if an is None:
+                continue
+            try:
+                result = an.analyze(ev.x, ev.rpm)
+            except (AnalysisError, ValueError, FloatingPointError) as exc:
+                logger.info("window %s@%d not analysable: %s", ev.sensor, ev.start_ns, exc)
+                continue
+            self.report.windows += 1
+            self.report.signal_s += ev.x.shape[0] / ev.fs_hz
+            rc = _Recomputed(
+                machine=sess.machine.machine,
+                sensor=ev.sensor,
+                start_ns=ev.start_ns,
+                window_s=ev.x.shape[0] / ev.fs_hz,
+                rpm=ev.rpm if ev.rpm is not None else sess.machine.reference_speed_rpm,
+                first_seq=ev.first_seq,
+                last_seq=ev.last_seq,
+                bearings=result,
+            )
+            for bearing in result:
+                key = (rc.machine, rc.sensor, bearing, rc.start_ns)
+                rec = self.logged.pop(key, None)
+                if rec is not None:
+                    self.compare(rec, rc)
+                else:
+                    self.recomputed[key] = rc
+
+    def frame(self, sess: _Session, data: bytes, publish_ns: int) -> None:
+        rep = self.report
+        try:
+            lf = decode_frame_message(data, publish_ns)
+            frame = decode_frame(lf.raw)
+        except (ValueError, FrameError, UnicodeDecodeError) as exc:
+            rep.frames_invalid += 1
+            logger.warning("invalid logged frame: %s", exc)
+            return
+        rep.frames += 1
+        rep.frame_signal_s += frame.n_samples / frame.sample_rate_hz
+        if (
+            frame.machine != sess.machine.machine
+            or sess.analyzer(frame.sensor, frame.sample_rate_hz) is None
+        ):
+            return
+        now = publish_ns / 1e9
+        if now >= sess.next_stale:
+            sess.next_stale = now + _STALE_PERIOD_S
+            for st in sess.streams.values():
+                self.windows(sess, st.flush_stale(now))
+        self.windows(sess, sess.stream(frame.sensor).push(frame, now))
+
+    def close_session(self, sess: _Session) -> None:
+        for st in sess.streams.values():
+            self.windows(sess, st.close())
+
+    # -- comparison
+    def record(self, rec: IndicatorRecord) -> None:
+        self.report.records_logged += 1
+        key = (rec.machine, rec.sensor, rec.bearing, rec.window_start_ns)
+        rc = self.recomputed.pop(key, None)
+        if rc is not None:
+            self.compare(rec, rc)
+        elif key in self.logged:
+            self.report.duplicates += 1
+        else:
+            self.logged[key] = rec
+
+    def compare(self, rec: IndicatorRecord, rc: _Recomputed) -> None:
+        rep = self.report
+        rep.records_compared += 1
+        new = rc.bearings[rec.bearing]
+        bad: list[Mismatch] = []
+        exact = True
+
+        def check(name: str, a: Any, b: Any, rel: float, same: bool, tol: float) -> None:
+            nonlocal exact
+            exact = exact and same
+            if rel > tol:
+                bad.append(
+                    Mismatch(
+                        rec.machine, rec.sensor, rec.bearing, rec.window_start_ns, name, a, b, rel
+                    )
+                )
+
+        for name in INDICATOR_NAMES:
+            a, b = getattr(rec.indicators, name), getattr(new, name)
+            rel = _rel(a, b)
+            st = rep.indicators[name]
+            st.compared += 1
+            same = _same_bits(a, b)
+            st.exact += same
+            if math.isfinite(rel):
+                st.max_rel = max(st.max_rel, rel)
+            else:
+                st.max_rel = math.inf
+            check(name, a, b, rel, same, rep.tolerance)
+        check(
+            "rpm",
+            rec.rpm,
+            rc.rpm,
+            _rel(rec.rpm, rc.rpm),
+            _same_bits(rec.rpm, rc.rpm),
+            rep.tolerance,
+        )
+        check(
+            "window_s",
+            rec.window_s,
+            rc.window_s,
+            _rel(rec.window_s, rc.window_s),
+            rec.window_s == rc.window_s,
+            rep.tolerance,
+        )
+        for name in ("first_seq", "last_seq"):
+            a, b = getattr(rec, name), getattr(rc, name)
+            check(name, a, b, 0.0 if a == b else math.inf, a == b, 0.0)
+        rep.records_exact += exact
+        if bad:
+            rep.mismatches += 1
+            room = MAX_REPORTED - len(rep.examples)
+            rep.examples.extend(bad[: max(room, 0)])
+
+    def finish(self) -> AuditReport:
+        rep = self.report
+        rep.unverified = len(self.logged)
+        rep.missing = len(self.recomputed)
+        for (m, s, b, t), _rec in list(self.logged.items())[:10]:
+            rep.unverified_examples.append(f"{m}/{s}/{b} @ {t}")
+        return rep
+
+
+def _session_key(meta: dict[str, dict[str, str]], path: Path) -> tuple[str, str]:
+    sw = meta.get(META_SOFTWARE, {})
+    machine = meta.get("clearmon.machine", {}).get("machine", "")
+    return machine, sw.get("session_ns", str(path))
+
+
+def audit(
+    path_or_dir: str | os.PathLike[str],
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> AuditReport:
+    """Recompute every logged indicator from the logged frames and compare.
+
+    Parameters
+    ----------
+    path_or_dir : path-like
+        One MCAP file, or a directory (searched recursively) of a monitor's logs. Give the
+        whole directory of a session to verify windows that span a file rotation.
+    tolerance : float
+        Relative tolerance of the comparison (>= 0).
+
+    Returns
+    -------
+    AuditReport
+
+    Raises
+    ------
+    AuditInputError
+        If there is no MCAP file, or a file is not MCAP or has no machine metadata.
+    """
+    if not tolerance >= 0:
+        raise ValueError(f"tolerance must be >= 0, got {tolerance}")
+    t0 = time.perf_counter()
+    try:
+        files = log_files(path_or_dir)
+    except FileNotFoundError as exc:
+        raise AuditInputError(str(exc)) from None
+    if not files:
+        raise AuditInputError(f"{path_or_dir}: no .mcap files")
+    # group files by (machine, session), keeping the order within a group
+    groups: dict[tuple[str, str], list[Path]] = defaultdict(list)
+    configs: dict[Path, tuple[MachineConfig, dict[str, Any]]] = {}
+    for p in files:
+        try:
+            meta = read_metadata(p)
+            configs[p] = read_log_config(p, meta)
+            groups[_session_key(meta, p)].append(p)
+        except (LogReadError, SchemaError) as exc:
+            raise AuditInputError(f"{p}: cannot audit: {exc}") from None
+    aud = _Auditor(tolerance)
+    for _key, paths in groups.items():
+        machine, params = configs[paths[0]]
+        sess = _Session(machine, params)
+        for p in paths:
+            res = ScanResult(p)
+            aud.report.files += 1
+            for ch, msg in scan_file(p, res):  # type: ignore[misc]
+                if ch.topic.endswith("/frames"):
+                    aud.frame(sess, msg.data, msg.publish_time)
+                elif ch.topic.endswith("/indicators"):
+                    try:
+                        aud.record(decode_record_message(msg.data))
+                    except ValueError as exc:
+                        logger.warning("%s: invalid logged record: %s", p, exc)
+            if not res.complete:
+                aud.report.truncated_files.append(f"{p} ({res.error})")
+        aud.close_session(sess)
+    rep = aud.finish()
+    rep.elapsed_s = time.perf_counter() - t0
+    return rep

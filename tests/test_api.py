@@ -1,0 +1,457 @@
+"""Routes of the dashboard API against a fake monitor on real loopback Zenoh.
+
+The fake monitor (:mod:`conftest_api`) serves closed-form series, so the expected values are
+known exactly: B1's MSB-SE grows as 1e-3 (1 + 0.01 k^2) for k = 0..59, alternating series have
+sign monotonicity |29 - 30| / 59 = 1/59, and so on.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Iterator
+
+import pytest
+from conftest_api import HOP_NS, N_WINDOWS, T0_NS, FakeMonitor, loopback_config, series, wait_for
+from fastapi.testclient import TestClient
+
+from dashboard_api import build_settings, create_app
+from dashboard_api.zenoh_client import MonitorClient
+from schemas import keys
+from schemas.machine import load_machine
+
+M = "paper-spur"
+BASE = f"/api/machines/{M}"
+
+
+@pytest.fixture(scope="module")
+def fake() -> Iterator[FakeMonitor]:
+    with FakeMonitor(M) as fm:
+        yield fm
+
+
+@pytest.fixture(scope="module")
+def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
+    c = MonitorClient.open(loopback_config([], [fake.endpoint]), timeout_s=2.0)
+    try:
+        wait_for(lambda: c.monitor_infos(M))
+        wait_for(lambda: (M, fake.monitor) in c.alive())
+        fake.publish_status()
+        wait_for(lambda: c.statuses())
+        yield c
+    finally:
+        c.close()
+
+
+@pytest.fixture(scope="module")
+def api(client: MonitorClient) -> TestClient:
+    return TestClient(create_app(build_settings(), client))
+
+
+def test_healthz(api: TestClient) -> None:
+    r = api.get("/healthz")
+    assert r.status_code == 200
+    assert r.json() == {"status": "ok"}
+
+
+class TestMachines:
+    def test_list(self, api: TestClient, fake: FakeMonitor) -> None:
+        r = api.get("/api/machines")
+        assert r.status_code == 200
+        (m,) = r.json()
+        assert m["machine"] == M
+        (mon,) = m["monitors"]
+        assert mon["monitor"] == "fake-1"
+        assert mon["alive"] is True
+        assert mon["stale"] is False
+        assert mon["status"]["frames_received"] == 1234
+        assert m["last_update"] == "2024-05-01T00:10:00Z"
+
+    def test_detail(self, api: TestClient) -> None:
+        r = api.get(BASE)
+        assert r.status_code == 200
+        d = r.json()
+        assert [b["id"] for b in d["bearings"]] == ["B1", "B2", "B3", "B4"]
+        assert d["reference_speed_rpm"] == 1500.0
+        assert d["meshes_hz"] == {"s1": pytest.approx(625.0)}
+        b1 = d["bearings"][0]
+        # 6205 at 25 Hz: BPFO = Z/2 (1 - d/D) f = 4.5 (1 - 7.9/38.5) 25 = 89.4156 Hz (Table 6)
+        assert b1["frequencies"]["bpfo_hz"] == pytest.approx(89.4156, abs=1e-3)
+        assert b1["sensors"] == ["acc1"]
+        assert d["bearings"][2]["sensors"] == ["acc2"]
+        assert b1["carrier_hz"] == [pytest.approx(625.0)]
+        assert d["params"] == {"fake-1": {"window_s": 10.0, "baseline": "fake"}}
+        assert "msb_se" in d["indicators"]
+
+    def test_speed_follows_latest_record(self, api: TestClient, fake: FakeMonitor, client) -> None:
+        fake.publish_record("B1", 30)  # rpm 1530
+        wait_for(lambda: (M, "B1") in client.latest_records())
+        d = api.get(BASE).json()
+        assert d["speed_source"] == "latest record"
+        assert d["speed_rpm"] == 1530.0
+        expected = load_machine(M).frequencies(1530.0).bearings["B1"].bpfo_hz
+        assert d["bearings"][0]["frequencies"]["bpfo_hz"] == pytest.approx(expected)
+
+    @pytest.mark.parametrize("name", ["nope", "paper_spur", "UPPER", "a*", "**", "x" * 65])
+    def test_unknown_machine_404(self, api: TestClient, name: str) -> None:
+        r = api.get(f"/api/machines/{name}")
+        assert r.status_code == 404
+        assert "unknown machine" in r.json()["detail"]
+
+
+class TestTrend:
+    def test_first_page(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params={"limit": 3})
+        assert r.status_code == 200
+        d = r.json()
+        assert d["total"] == N_WINDOWS
+        assert d["next"] == "3"
+        assert [p["time"] for p in d["points"]] == [
+            "2024-05-01T00:00:00Z",
+            "2024-05-01T00:00:10Z",
+            "2024-05-01T00:00:20Z",
+        ]
+        assert [p["value"] for p in d["points"]] == pytest.approx([1e-3, 1.01e-3, 1.04e-3])
+
+    def test_pages_cover_the_series(self, api: TestClient) -> None:
+        values, cursor, pages = [], None, 0
+        while True:
+            params = {"indicator": "bpfo_envelope", "limit": 7}
+            if cursor:
+                params["cursor"] = cursor
+            d = api.get(f"{BASE}/bearings/B1/trend", params=params).json()
+            values += [p["value"] for p in d["points"]]
+            pages += 1
+            cursor = d["next"]
+            if cursor is None:
+                break
+        assert pages == 9  # ceil(60 / 7)
+        assert values == pytest.approx([series("B1", "bpfo_envelope", k) for k in range(60)])
+
+    def test_time_range(self, api: TestClient) -> None:
+        r = api.get(
+            f"{BASE}/bearings/B3/trend",
+            params={"start": "2024-05-01T00:06:40Z", "end": "2024-05-01T00:07:00+00:00"},
+        )
+        d = r.json()
+        assert r.status_code == 200
+        assert d["total"] == 2  # windows 40 and 41 (end exclusive)
+        assert [p["value"] for p in d["points"]] == pytest.approx([5e-3, 5e-3])
+        assert d["next"] is None
+
+    def test_naive_time_is_utc(self, api: TestClient) -> None:
+        d = api.get(f"{BASE}/bearings/B3/trend", params={"start": "2024-05-01T00:09:40"}).json()
+        assert d["total"] == 2
+
+    def test_nan_value_is_null(self, api: TestClient) -> None:
+        d = api.get(
+            f"{BASE}/bearings/B4/trend", params={"indicator": "rms", "cursor": "30", "limit": 1}
+        ).json()
+        assert d["points"] == [{"time": "2024-05-01T00:05:00Z", "value": None}]
+
+    def test_cursor_past_the_end(self, api: TestClient) -> None:
+        d = api.get(f"{BASE}/bearings/B1/trend", params={"cursor": "999"}).json()
+        assert d["points"] == [] and d["next"] is None and d["total"] == 60
+
+    def test_default_page(self, client) -> None:
+        small = TestClient(create_app(build_settings(default_page=5, max_page=10), client))
+        d = small.get(f"{BASE}/bearings/B1/trend").json()
+        assert len(d["points"]) == 5 and d["next"] == "5"
+        d = small.get(f"{BASE}/bearings/B1/trend", params={"limit": 50}).json()
+        assert len(d["points"]) == 10  # capped at max_page
+
+    def test_unknown_bearing_404(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B9/trend")
+        assert r.status_code == 404
+        assert r.json()["detail"] == (
+            "unknown bearing 'B9' of machine 'paper-spur' (known: B1, B2, B3, B4)"
+        )
+
+    def test_unknown_indicator_404(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params={"indicator": "nope"})
+        assert r.status_code == 404
+        assert r.json()["detail"].startswith("unknown indicator 'nope' (known: msb_se")
+
+    @pytest.mark.parametrize(
+        "params",
+        [
+            {"limit": 0},
+            {"limit": 5001},
+            {"limit": "ten"},
+            {"start": "yesterday"},
+            {"end": "2024-13-01T00:00:00Z"},
+            {"cursor": "-1"},
+            {"cursor": "abc"},
+        ],
+    )
+    def test_bad_params_422(self, api: TestClient, params: dict) -> None:
+        assert api.get(f"{BASE}/bearings/B1/trend", params=params).status_code == 422
+
+    @pytest.mark.parametrize(
+        ("params", "message"),
+        [
+            (
+                {"start": "2024-05-02T00:00:00Z", "end": "2024-05-01T00:00:00Z"},
+                "end must not be before start",
+            ),
+            ({"start": "1960-01-01T00:00:00Z"}, "start must be between 1970-01-01"),
+            ({"end": "9999-01-01T00:00:00Z"}, "end must be between 1970-01-01"),
+            (
+                {"start": "1971-01-01T00:00:00Z", "end": "2024-01-01T00:00:00Z"},
+                "time range longer than 3660 days",
+            ),
+        ],
+    )
+    def test_rule_violations_422(self, api: TestClient, params: dict, message: str) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params=params)
+        assert r.status_code == 422
+        assert r.json()["detail"].startswith(message)
+
+
+class TestMonotonicity:
+    def test_growing_is_one(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/monotonicity", params={"indicator": "msb_se"})
+        assert r.status_code == 200
+        assert r.json() == {
+            "machine": M,
+            "bearing": "B1",
+            "indicator": "msb_se",
+            "method": "sign",
+            "smooth": 1,
+            "value": 1.0,
+            "n": 60,
+        }
+
+    def test_alternating_sign_and_rank(self, api: TestClient) -> None:
+        url = f"{BASE}/bearings/B1/monotonicity"
+        d = api.get(url, params={"indicator": "kurtosis"}).json()
+        assert d["value"] == pytest.approx(1 / 59)
+        d = api.get(url, params={"indicator": "msb_se", "method": "rank"}).json()
+        assert d["value"] == pytest.approx(1.0)
+
+    def test_smoothing(self, api: TestClient) -> None:
+        # a trailing mean over 2 points of 1 +- 0.01 is 1.01, then 1.0 for ever: one step down
+        # out of 59 differences; unsmoothed, the alternation also gives 1/59 but rank differs
+        url = f"{BASE}/bearings/B2/monotonicity"
+        d = api.get(url, params={"indicator": "rms", "smooth": 2}).json()
+        assert d["smooth"] == 2
+        assert d["value"] == pytest.approx(1 / 59)
+        d = api.get(url, params={"indicator": "msb_se", "smooth": 3, "method": "rank"}).json()
+        assert 0.0 < d["value"] < 0.5
+
+    def test_nan_point_dropped(self, api: TestClient) -> None:
+        d = api.get(f"{BASE}/bearings/B4/monotonicity", params={"indicator": "rms"}).json()
+        assert d["n"] == 59
+        assert d["value"] == pytest.approx(1.0)
+
+    @pytest.mark.parametrize(
+        "params", [{"method": "spearman"}, {"smooth": 0}, {"smooth": 1001}, {"smooth": "x"}]
+    )
+    def test_bad_params_422(self, api: TestClient, params: dict) -> None:
+        assert api.get(f"{BASE}/bearings/B1/monotonicity", params=params).status_code == 422
+
+    def test_unknown_404(self, api: TestClient) -> None:
+        assert api.get(f"{BASE}/bearings/B7/monotonicity").status_code == 404
+        assert (
+            api.get(f"{BASE}/bearings/B1/monotonicity", params={"indicator": "x"}).status_code
+            == 404
+        )
+
+    def test_table_11(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/monotonicity")
+        assert r.status_code == 200
+        d = r.json()
+        assert d["indicators"] == ["msb_se", "bpfo_envelope", "rms", "kurtosis"]
+        rows = {row["bearing"]: row["cells"] for row in d["rows"]}
+        assert list(rows) == ["B1", "B2", "B3", "B4"]
+        assert rows["B1"]["msb_se"] == {"value": 1.0, "n": 60}
+        assert rows["B1"]["kurtosis"]["value"] == pytest.approx(1 / 59)
+        assert rows["B2"]["msb_se"]["value"] == pytest.approx(1 / 59)
+        # B3 steps once: one positive difference out of 59
+        assert rows["B3"]["msb_se"]["value"] == pytest.approx(1 / 59)
+        assert rows["B4"]["msb_se"]["value"] == pytest.approx(0.0)
+        assert rows["B4"]["rms"]["n"] == 59
+
+    def test_table_11_unknown_machine(self, api: TestClient) -> None:
+        assert api.get("/api/machines/other/monotonicity").status_code == 404
+
+
+class TestHealth:
+    def test_alarm(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/health")
+        assert r.status_code == 200
+        d = r.json()
+        assert d["state"] == "alarm"
+        assert d["time"] == "2024-05-01T00:09:50Z"
+        ind = {i["indicator"]: i for i in d["indicators"]}
+        base = statistics.median(1e-3 * (1 + 0.01 * k * k) for k in range(10))
+        latest = 1e-3 * (1 + 0.01 * 59**2)
+        assert ind["msb_se"]["baseline"] == pytest.approx(base)
+        assert ind["msb_se"]["ratio"] == pytest.approx(latest / base)
+        assert ind["msb_se"]["change_pct"] == pytest.approx(100 * (latest / base - 1))
+        assert ind["msb_se"]["state"] == "alarm"
+        assert ind["bpfo_envelope"]["state"] == "ok"  # 1.84x < 2x
+        assert d["latest"]["msb_coherence"] == pytest.approx(0.559)
+        assert d["iso10816"] is None
+        assert "velocity RMS" in d["iso10816_note"]
+
+    def test_watch_and_ok(self, api: TestClient) -> None:
+        assert api.get(f"{BASE}/bearings/B3/health").json()["state"] == "watch"
+        assert api.get(f"{BASE}/bearings/B2/health").json()["state"] == "ok"
+
+    def test_zero_baseline_unknown(self, api: TestClient) -> None:
+        d = api.get(f"{BASE}/bearings/B4/health").json()
+        ind = {i["indicator"]: i for i in d["indicators"]}
+        assert ind["msb_se"]["state"] == "unknown"
+        assert ind["msb_se"]["ratio"] is None
+        assert d["state"] == "ok"
+
+    def test_iso_zone_with_velocity(self, fake: FakeMonitor, api: TestClient) -> None:
+        fake.extra_info = {"indicators": ["velocity_rms"]}
+        try:
+            b1 = api.get(f"{BASE}/bearings/B1/health").json()
+            b2 = api.get(f"{BASE}/bearings/B2/health").json()
+        finally:
+            fake.extra_info = {}
+        assert b1["iso10816"] == {
+            "velocity_mm_s": pytest.approx(3.95),
+            "zone": "C",
+            "group": 2,
+            "foundation": "rigid",
+            "limits_mm_s": [1.4, 2.8, 4.5],
+        }
+        assert b1["latest"]["velocity_rms"] == pytest.approx(3.95)
+        assert b2["iso10816"]["zone"] == "A"
+        assert b2["iso10816_note"] is None
+
+    def test_unknown_404(self, api: TestClient) -> None:
+        assert api.get(f"{BASE}/bearings/B0/health").status_code == 404
+        assert api.get("/api/machines/zzz/bearings/B1/health").status_code == 404
+
+
+class TestOps:
+    def test_readyz(self, api: TestClient) -> None:
+        r = api.get("/readyz")
+        assert r.status_code == 200
+        assert r.json() == {"ready": True, "monitors": ["paper-spur/fake-1"], "problems": []}
+
+    def test_metrics(self, api: TestClient, fake: FakeMonitor, client: MonitorClient) -> None:
+        fake.publish_record("B2", 7)
+        wait_for(lambda: (M, "B2") in client.latest_records())
+        r = api.get("/metrics")
+        assert r.status_code == 200
+        assert r.headers["content-type"].startswith("text/plain; version=0.0.4")
+        text = r.text
+        v = series("B2", "msb_se", 7)
+        assert (
+            f'clearmon_indicator{{machine="paper-spur",bearing="B2",indicator="msb_se"}} {v!r}'
+            in text
+        )
+        # B3 sent no record: its latest values come from the trend queryable (window 59)
+        assert (
+            'clearmon_indicator{machine="paper-spur",bearing="B3",indicator="msb_se"} 0.005' in text
+        )
+        assert 'clearmon_monitor_up{machine="paper-spur",monitor="fake-1"} 1' in text
+        assert (
+            'clearmon_monitor_frames_received_total{machine="paper-spur",monitor="fake-1"} 1234'
+            in text
+        )
+        lab = 'machine="paper-spur",monitor="fake-1"'
+        assert f'clearmon_monitor_frames_dropped_total{{{lab},reason="gap"}} 2' in text
+        assert 'clearmon_monitor_lag_seconds{machine="paper-spur",monitor="fake-1"} 0.25' in text
+        t = (T0_NS + 7 * HOP_NS) / 1e9
+        assert (
+            f'clearmon_indicator_window_start_seconds{{machine="paper-spur",bearing="B2"}} {t!r}'
+            in text
+        )
+        assert "# TYPE clearmon_monitor_windows_computed_total counter" in text
+
+    def test_openapi_has_examples(self, api: TestClient) -> None:
+        spec = api.get("/openapi.json").json()
+        paths = spec["paths"]
+        for p in [
+            "/api/machines",
+            "/api/machines/{machine}",
+            "/api/machines/{machine}/bearings/{bearing}/trend",
+            "/api/machines/{machine}/bearings/{bearing}/monotonicity",
+            "/api/machines/{machine}/monotonicity",
+            "/api/machines/{machine}/bearings/{bearing}/health",
+            "/api/machines/{machine}/events",
+            "/healthz",
+            "/readyz",
+            "/metrics",
+        ]:
+            assert p in paths, p
+        schemas = spec["components"]["schemas"]
+        for name in ["TrendPage", "HealthOut", "ComparisonOut", "MachineDetail", "MachineSummary"]:
+            assert schemas[name].get("examples"), name
+        limit = next(
+            q
+            for q in paths["/api/machines/{machine}/bearings/{bearing}/trend"]["get"]["parameters"]
+            if q["name"] == "limit"
+        )
+        assert limit["schema"]["anyOf"][0]["maximum"] == 5000
+
+
+def test_readyz_no_monitor() -> None:
+    """With nothing on the network: not ready, 503, and every data route 404 (never 500)."""
+    c = MonitorClient.open(loopback_config([], []), timeout_s=0.5)
+    try:
+        tc = TestClient(create_app(build_settings(), c))
+        r = tc.get("/readyz")
+        assert r.status_code == 503
+        assert r.json() == {"ready": False, "monitors": [], "problems": ["no monitor answers"]}
+        assert tc.get("/api/machines").json() == []
+        assert tc.get(BASE).status_code == 404
+        assert tc.get(f"{BASE}/bearings/B1/health").status_code == 404
+        assert tc.get(f"{BASE}/events").status_code == 404
+        assert tc.get("/metrics").status_code == 200
+    finally:
+        c.close()
+
+
+def test_readyz_storage_error() -> None:
+    with FakeMonitor(M, storage_error="disk full: /data/run.mcap") as fm:
+        c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
+        try:
+            wait_for(lambda: c.monitor_infos(M))
+            fm.publish_status()
+            wait_for(lambda: c.statuses())
+            r = TestClient(create_app(build_settings(), c)).get("/readyz")
+            assert r.status_code == 503
+            assert r.json()["problems"] == [
+                "paper-spur/fake-1: storage error: disk full: /data/run.mcap"
+            ]
+        finally:
+            c.close()
+
+
+def test_two_machines() -> None:
+    """Two monitors of two machines on one network: the API lists both."""
+    with FakeMonitor("paper-spur") as a, FakeMonitor("cwru-de", monitor="m2") as b:
+        c = MonitorClient.open(loopback_config([], [a.endpoint, b.endpoint]), timeout_s=2.0)
+        try:
+            wait_for(lambda: len(c.monitor_infos()) == 2)
+            tc = TestClient(create_app(build_settings(), c))
+            got = {
+                m["machine"]: [x["monitor"] for x in m["monitors"]]
+                for m in tc.get("/api/machines").json()
+            }
+            assert got == {"paper-spur": ["fake-1"], "cwru-de": ["m2"]}
+            cw = load_machine("cwru-de")
+            d = tc.get("/api/machines/cwru-de").json()
+            assert [x["id"] for x in d["bearings"]] == [x.id for x in cw.bearings]
+        finally:
+            c.close()
+
+
+def test_app_over_a_session(fake: FakeMonitor) -> None:
+    """``create_app(session=...)``: the app owns its subscribers, the caller its session."""
+    import zenoh
+
+    with zenoh.open(loopback_config([], [fake.endpoint])) as session:
+        app = create_app(build_settings(), session=session)
+        with TestClient(app) as tc:
+            wait_for(lambda: tc.get("/readyz").status_code == 200)
+            assert tc.get(f"{BASE}/bearings/B2/trend", params={"limit": 1}).json()["total"] == 60
+        # the lifespan closed the client, not the session
+        assert list(session.get(keys.monitor_info(M), timeout=2.0))

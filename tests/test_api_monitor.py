@@ -1,0 +1,85 @@
+"""The API against the real monitor (:mod:`service.monitor`) on loopback Zenoh.
+
+Frames of a synthetic gearbox signal go to a running :class:`~service.monitor.Monitor`; the
+API, which only talks to it over Zenoh, must list the machine, page its trend, score it and
+export its counters.
+"""
+
+from __future__ import annotations
+
+import pytest
+from conftest_api import free_port, loopback_config, wait_for
+from fastapi.testclient import TestClient
+
+from dashboard_api import build_settings, create_app
+from dashboard_api.zenoh_client import MonitorClient
+from schemas import keys
+from schemas.frames import encode_frame
+
+monitor_mod = pytest.importorskip("service.monitor")
+zenoh_io = pytest.importorskip("service.zenoh_io")
+try:
+    from test_windows import MACHINE, _signal
+except ImportError:  # pragma: no cover
+    pytest.skip("test_windows helpers are missing", allow_module_level=True)
+
+FS = 5120.0
+T0 = 1_700_000_000_000_000_000
+
+
+def test_api_over_real_monitor() -> None:
+    port = free_port()
+    x = _signal(int(2.5 * FS), FS)
+    frames = [
+        encode_frame(
+            "stream-rig", "acc1", k, T0 + round(lo / FS * 1e9), FS, x[lo : lo + 512], unit="g"
+        )
+        for k, lo in enumerate(range(0, x.size, 512))
+    ]
+    settings = monitor_mod.MonitorSettings(monitor_id="it1", status_interval_s=0.3)
+    opts = zenoh_io.loopback_options(port, serve=True)
+    with monitor_mod.Monitor(MACHINE, opts, settings) as mon:
+        with zenoh_io.open_node(zenoh_io.loopback_options(port, serve=False)) as feeder:
+            pub = feeder.publisher(keys.frames("stream-rig", "acc1"))
+            assert wait_for(lambda: pub.matching)
+            for raw in frames:
+                pub.put(raw)
+            wait_for(lambda: mon.core.counters.windows_computed == 4)
+        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
+        try:
+            wait_for(lambda: client.monitor_infos("stream-rig"))
+            wait_for(lambda: client.statuses())
+            api = TestClient(create_app(build_settings(baseline_windows=2), client))
+            (m,) = api.get("/api/machines").json()
+            assert m["machine"] == "stream-rig"
+            assert m["monitors"][0]["monitor"] == "it1"
+            assert m["monitors"][0]["status"]["windows_computed"] == 4
+            d = api.get("/api/machines/stream-rig").json()
+            assert d["versions"]["it1"]
+            bearing = d["bearings"][0]["id"]
+            base = f"/api/machines/stream-rig/bearings/{bearing}"
+            t = api.get(f"{base}/trend", params={"indicator": "kurtosis", "limit": 3}).json()
+            assert t["total"] == 4 and len(t["points"]) == 3 and t["next"] == "3"
+            assert t["points"][0]["time"] == "2023-11-14T22:13:20Z"
+            assert all(isinstance(p["value"], float) for p in t["points"])
+            mono = api.get(f"{base}/monotonicity", params={"indicator": "rms"}).json()
+            assert mono["n"] == 4 and 0.0 <= mono["value"] <= 1.0
+            h = api.get(f"{base}/health").json()
+            assert h["state"] in ("ok", "watch", "alarm")
+            assert {i["indicator"] for i in h["indicators"]} == {
+                "msb_se",
+                "bpfo_envelope",
+                "rms",
+                "kurtosis",
+            }
+            cmp = api.get("/api/machines/stream-rig/monotonicity").json()
+            assert cmp["rows"][0]["cells"]["msb_se"]["n"] == 4
+            assert api.get("/readyz").json()["ready"] is True
+            text = api.get("/metrics").text
+            assert (
+                'clearmon_monitor_windows_computed_total{machine="stream-rig",monitor="it1"} 4'
+                in text
+            )
+            assert f'bearing="{bearing}",indicator="msb_se"' in text
+        finally:
+            client.close()

@@ -1,0 +1,127 @@
+"""The web dashboard in a real headless browser (Debian's chromium driven by playwright).
+
+The page is served by the API over a fake monitor on loopback Zenoh; the test checks that the
+page loads, every plot holds the monitor's data, health states and the Table 11 comparison
+show, a live record extends the plots, and the console shows no errors. A screenshot is kept
+in ``tests/artifacts/dashboard.png``. Skips cleanly when chromium or playwright is absent.
+"""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest_api import N_WINDOWS, FakeMonitor, free_port, loopback_config, wait_for
+
+from dashboard_api import build_settings, create_app
+from dashboard_api.routes.dashboard import plotly_js
+from dashboard_api.zenoh_client import MonitorClient
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARTIFACT = Path(__file__).parent / "artifacts" / "dashboard.png"
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+M = "paper-spur"
+
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium is not installed")
+
+
+@pytest.fixture(scope="module")
+def served() -> Iterator[tuple[str, FakeMonitor]]:
+    import uvicorn
+
+    with FakeMonitor(M) as fm:
+        c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
+        try:
+            wait_for(lambda: c.monitor_infos(M))
+            fm.publish_status()
+            port = free_port()
+            app = create_app(build_settings(port=port), c)
+            server = uvicorn.Server(
+                uvicorn.Config(
+                    app,
+                    host="127.0.0.1",
+                    port=port,
+                    log_level="warning",
+                    timeout_graceful_shutdown=2,
+                )
+            )
+            thread = threading.Thread(target=server.run, daemon=True)
+            thread.start()
+            wait_for(lambda: server.started, timeout_s=15)
+            yield f"http://127.0.0.1:{port}", fm
+            server.should_exit = True
+            thread.join(timeout=10)
+        finally:
+            c.close()
+
+
+def test_dashboard(served: tuple[str, FakeMonitor]) -> None:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    if plotly_js() is None:
+        pytest.skip("plotly is not installed (the chart library)")
+    url, fake = served
+    errors: list[str] = []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on(
+                "response",
+                lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None,
+            )
+            page.goto(url + "/")
+            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
+            page.wait_for_function(
+                "document.querySelectorAll('.plot[data-points]').length === 16", timeout=30_000
+            )
+            counts = page.evaluate(
+                "Array.from(document.querySelectorAll('.plot')).map(d => [d.id, d.data[0].x.length,"
+                " d.data[0].y.filter(v => v !== null).length])"
+            )
+            assert len(counts) == 16
+            for ident, n_x, n_y in counts:
+                assert n_x == N_WINDOWS, ident
+                assert n_y == (N_WINDOWS - 1 if ident == "plot-B4-rms" else N_WINDOWS), ident
+            first = page.evaluate("document.getElementById('plot-B1-msb_se').data[0].y[0]")
+            assert first == pytest.approx(1e-3)
+            # health states from the fake monitor's series
+            page.wait_for_function(
+                "document.getElementById('state-B1').dataset.state === 'alarm'", timeout=15_000
+            )
+            assert page.get_attribute("#state-B3", "data-state") == "watch"
+            assert page.get_attribute("#state-B2", "data-state") == "ok"
+            # Table 11: B1's MSB-SE trend is strictly growing
+            page.wait_for_selector("#comparison tr[data-bearing='B1']", timeout=15_000)
+            row = page.inner_text("#comparison tr[data-bearing='B1']").split()
+            assert row[:2] == ["B1", "1.000"]
+            assert page.inner_text("#comparison tr[data-bearing='B1'] td.best").strip() == "1.000"
+            title = page.evaluate("document.getElementById('plot-B1-msb_se').layout.title.text")
+            assert "monotonicity 1.00" in title
+            # a live record extends B1's plots through the event stream
+            page.wait_for_function("document.getElementById('live').textContent === 'live'")
+            time.sleep(0.3)
+            fake.publish_record("B1", N_WINDOWS)
+            page.wait_for_function(
+                f"document.getElementById('plot-B1-kurtosis').data[0].x.length === {N_WINDOWS + 1}",
+                timeout=15_000,
+            )
+            ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(ARTIFACT), full_page=True)
+        finally:
+            browser.close()
+    assert not errors, errors
+    assert ARTIFACT.stat().st_size > 10_000
