@@ -14,7 +14,7 @@ $(BIN)/clearmon: pyproject.toml
 venv: $(BIN)/clearmon
 
 demo: venv
-	$(BIN)/clearmon demo
+	$(BIN)/clearmon demo $(ARGS)
 
 test: venv
 	$(BIN)/python -m pytest -q

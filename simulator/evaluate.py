@@ -54,7 +54,10 @@ def evaluate_dataset(
 
 def format_table(result: dict[str, Any], smooth: int = 5) -> str:
     """A plain-text Table 11."""
-    head = f"{'bearing':8} {'indicator':14} {'mon sign':>9} {f'mon s{smooth}':>9} {'mon rank':>9} {'rho(c)':>8}"
+    head = (
+        f"{'bearing':8} {'indicator':14} {'mon sign':>9} {f'mon s{smooth}':>9} "
+        f"{'mon rank':>9} {'rho(c)':>8}"
+    )
     lines = [head, "-" * len(head)]
     for b, inds in result.items():
         for ind, v in inds.items():

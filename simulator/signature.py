@@ -32,7 +32,8 @@ log = logging.getLogger(__name__)
 GOLDEN = "clearance_signature.json"
 #: The sweep of the golden file (um), the cage positions (rad) and the run settings.
 DEFAULT_CLEARANCES_UM = tuple(range(0, 100, 10))
-DEFAULT_CAGE_PHASES = (0.0, 0.7, 1.4, 2.1)
+# Fractions of the ball spacing (2 pi / 9 for the 6205): distinct starting positions.
+DEFAULT_CAGE_PHASES = (0.0, 0.1745329, 0.3490659, 0.5235988)
 DEFAULT_DURATION_S = 4.0
 DEFAULT_FS_HZ = 20480.0
 HARMONICS = 3
@@ -61,7 +62,7 @@ class ClearanceSignature:
     meta: dict
 
     def at(self, clearance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(|U|, |L|, arg(U L))`` at a clearance (m), linear in clearance, clipped to the sweep."""
+        """``(|U|, |L|, arg(U L))`` at a clearance (m): linear, clipped to the sweep."""
         c = float(np.clip(clearance_m, self.clearances_m[0], self.clearances_m[-1]))
         i = int(np.searchsorted(self.clearances_m, c, side="right") - 1)
         i = min(max(i, 0), self.clearances_m.size - 2)
@@ -153,8 +154,9 @@ def fit_signature(
     for c in clearances_um:
         mags_u, mags_l, coup = [], [], []
         for ph in cage_phases:
-            r = simulate(params, clearance_m=c * 1e-6, duration_s=duration_s, fs_hz=fs_hz,
-                         cage_phase_rad=ph)
+            r = simulate(
+                params, clearance_m=c * 1e-6, duration_s=duration_s, fs_hz=fs_hz, cage_phase_rad=ph
+            )
             f = r.frequencies
             U, L = sideband_ratios(r.accel[:, 0], fs_hz, f.mesh_hz, f.shaft1.bpfo_hz)
             mags_u.append(np.abs(U))

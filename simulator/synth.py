@@ -134,7 +134,9 @@ class WearPaths:
     gear_wear: np.ndarray
 
 
-def wear_paths(machine: MachineConfig, n_records: int, p: SynthParams, rng: np.random.Generator) -> WearPaths:
+def wear_paths(
+    machine: MachineConfig, n_records: int, p: SynthParams, rng: np.random.Generator
+) -> WearPaths:
     """Monotone noisy clearance paths (gamma process) from C3 starts, and the gear wear.
 
     References

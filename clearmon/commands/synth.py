@@ -24,8 +24,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes)")
     p.add_argument("--record-s", type=float, default=20.0, help="record length in s")
     p.add_argument("--fs", type=float, help="sample rate in Hz (default: the sensor's)")
-    p.add_argument("--evaluate", action="store_true",
-                   help="then print the Table 11 comparison against the ground truth")
+    p.add_argument(
+        "--evaluate",
+        action="store_true",
+        help="then print the Table 11 comparison against the ground truth",
+    )
     p.add_argument("--json", action="store_true", help="with --evaluate: print JSON")
 
 
@@ -51,8 +54,10 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         print(f"clearmon synth: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {args.records} records to {args.out} in {time.monotonic() - t0:.1f} s",
-          file=sys.stderr)
+    print(
+        f"wrote {args.records} records to {args.out} in {time.monotonic() - t0:.1f} s",
+        file=sys.stderr,
+    )
     if args.evaluate:
         from simulator.evaluate import evaluate_dataset, format_table
 

@@ -1,0 +1,147 @@
+"""``clearmon physics``: one run of the 14-DOF gearbox model written to a ``.npy`` file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+
+NAME = "physics"
+HELP = "simulate one run of the 14-DOF gear-shaft-bearing-housing model (housing accelerations)"
+
+#: Machines the physics model has parameters for.
+MACHINES = ("paper-spur",)
+
+logger = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the ``physics`` flags."""
+    parser.add_argument("--machine", default="paper-spur", help="machine (only paper-spur)")
+    parser.add_argument(
+        "--clearance-um",
+        default="30",
+        help="radial clearance in um, or 'C1,C2' for the bearings of shaft I and shaft II",
+    )
+    parser.add_argument("--spall-width-mm", type=float, default=0.0, help="pinion spall width")
+    parser.add_argument("--duration-s", type=float, default=2.0, help="record length (s)")
+    parser.add_argument("--fs", type=float, default=20480.0, help="sample rate (Hz)")
+    parser.add_argument("--rpm", type=float, default=1500.0, help="pinion speed (rev/min)")
+    parser.add_argument("--torque-nm", type=float, default=60.0, help="output torque (N m)")
+    parser.add_argument("--seed", type=int, default=None, help="sets the starting cage angles")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output .npy: float64 array (n, 2), vertical housing acceleration (m/s^2) at "
+        "bearings 1,2 (shaft I) and 3,4 (shaft II)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print the run parameters and frequencies as JSON"
+    )
+
+
+class _UsageError(ValueError):
+    pass
+
+
+def _clearances(text: str) -> tuple[float, float]:
+    try:
+        vals = [float(v) for v in str(text).split(",")]
+    except ValueError as exc:
+        raise _UsageError(f"--clearance-um must be a number or 'C1,C2', got {text!r}") from exc
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2 or not all(math.isfinite(v) and 0.0 <= v <= 500.0 for v in vals):
+        raise _UsageError(f"--clearance-um must be in [0, 500] um (one or two values), got {text}")
+    return vals[0] * 1e-6, vals[1] * 1e-6
+
+
+def _validate(args: argparse.Namespace) -> tuple[float, float]:
+    if args.machine not in MACHINES:
+        raise _UsageError(
+            f"--machine {args.machine!r} is not supported by the physics model "
+            f"(supported: {', '.join(MACHINES)})"
+        )
+    clear = _clearances(args.clearance_um)
+    checks = (
+        ("--spall-width-mm", args.spall_width_mm, 0.0 <= args.spall_width_mm < 50.0, "in [0, 50)"),
+        ("--duration-s", args.duration_s, 0.0 < args.duration_s <= 600.0, "in (0, 600]"),
+        ("--fs", args.fs, 1000.0 <= args.fs <= 200000.0, "in [1000, 200000] Hz"),
+        ("--rpm", args.rpm, 0.0 < args.rpm <= 6000.0, "in (0, 6000]"),
+        ("--torque-nm", args.torque_nm, 0.0 < args.torque_nm <= 1000.0, "in (0, 1000]"),
+    )
+    for flag, value, ok, rule in checks:
+        if not (ok and math.isfinite(value)):
+            raise _UsageError(f"{flag} must be {rule}, got {value}")
+    if args.out is None and not args.json:
+        raise _UsageError("give --out FILE.npy and/or --json")
+    if args.out is not None and not args.out.parent.exists():
+        raise _UsageError(f"--out directory does not exist: {args.out.parent}")
+    return clear
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the simulation, write ``--out``, print ``--json``; 2 on bad input."""
+    try:
+        clearance = _validate(args)
+    except _UsageError as exc:
+        print(f"clearmon physics: error: {exc}", file=sys.stderr)
+        return 2
+
+    import numpy as np
+
+    from simulator.physics import ACCEL_COLUMNS, GearboxParams, PhysicsError, simulate
+
+    if args.seed is None:
+        phase = (0.0, 0.0)
+    else:
+        rng = np.random.default_rng(args.seed)
+        phase = tuple(float(v) for v in rng.uniform(0.0, 2.0 * np.pi, size=2))
+    params = GearboxParams()
+    try:
+        res = simulate(
+            params,
+            clearance_m=clearance,
+            spall_width_m=args.spall_width_mm * 1e-3,
+            duration_s=args.duration_s,
+            fs_hz=args.fs,
+            speed_rpm=args.rpm,
+            torque_nm=args.torque_nm,
+            cage_phase_rad=phase,
+        )
+    except PhysicsError as exc:
+        print(f"clearmon physics: error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is not None:
+        np.save(args.out, res.accel)
+        logger.info(
+            "wrote %s: %d samples x %d channels at %g Hz (%.1fx real time)",
+            args.out,
+            res.accel.shape[0],
+            res.accel.shape[1],
+            res.fs_hz,
+            (args.duration_s + res.t0_s) / max(res.wall_s, 1e-9),
+        )
+    if args.json:
+        doc = {
+            "machine": args.machine,
+            "clearance_um": [c * 1e6 for c in res.clearance_m],
+            "spall_width_mm": res.spall_width_m * 1e3,
+            "duration_s": args.duration_s,
+            "fs_hz": res.fs_hz,
+            "speed_rpm": res.speed_rpm,
+            "torque_nm": res.torque_nm,
+            "seed": args.seed,
+            "cage_phase_rad": list(res.cage_phase_rad),
+            "settle_s": res.t0_s,
+            "columns": list(ACCEL_COLUMNS),
+            "units": "m/s^2",
+            "out": str(args.out) if args.out is not None else None,
+            "frequencies_hz": res.frequencies.as_dict(),
+        }
+        print(json.dumps(doc, indent=2))
+    return 0

@@ -1,0 +1,315 @@
+"""``clearmon demo``: the whole pipeline on one machine, peer to peer on loopback.
+
+It synthesizes (or reuses from its cache) a run-to-failure dataset of the paper's two-stage
+rig, then starts three processes: the monitor (MCAP logs into ``<data-dir>/mcap``), the API
+and dashboard on 127.0.0.1, and the simulator replaying the dataset at a speed-up. It prints
+the dashboard URL and a one-line status while the run plays, and on Ctrl-C stops the
+simulator, the API and then the monitor (so the MCAP files are closed), leaving no process
+behind. With ``until_done`` it plays the run to its end, prints the Table 11 comparison and
+returns 0.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import logging
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from clearmon.progress import progress
+
+log = logging.getLogger(__name__)
+
+TABLE11 = ("msb_se", "bpfo_envelope", "rms", "kurtosis")
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    """What ``clearmon demo`` runs (see ``clearmon demo --help``)."""
+
+    port: int = 8000
+    data_dir: Path = Path("clearmon-data")
+    machine: str = "huddersfield-2stage"
+    records: int = 100
+    seed: int = 0
+    rate: str = "20"
+    until_done: bool = False
+    zenoh_port: int | None = None
+    status_every_s: float = 2.0
+    extra_env: dict[str, str] = field(default_factory=dict)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def ensure_dataset(opts: DemoOptions) -> Path:
+    """The cached demo dataset, synthesized on first use (same seed: same bytes)."""
+    from schemas.dataset import read_manifest
+    from schemas.machine import load_machine
+    from simulator.synth import synthesize
+
+    d = opts.data_dir / "datasets" / f"{opts.machine}-n{opts.records}-s{opts.seed}"
+    if (d / "manifest.json").is_file():
+        try:
+            if len(read_manifest(d).records) == opts.records:
+                log.info("reusing the cached dataset %s", d)
+                return d
+        except ValueError:
+            pass
+    tmp = d.with_name(d.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    t0 = time.monotonic()
+    synthesize(load_machine(opts.machine), tmp, opts.records, opts.seed, progress=progress)
+    shutil.rmtree(d, ignore_errors=True)
+    tmp.rename(d)
+    log.info("synthesized %d records in %.1f s into %s", opts.records, time.monotonic() - t0, d)
+    return d
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """Linux: the child gets SIGTERM if the demo process dies (no orphans after a crash)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+    os.setsid()
+
+
+class _Proc:
+    def __init__(self, name: str, args: list[str], log_path: Path, env: dict[str, str]):
+        self.name = name
+        self.log_path = log_path
+        self.fh = log_path.open("w", encoding="utf-8")
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "clearmon.cli", *args],
+            stdout=self.fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env={**os.environ, **env},
+            preexec_fn=_die_with_parent if os.name == "posix" else None,
+        )
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def stop(self, timeout: float = 15.0) -> int | None:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGTERM)
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                log.warning("%s did not stop in %.0f s: killing it", self.name, timeout)
+                self.p.kill()
+                self.p.wait(5)
+        self.fh.close()
+        return self.p.returncode
+
+
+def _get(url: str, timeout: float = 3.0) -> Any:
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return json.loads(r.read())
+
+
+def _wait_http(url: str, procs: list[_Proc], timeout: float) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        for p in procs:
+            if not p.alive():
+                raise RuntimeError(f"{p.name} exited early (see {p.log_path})")
+        try:
+            _get(url, timeout=1.0)
+            return
+        except (urllib.error.URLError, OSError, ValueError):
+            time.sleep(0.2)
+    raise RuntimeError(f"{url} did not answer within {timeout:.0f} s")
+
+
+def _monitor_counts(base: str, machine: str) -> dict[str, Any]:
+    try:
+        for m in _get(f"{base}/api/machines"):
+            if m["machine"] == machine:
+                for mon in m["monitors"]:
+                    if mon.get("status"):
+                        return mon["status"]
+    except (urllib.error.URLError, OSError, ValueError, KeyError):
+        pass
+    return {}
+
+
+def table11(base: str, machine: str, truth: dict[str, list[float]] | None = None) -> str:
+    """The Table 11 comparison from the API (sign and rank methods), as text."""
+    sign = _get(f"{base}/api/machines/{machine}/monotonicity?method=sign", timeout=30)
+    rank = _get(f"{base}/api/machines/{machine}/monotonicity?method=rank", timeout=30)
+    smooth = _get(f"{base}/api/machines/{machine}/monotonicity?method=sign&smooth=5", timeout=30)
+    lines = [f"{'bearing':8} {'indicator':14} {'mon sign':>9} {'sign s5':>9} {'rank':>7} {'n':>5}"]
+    lines.append("-" * len(lines[0]))
+    by = {r["bearing"]: r["cells"] for r in rank["rows"]}
+    sm = {r["bearing"]: r["cells"] for r in smooth["rows"]}
+    for row in sign["rows"]:
+        b = row["bearing"]
+        for ind in TABLE11:
+            c = row["cells"].get(ind, {})
+
+            def f(v: Any) -> str:
+                return "   n/a" if v is None else f"{v:.3f}"
+
+            lines.append(
+                f"{b:8} {ind:14} {f(c.get('value')):>9} {f(sm[b][ind]['value']):>9} "
+                f"{f(by[b][ind]['value']):>7} {c.get('n', 0):5d}"
+            )
+    return "\n".join(lines)
+
+
+def run_demo(opts: DemoOptions) -> int:
+    """Run the demo; returns the exit code (0: clean, 1: a part failed)."""
+    data = opts.data_dir.resolve()
+    for sub in ("mcap", "run"):
+        (data / sub).mkdir(parents=True, exist_ok=True)
+    dataset = ensure_dataset(DemoOptions(**{**opts.__dict__, "data_dir": data}))
+    zport = opts.zenoh_port or free_port()
+    zep = f"tcp/127.0.0.1:{zport}"
+    base = f"http://127.0.0.1:{opts.port}"
+    env = {"PYTHONUNBUFFERED": "1", **opts.extra_env}
+    run_dir = data / "run"
+    procs: list[_Proc] = []
+    code = 0
+
+    def _term(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _term)
+    try:
+        mon = _Proc(
+            "monitor",
+            [
+                "monitor",
+                "--machine",
+                opts.machine,
+                "--log-dir",
+                str(data / "mcap"),
+                "--monitor-id",
+                "demo-monitor",
+                "--status-interval",
+                "1",
+                "--listen",
+                zep,
+            ],
+            run_dir / "monitor.log",
+            env,
+        )
+        procs.append(mon)
+        api = _Proc(
+            "api",
+            ["api", "--host", "127.0.0.1", "--port", str(opts.port), "--connect", zep],
+            run_dir / "api.log",
+            env,
+        )
+        procs.append(api)
+        _wait_http(f"{base}/healthz", procs, 60)
+        t_ready = time.monotonic() + 60
+        while not _monitor_counts(base, opts.machine):
+            if time.monotonic() > t_ready or not mon.alive():
+                raise RuntimeError(f"the monitor did not come up (see {mon.log_path})")
+            time.sleep(0.3)
+        sim = _Proc(
+            "simulator",
+            [
+                "simulate",
+                "--machine",
+                opts.machine,
+                "--source",
+                "dataset",
+                "--dataset",
+                str(dataset),
+                "--rate",
+                "max" if opts.until_done else opts.rate,
+                "--connect",
+                zep,
+            ],
+            run_dir / "simulator.log",
+            env,
+        )
+        procs.append(sim)
+        print(f"clearmon demo: dashboard at {base}/  (Ctrl-C to stop)", flush=True)
+        print(
+            f"clearmon demo: logs of the processes in {run_dir}, MCAP in {data / 'mcap'}",
+            flush=True,
+        )
+        code = _watch(opts, base, procs, sim, mon)
+        if opts.until_done and code == 0:
+            print(table11(base, opts.machine), flush=True)
+    except KeyboardInterrupt:
+        print("\nclearmon demo: stopping", flush=True)
+    except RuntimeError as exc:
+        print(f"clearmon demo: {exc}", file=sys.stderr, flush=True)
+        code = 1
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # let the shutdown finish
+        for p in reversed(procs):  # simulator, then API, then the monitor (closes MCAP)
+            rc = p.stop()
+            if rc not in (0, -signal.SIGTERM, 130, None) and code == 0 and p.name != "simulator":
+                log.warning("%s exited with %s (see %s)", p.name, rc, p.log_path)
+        signal.signal(signal.SIGTERM, previous)
+    return code
+
+
+def _watch(opts: DemoOptions, base: str, procs: list[_Proc], sim: _Proc, mon: _Proc) -> int:
+    tty = sys.stdout.isatty()
+    t0 = time.monotonic()
+    last_print = 0.0
+    done_at: float | None = None
+    last_windows = -1
+    stall_since = time.monotonic()
+    while True:
+        time.sleep(0.5)
+        for p in procs:
+            if p is not sim and not p.alive():
+                print(f"\nclearmon demo: {p.name} stopped unexpectedly (see {p.log_path})")
+                return 1
+        st = _monitor_counts(base, opts.machine)
+        windows = int(st.get("windows_computed", 0))
+        dropped = sum(st.get("frames_dropped", {}).values()) if st else 0
+        line = (
+            f"[{time.monotonic() - t0:6.1f} s] records published "
+            f"{'done' if not sim.alive() else 'running'}  windows {windows}/{opts.records}  "
+            f"frames {st.get('frames_received', 0)}  dropped {dropped}  "
+            f"queue {st.get('queue_depth', 0)}  lag {st.get('lag_s', 0.0):.1f} s"
+        )
+        now = time.monotonic()
+        if tty:
+            print("\r" + line, end="", flush=True)
+        elif now - last_print >= opts.status_every_s:
+            print(line, flush=True)
+            last_print = now
+        if windows != last_windows:
+            last_windows, stall_since = windows, now
+        if not sim.alive():
+            if sim.p.returncode != 0:
+                print(f"\nclearmon demo: the simulator failed (see {sim.log_path})")
+                return 1
+            done_at = done_at or now
+            if windows >= opts.records:
+                if tty:
+                    print()
+                print(f"clearmon demo: all {windows} windows computed", flush=True)
+                if opts.until_done:
+                    return 0
+            elif now - stall_since > 60:
+                print(f"\nclearmon demo: stalled at {windows}/{opts.records} windows")
+                return 1

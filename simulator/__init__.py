@@ -1,0 +1,18 @@
+"""The simulator: gearbox physics, dataset synthesis and publishers.
+
+Room map:
+
+=============== =================================================================
+``physics``     the paper's 14-DOF gear-shaft-bearing-housing model (pure maths:
+                numpy/scipy/numba only, no IO); ``simulate()`` gives housing
+                accelerations for one operating point (``docs/physics.md``)
+``signature``   clearance signature measured on ``physics`` and reduced to a table
+``data``        golden files (the stored clearance signature)
+``synth``       run-to-failure dataset synthesis built on the signature
+``evaluate``    Table 11 on a dataset with ground truth
+``publisher``   replay / live publishers of records (dataset, recording, physics)
+=============== =================================================================
+
+Dependencies point one way: ``physics`` imports nothing of the project; the other rooms may
+import ``physics``.
+"""

@@ -1,0 +1,127 @@
+"""The README's first command, ``make demo`` (``clearmon demo``), end to end.
+
+These are the most important tests of the project: a new user's first command must work.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from service.mcap_read import iter_records
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def leftover(data_dir: Path) -> list[str]:
+    """Processes still running whose command line names the demo's data dir or port."""
+    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines() if str(data_dir) in line and "ps -eo" not in line]
+
+
+def test_readme_starts_with_the_two_commands():
+    text = (REPO / "README.md").read_text()
+    block = re.search(r"```bash\n(.*?)```", text, re.S).group(1).splitlines()
+    assert block[0].startswith("make demo")
+    assert block[1].startswith("make test")
+    mk = (REPO / "Makefile").read_text()
+    assert re.search(r"^demo: venv\n\t\$\(BIN\)/clearmon demo", mk, re.M)
+    assert re.search(r"^test: venv\n\t\$\(BIN\)/python -m pytest", mk, re.M)
+    ci = (REPO / ".ci" / "run").read_text()
+    assert "make test" in ci
+
+
+def test_make_demo_until_done(tmp_path):
+    """``make demo`` with the venv CI built: the whole pipeline plays a run to its end."""
+    port = free_port()
+    data = tmp_path / "data"
+    venv = Path(sys.executable).parent.parent
+    args = f"--until-done --records 12 --port {port} --data-dir {data}"
+    p = subprocess.run(
+        ["make", "-C", str(REPO), "demo", f"VENV={venv}", f"ARGS={args}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    out = p.stdout
+    assert f"dashboard at http://127.0.0.1:{port}/" in out
+    assert "all 12 windows computed" in out
+    rows = [line.split() for line in out.splitlines() if re.match(r"^B\d\s+(msb_se|rms)", line)]
+    assert len(rows) == 12  # 6 bearings x (msb_se, rms)
+    assert all(r[-1] == "12" for r in rows)  # n points behind every value
+    recs = list(iter_records(data / "mcap"))
+    assert len({(r.bearing, r.window_start_ns) for r in recs}) == 12 * 6
+    assert not leftover(data)
+
+
+def test_ctrl_c_stops_everything_cleanly(tmp_path):
+    port = free_port()
+    data = tmp_path / "data"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "clearmon.cli",
+            "demo",
+            "--records",
+            "40",
+            "--rate",
+            "4",
+            "--port",
+            str(port),
+            "--data-dir",
+            str(data),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    try:
+        t_end = time.monotonic() + 180
+        url = f"http://127.0.0.1:{port}/api/machines/huddersfield-2stage/bearings/B3/trend"
+        points = 0
+        while time.monotonic() < t_end and points < 2:
+            time.sleep(1.0)
+            assert p.poll() is None, p.stdout.read()
+            try:
+                with urllib.request.urlopen(url, timeout=3) as r:
+                    points = len(__import__("json").loads(r.read())["points"])
+            except OSError:
+                pass
+        assert points >= 2, "no trend points reached the API"
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, out[-3000:]
+    assert "stopping" in out
+    assert not leftover(data)
+    # the monitor closed its MCAP files: they open with the indexed (seeking) reader
+    from mcap.reader import make_reader
+
+    files = sorted((data / "mcap").rglob("*.mcap"))
+    assert files
+    for f in files:
+        with f.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+        assert summary is not None and summary.statistics.message_count > 0
