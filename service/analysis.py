@@ -258,13 +258,13 @@ class WindowAnalyzer:
         td = time_indicators(x)
         # One FFT of the window serves the decimation (brick wall at the new Nyquist, every
         # line the MSB needs lies below 0.45 x the new rate) and every envelope band.
-        full = sp_fft.rfft(x - x.mean())
+        full = sp_fft.rfft((x - x.mean()).astype(np.float32))
         q = self.decimation
         if q > 1:
             m = n // q
-            xd = sp_fft.irfft(full[: m // 2 + 1], m) * (m / n)
+            xd = sp_fft.irfft(full[: m // 2 + 1], m) * np.float32(m / n)
         else:
-            m, xd = n, x
+            m, xd = n, x.astype(np.float32)
         fs_d = self.fs_hz * m / n
         spectra: dict[int, tuple[NDArray[np.complex128], NDArray[np.float64]]] = {}
         envelopes: dict[tuple[float, float], tuple[NDArray[np.float64], float]] = {}
@@ -275,7 +275,7 @@ class WindowAnalyzer:
             nperseg = min(p.nperseg // q, m - m % 2)
             noverlap = round(ind.overlap * nperseg)
             if nperseg not in spectra:
-                X = segment_spectra(xd, nperseg, noverlap)
+                X = segment_spectra(xd, nperseg, noverlap, single=True)
                 spectra[nperseg] = (X, np.abs(X).mean(axis=0))
             X, amp = spectra[nperseg]
             df = fs_d / nperseg
@@ -297,7 +297,7 @@ class WindowAnalyzer:
             env_nperseg = max(8, min(round(nperseg * fs_env / fs_d), env.size - env.size % 2))
             key = (band, env_nperseg)
             if key not in env_amps:
-                E = segment_spectra(env, env_nperseg, round(ind.overlap * env_nperseg))
+                E = segment_spectra(env, env_nperseg, round(ind.overlap * env_nperseg), single=True)
                 env_amps[key] = np.abs(E).mean(axis=0)
             env_df = fs_env / env_nperseg
             env_amp = float(

@@ -24,7 +24,9 @@ def evaluate_dataset(
     dataset: str | Path, machine: MachineConfig, smooth: int = 5
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Per bearing and indicator: ``mon_sign``, ``mon_sign_smoothed``, ``mon_rank`` and
-    ``spearman_clearance`` over the records of a synthesized dataset.
+    ``spearman_clearance`` over the records of a synthesized dataset, and ``mon_sign_15``:
+    Eq. (30) over the means of 15 equal blocks of records, the paper's 15 time instants
+    (its Table 11 values are multiples of 1/14).
 
     Parameters
     ----------
@@ -48,6 +50,9 @@ def evaluate_dataset(
                 "mon_sign_smoothed": monotonicity(v, "sign", smooth=smooth),
                 "mon_rank": monotonicity(v, "rank"),
                 "spearman_clearance": spearman(v, truth[: v.size]),
+                "mon_sign_15": monotonicity(
+                    [blk.mean() for blk in np.array_split(v, min(15, v.size))], "sign"
+                ),
             }
     return out
 
@@ -56,13 +61,13 @@ def format_table(result: dict[str, Any], smooth: int = 5) -> str:
     """A plain-text Table 11."""
     head = (
         f"{'bearing':8} {'indicator':14} {'mon sign':>9} {f'mon s{smooth}':>9} "
-        f"{'mon rank':>9} {'rho(c)':>8}"
+        f"{'mon rank':>9} {'rho(c)':>8} {'mon 15':>7}"
     )
     lines = [head, "-" * len(head)]
     for b, inds in result.items():
         for ind, v in inds.items():
             lines.append(
                 f"{b:8} {ind:14} {v['mon_sign']:9.3f} {v['mon_sign_smoothed']:9.3f} "
-                f"{v['mon_rank']:9.3f} {v['spearman_clearance']:8.3f}"
+                f"{v['mon_rank']:9.3f} {v['spearman_clearance']:8.3f} {v['mon_sign_15']:7.3f}"
             )
     return "\n".join(lines)

@@ -64,8 +64,11 @@ def msb_terms(
     equipment", MSSP 25 (2011) 360-372.
     """
     k_c = np.asarray(k_c, dtype=np.intp)
-    Xc = X[:, k_c]
-    prod = X[:, np.asarray(k_plus, dtype=np.intp)] * X[:, np.asarray(k_minus, dtype=np.intp)]
+    Xc = X[:, k_c].astype(np.complex128, copy=False)
+    prod = (
+        X[:, np.asarray(k_plus, dtype=np.intp)].astype(np.complex128, copy=False)
+        * X[:, np.asarray(k_minus, dtype=np.intp)]
+    )
     pc2 = np.abs(Xc) ** 2
     term = prod * np.conj(Xc) ** 2
     b = term.mean(axis=0)

@@ -62,7 +62,7 @@ def band_envelope(
     width = k_hi - k_lo + 1
     # The envelope of a band of width B has content up to B: keep at least 2B (+ margin).
     m = min(n, sp_fft.next_fast_len(max(2 * width + 8, 16)))
-    Z = np.zeros(m, dtype=np.complex128)
+    Z = np.zeros(m, dtype=np.result_type(X.dtype, np.complex64))
     Z[:width] = X[k_lo : k_hi + 1]
     if k_lo == 0:
         Z[0] *= 0.5  # the DC bin is shared by the positive and negative halves

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.dsp.bispectrum import msb_terms
-from service.dsp.spectra import hann_gain, refine_line, segment_spectra
+from service.dsp.spectra import hann_gain, refine_line, refine_lines, segment_spectra
 
 __all__ = [
     "SidebandResult",
@@ -43,8 +43,13 @@ class SidebandResult:
     values: NDArray[np.float64]
 
 
-def _band_bins(f_hz: float, half_width_hz: float, df: float) -> tuple[int, int]:
-    return int(np.floor((f_hz - half_width_hz) / df)), int(np.ceil((f_hz + half_width_hz) / df))
+def _band_bins(f_hz, half_width_hz, df: float):
+    """Bins ``floor((f - half) / df) .. ceil((f + half) / df)`` (scalars or arrays)."""
+    lo = np.floor((np.asarray(f_hz) - half_width_hz) / df).astype(np.intp)
+    hi = np.ceil((np.asarray(f_hz) + half_width_hz) / df).astype(np.intp)
+    if lo.ndim == 0:
+        return int(lo), int(hi)
+    return lo, hi
 
 
 def msb_se_lines(
@@ -95,18 +100,21 @@ def msb_se_lines(
     fx = np.atleast_1d(np.asarray(fault_hz, dtype=np.float64))
     if amp is None:
         amp = np.abs(X).mean(axis=0)
-    kc, kp, km, gain = [], [], [], []
-    for c in fc:
-        k0, d0 = refine_line(amp, *_band_bins(c, max(tolerance * c, df_hz), df_hz))
-        fc_found = (k0 + d0) * df_hz
-        for x in fx:
-            half = max(tolerance * x, 0.6 * df_hz)
-            k1, d1 = refine_line(amp, *_band_bins(fc_found + x, half, df_hz))
-            k2, d2 = refine_line(amp, *_band_bins(fc_found - x, half, df_hz))
-            kc.append(k0)
-            kp.append(k1)
-            km.append(k2)
-            gain.append(float(hann_gain(d1) * hann_gain(d2)))
+    lo, hi = _band_bins(fc, np.maximum(tolerance * fc, df_hz), df_hz)
+    k0, d0 = refine_lines(amp, lo, hi)
+    fc_found = (k0 + d0) * df_hz
+    half = np.maximum(tolerance * fx, 0.6 * df_hz)[None, :]
+    up = fc_found[:, None] + fx[None, :]
+    dn = fc_found[:, None] - fx[None, :]
+    k1, d1 = refine_lines(
+        amp, *_band_bins(up.ravel(), np.broadcast_to(half, up.shape).ravel(), df_hz)
+    )
+    k2, d2 = refine_lines(
+        amp, *_band_bins(dn.ravel(), np.broadcast_to(half, dn.shape).ravel(), df_hz)
+    )
+    kc = np.repeat(k0, fx.size)
+    kp, km = k1, k2
+    gain = hann_gain(d1) * hann_gain(d2)
     t = msb_terms(X, kc, kp, km)
     vals = (np.abs(t.msb_se) / np.asarray(gain)).reshape(fc.size, fx.size)
     coh = t.coherence.reshape(fc.size, fx.size)
