@@ -434,6 +434,26 @@ def _is_indicators(topic: str) -> bool:
     return topic.endswith(INDICATORS_SUFFIX)
 
 
+def _iter_decoded(
+    path_or_dir: str | os.PathLike[str],
+    results: list[ScanResult] | None,
+    topic_filter: Callable[[str], bool],
+    decode: Callable[[Any], Any],
+    what: str,
+) -> Iterator[Any]:
+    """Decode the messages of the channels ``topic_filter`` accepts, file by file, skipping
+    (with a warning) those that do not decode."""
+    for path in log_files(path_or_dir):
+        res = ScanResult(path)
+        if results is not None:
+            results.append(res)
+        for ch, msg in scan_file(path, res, topic_filter=topic_filter):  # type: ignore[misc]
+            try:
+                yield decode(msg)
+            except (ValidationError, ValueError, UnicodeDecodeError) as exc:
+                logger.warning("%s: %s: invalid %s: %s", path, ch.topic, what, exc)
+
+
 def iter_frames(
     path_or_dir: str | os.PathLike[str],
     results: list[ScanResult] | None = None,
@@ -451,15 +471,13 @@ def iter_frames(
     ------
     LoggedFrame
     """
-    for path in log_files(path_or_dir):
-        res = ScanResult(path)
-        if results is not None:
-            results.append(res)
-        for ch, msg in scan_file(path, res, topic_filter=_is_frames):  # type: ignore[misc]
-            try:
-                yield decode_frame_message(msg.data, msg.publish_time)
-            except (ValueError, UnicodeDecodeError) as exc:
-                logger.warning("%s: %s: undecodable frame message: %s", path, ch.topic, exc)
+    return _iter_decoded(
+        path_or_dir,
+        results,
+        _is_frames,
+        lambda msg: decode_frame_message(msg.data, msg.publish_time),
+        "frame message",
+    )
 
 
 def iter_records(
@@ -479,15 +497,13 @@ def iter_records(
     ------
     IndicatorRecord
     """
-    for path in log_files(path_or_dir):
-        res = ScanResult(path)
-        if results is not None:
-            results.append(res)
-        for ch, msg in scan_file(path, res, topic_filter=_is_indicators):  # type: ignore[misc]
-            try:
-                yield decode_record_message(msg.data)
-            except (ValidationError, ValueError) as exc:
-                logger.warning("%s: %s: invalid indicator record: %s", path, ch.topic, exc)
+    return _iter_decoded(
+        path_or_dir,
+        results,
+        _is_indicators,
+        lambda msg: decode_record_message(msg.data),
+        "indicator record",
+    )
 
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:

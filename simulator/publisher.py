@@ -23,7 +23,6 @@ the Zenoh edge used by :func:`publish`.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -287,22 +286,6 @@ def frames_of_records(
 
 
 # ---- publishing -------------------------------------------------------------------------------
-def parse_rate(text: str) -> float | None:
-    """``realtime`` -> 1.0, ``max`` -> None (as fast as subscribers take), ``FACTOR`` -> float."""
-    t = str(text).strip().lower()
-    if t == "realtime":
-        return 1.0
-    if t == "max":
-        return None
-    try:
-        v = float(t)
-    except ValueError:
-        raise ValueError(f"rate must be realtime, max or a positive factor, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"rate factor must be positive, got {text!r}")
-    return v
-
-
 @dataclass
 class PublishStats:
     """What :func:`publish` sent."""
