@@ -86,11 +86,11 @@ def run(args: argparse.Namespace) -> int:
     """Publish until the source ends (or SIGTERM/SIGINT)."""
     from schemas.errors import SchemaError
     from schemas.machine import load_machine
+    from service.replay import parse_rate
     from simulator.publisher import (
         PublishError,
         dataset_records,
         frames_of_records,
-        parse_rate,
         physics_records,
         publish,
         reader_records,
