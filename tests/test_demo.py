@@ -5,6 +5,7 @@ These are the most important tests of the project: a new user's first command mu
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -69,6 +70,23 @@ def test_make_demo_until_done(tmp_path):
     recs = list(iter_records(data / "mcap"))
     assert len({(r.bearing, r.window_start_ns) for r in recs}) == 12 * 6
     assert not leftover(data)
+    # The streamed trend equals `clearmon analyze` on the same synthesized dataset, exactly.
+    from schemas.machine import load_machine
+    from service.batch import analyze_paths
+
+    dataset = next((data / "datasets").iterdir())
+    rows = list(analyze_paths([str(dataset)], load_machine("huddersfield-2stage")))
+    logged = {(r.bearing, r.window_start_ns): r.indicators.model_dump() for r in recs}
+    assert len(rows) == 12
+    for row in rows:
+        t_ns = round(
+            __import__("datetime")
+            .datetime.fromisoformat(row["time"].replace("Z", "+00:00"))
+            .timestamp()
+            * 1e9
+        )
+        for bearing, values in row["bearings"].items():
+            assert logged[(bearing, t_ns)] == values
 
 
 def test_ctrl_c_stops_everything_cleanly(tmp_path):
@@ -104,7 +122,7 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path):
             assert p.poll() is None, p.stdout.read()
             try:
                 with urllib.request.urlopen(url, timeout=3) as r:
-                    points = len(__import__("json").loads(r.read())["points"])
+                    points = len(json.loads(r.read())["points"])
             except OSError:
                 pass
         assert points >= 2, "no trend points reached the API"
