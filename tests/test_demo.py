@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from datetime import datetime
 from pathlib import Path
 
 import pytest
@@ -79,12 +80,8 @@ def test_make_demo_until_done(tmp_path):
     logged = {(r.bearing, r.window_start_ns): r.indicators.model_dump() for r in recs}
     assert len(rows) == 12
     for row in rows:
-        t_ns = round(
-            __import__("datetime")
-            .datetime.fromisoformat(row["time"].replace("Z", "+00:00"))
-            .timestamp()
-            * 1e9
-        )
+        t = datetime.fromisoformat(row["time"].replace("Z", "+00:00"))
+        t_ns = round(t.timestamp() * 1e9)
         for bearing, values in row["bearings"].items():
             assert logged[(bearing, t_ns)] == values
 
