@@ -242,7 +242,7 @@ class WindowAnalyzer:
         AnalysisError
             If the window is shorter than ``MIN_WINDOW_SAMPLES`` or holds non-finite values.
         """
-        x = np.ascontiguousarray(x, dtype=np.float64)
+        x = np.ascontiguousarray(x, dtype=np.float32)  # frames carry float32 samples
         if x.ndim != 1:
             raise AnalysisError(f"a window must be 1-D, got shape {x.shape}")
         n = x.size
@@ -258,13 +258,13 @@ class WindowAnalyzer:
         td = time_indicators(x)
         # One FFT of the window serves the decimation (brick wall at the new Nyquist, every
         # line the MSB needs lies below 0.45 x the new rate) and every envelope band.
-        full = sp_fft.rfft((x - x.mean()).astype(np.float32))
+        full = sp_fft.rfft(x - np.float32(x.mean(dtype=np.float64)))
         q = self.decimation
         if q > 1:
             m = n // q
             xd = sp_fft.irfft(full[: m // 2 + 1], m) * np.float32(m / n)
         else:
-            m, xd = n, x.astype(np.float32)
+            m, xd = n, x
         fs_d = self.fs_hz * m / n
         spectra: dict[int, tuple[NDArray[np.complex128], NDArray[np.float64]]] = {}
         envelopes: dict[tuple[float, float], tuple[NDArray[np.float64], float]] = {}

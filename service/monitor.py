@@ -626,6 +626,7 @@ class Monitor:
         except queue.Full:
             self.core.counters.received()
             self.core.counters.drop("queue_full")
+            self._problem("queue_full", f"queue full ({self._queue.maxsize}): frame on {key}")
 
     # -- worker
     def _run(self) -> None:

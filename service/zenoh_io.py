@@ -34,6 +34,13 @@ log = logging.getLogger(__name__)
 #: Endpoint used when no ``--listen`` / ``--connect`` is given.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES: tuple[str, ...] = ("peer", "client", "router")
+#: Connection retry of the default configuration: first retry after 0.25 s, then at most every
+#: 1 s, so that a restarted monitor or router is found again within about a second.
+CONNECT_RETRY: dict[str, float] = {
+    "period_init_ms": 250,
+    "period_max_ms": 1000,
+    "period_increase_factor": 2,
+}
 
 
 @dataclass(frozen=True)
@@ -117,6 +124,8 @@ def build_config(opts: TransportOptions) -> zenoh.Config:
         cfg.insert_json5("connect/endpoints", json.dumps(connect))
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("scouting/gossip/enabled", "false")
+        # reconnect to a restarted peer or router within ~1 s (Zenoh's default backs off to 4 s)
+        cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     for key, value in opts.extra.items():
         cfg.insert_json5(key, json.dumps(value))
     return cfg

@@ -264,14 +264,19 @@ def time_indicators(x: ArrayLike) -> dict[str, float]:
     >>> round(d["rms"], 4), round(d["kurtosis"], 3), round(d["crest_factor"], 4)
     (0.7071, 1.5, 1.4142)
     """
-    x = np.asarray(x, dtype=np.float64)
-    y = x - x.mean()
-    y2 = y * y
-    m2 = float(y2.sum() / y.size)
+    x = np.asarray(x)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float64)
+    if x.size == 0:
+        return {"rms": 0.0, "kurtosis": 0.0, "crest_factor": 0.0, "peak": 0.0}
+    # Work in the input's precision, accumulate in float64 (pairwise sums).
+    y = x - x.dtype.type(x.mean(dtype=np.float64))
+    y2 = np.square(y)
+    m2 = float(y2.sum(dtype=np.float64)) / y.size
     rms = float(np.sqrt(m2))
-    peak = float(max(y.max(), -y.min())) if y.size else 0.0
+    peak = float(max(y.max(), -y.min()))
     if m2 > 0:
-        kurt = float(np.dot(y2, y2) / y.size / (m2 * m2))
+        kurt = float(np.square(y2).sum(dtype=np.float64)) / y.size / (m2 * m2)
         crest = peak / rms
     else:
         kurt, crest = 0.0, 0.0
