@@ -568,7 +568,11 @@ class Monitor:
                 time.monotonic() - t0,
             )
         self._storage = open_storage(s.log_dir, m, self._info_params(), s)
-        node = Node(self.transport)
+        try:
+            node = Node(self.transport)
+        except BaseException:  # interrupted while waiting for a router, or cannot connect
+            self._storage.close()
+            raise
         self._node = node
         try:
             for b in m.bearings:
@@ -792,15 +796,25 @@ def run_monitor(
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
 
+        started = threading.Event()
+
         def _handler(signum: int, _frame: Any) -> None:
             log.info("signal %d: stopping", signum)
             stop.set()
+            if not started.is_set():  # still joining the network: abandon the start
+                raise KeyboardInterrupt
 
         for sig in (signal.SIGTERM, signal.SIGINT):
             previous[sig] = signal.signal(sig, _handler)
     try:
         mon = Monitor(machine, transport, settings)
-        mon.start()
+        try:
+            mon.start()
+        except KeyboardInterrupt:
+            log.info("stopped while joining the Zenoh network")
+            return 0
+        if previous:
+            started.set()
         try:
             while not stop.wait(0.5):
                 pass

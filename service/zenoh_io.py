@@ -181,6 +181,39 @@ class QueryReply:
     payload: bytes
 
 
+def _open_interruptibly(cfg: Any) -> Any:
+    """``zenoh.open`` in a helper thread, so that signals (SIGTERM, Ctrl-C) are handled while
+    a client waits for its router: the native call would otherwise hold the main thread."""
+    box: dict[str, Any] = {}
+    done = threading.Event()
+
+    def target() -> None:
+        try:
+            box["session"] = zenoh.open(cfg)
+        except BaseException as exc:  # handed to the caller below
+            box["error"] = exc
+        finally:
+            done.set()
+
+    t = threading.Thread(target=target, name="zenoh-open", daemon=True)
+    t.start()
+    try:
+        while not done.wait(0.2):
+            pass
+    except BaseException:
+        # Interrupted while waiting: close the session if it opens after all.
+        def closer() -> None:
+            done.wait()
+            if "session" in box:
+                box["session"].close()
+
+        threading.Thread(target=closer, name="zenoh-open-cancel", daemon=True).start()
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box["session"]
+
+
 class Node:
     """One Zenoh session and the entities declared on it; close it (or use ``with``).
 
@@ -192,7 +225,7 @@ class Node:
 
     def __init__(self, opts: TransportOptions):
         self.opts = opts
-        self._session = zenoh.open(build_config(opts))
+        self._session = _open_interruptibly(build_config(opts))
         self._entities: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
