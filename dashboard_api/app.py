@@ -11,6 +11,7 @@ from typing import Any
 from fastapi import Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from dashboard_api.deps import require_token
 from dashboard_api.errors import ApiError
@@ -26,6 +27,30 @@ The API keeps no state of its own: every answer comes from the monitors over Zen
 Unknown machines, bearings and indicators are 404; bad parameters 422. When a token is
 configured every route but `/healthz` needs `Authorization: Bearer <token>`.
 """
+
+
+class NoSniff:
+    """ASGI middleware: ``X-Content-Type-Options: nosniff`` on every HTTP answer that does not
+    set it. A plain ASGI wrapper: Starlette's ``BaseHTTPMiddleware`` costs a task and a
+    memory stream per request."""
+
+    def __init__(self, app: ASGIApp):
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_nosniff(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", ()))
+                if not any(k.lower() == b"x-content-type-options" for k, _ in headers):
+                    headers.append((b"x-content-type-options", b"nosniff"))
+                    message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, send_nosniff)
 
 
 def create_app(
@@ -101,11 +126,7 @@ def create_app(
         log.warning("monitor error: %s", exc)
         return JSONResponse({"detail": f"monitor error: {exc}"[:2000]}, status_code=502)
 
-    @app.middleware("http")
-    async def _headers(request: Request, call_next: Any) -> Any:
-        response = await call_next(request)
-        response.headers.setdefault("X-Content-Type-Options", "nosniff")
-        return response
+    app.add_middleware(NoSniff)
 
     guarded = [Depends(require_token)]
     app.include_router(ops.router)

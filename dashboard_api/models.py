@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from datetime import UTC, datetime, timedelta
 from typing import Any, Literal
 
+import numpy as np
+from fastapi import Response
 from pydantic import BaseModel, ConfigDict, Field
+from pydantic_core import to_json
 
 from schemas.records import MonitorStatus
 
@@ -30,6 +34,37 @@ def ns_to_datetime(t_ns: int) -> datetime:
     """
     us = min(max(int(t_ns) // 1000, 0), _MAX_US)
     return _EPOCH + timedelta(microseconds=us)
+
+
+def iso_times(t_ns: Sequence[int]) -> list[str]:
+    """Times (ns since the epoch) as the API writes :func:`ns_to_datetime` in JSON: ISO 8601
+    with ``Z``, microseconds only when not zero (what pydantic writes for ``datetime``
+    fields), clamped the same way. Vectorised: a trend page holds thousands of times."""
+    if len(t_ns) == 0:
+        return []
+    try:
+        us = np.clip(np.fromiter(t_ns, dtype=np.int64, count=len(t_ns)) // 1000, 0, _MAX_US)
+    except OverflowError:  # beyond int64 (a misbehaving sender): clamp one by one
+        us = np.array([min(max(int(t) // 1000, 0), _MAX_US) for t in t_ns], dtype=np.int64)
+    t = us.astype("datetime64[us]")
+    out = np.datetime_as_string(t, unit="s", timezone="UTC")
+    frac = us % 1_000_000 != 0
+    if not frac.any():
+        return out.tolist()
+    obj = out.astype(object)
+    obj[frac] = np.datetime_as_string(t[frac], unit="us", timezone="UTC")
+    return obj.tolist()
+
+
+def json_response(content: BaseModel | Any, status_code: int = 200) -> Response:
+    """A model instance (or plain JSON-able data) as a JSON response written by pydantic in one
+    pass, as FastAPI writes a ``response_model``, but without validating it a second time.
+
+    Routes that build their answer from already validated data return this; their
+    ``response_model`` still documents the shape in the OpenAPI document.
+    """
+    body = content.model_dump_json() if isinstance(content, BaseModel) else to_json(content)
+    return Response(body, status_code=status_code, media_type="application/json")
 
 
 def _examples(*examples: dict[str, Any]) -> ConfigDict:

@@ -14,6 +14,7 @@ import time
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from dashboard_api.errors import NotFound, Unavailable
 from dashboard_api.models import MonitorOut, ns_to_datetime
@@ -141,6 +142,29 @@ def trend_page(
     return rep
 
 
+def trend_pages(
+    client: MonitorClient, machine: str, bearing: str, queries: list[dict[str, Any]]
+) -> list[TrendReply]:
+    """Several pages of a bearing's trends asked at once (keyword arguments of
+    :meth:`MonitorClient.trend` per page); errors are raised in the order of ``queries``.
+
+    Raises
+    ------
+    Unavailable
+        If no monitor serves the bearing's trend.
+    MonitorReplyError
+        If every answer to one of the queries was an error.
+    """
+    out = []
+    for rep in client.trends(machine, bearing, queries):
+        if isinstance(rep, Exception):
+            raise rep
+        if rep is None:
+            raise Unavailable(f"no monitor serves the trend of {machine}/{bearing}")
+        out.append(rep)
+    return out
+
+
 def fetch_series(
     client: MonitorClient,
     settings: Settings,
@@ -153,6 +177,39 @@ def fetch_series(
     """The latest ``settings.max_series`` points of a trend (oldest first) and the total."""
     chunk = min(settings.monitor_page, settings.max_series)
     first = trend_page(client, machine, bearing, indicator, start_ns, end_ns, chunk, 0)
+    return _rest_of_series(client, settings, machine, bearing, indicator, start_ns, end_ns, first)
+
+
+def fetch_many_series(
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    bearing: str,
+    indicators: list[str],
+) -> list[tuple[list[TrendPoint], int]]:
+    """:func:`fetch_series` of several indicators of a bearing, their first pages asked at once."""
+    chunk = min(settings.monitor_page, settings.max_series)
+    firsts = trend_pages(
+        client, machine, bearing, [{"indicator": i, "limit": chunk} for i in indicators]
+    )
+    return [
+        _rest_of_series(client, settings, machine, bearing, ind, None, None, first)
+        for ind, first in zip(indicators, firsts, strict=True)
+    ]
+
+
+def _rest_of_series(
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    bearing: str,
+    indicator: str,
+    start_ns: int | None,
+    end_ns: int | None,
+    first: TrendReply,
+) -> tuple[list[TrendPoint], int]:
+    """The series whose first page (offset 0) is ``first``: later pages are read as needed."""
+    chunk = min(settings.monitor_page, settings.max_series)
     total = first.total
     offset = max(total - settings.max_series, 0)
     points = list(first.points) if offset == 0 else []

@@ -14,7 +14,7 @@ import logging
 import re
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,6 +87,10 @@ def parse_trend_reply(payload: bytes) -> TrendReply:
     ValueError
         If the payload is not JSON or not a trend reply.
     """
+    try:  # the usual reply: finite values, parsed and validated in one pass
+        return TrendReply.model_validate_json(payload)
+    except ValidationError:
+        pass
     data = json.loads(payload)
     if isinstance(data, dict) and isinstance(data.get("points"), list):
         for p in data["points"]:
@@ -231,12 +235,21 @@ class MonitorClient:
         self, key: str, params: Mapping[str, object] | None = None, timeout_s: float | None = None
     ) -> list[tuple[str, bytes | None, str | None]]:
         """Replies to one query as ``(key, payload, error)``; errors carry no payload."""
-        out: list[tuple[str, bytes | None, str | None]] = []
-        replies = self._session.get(
+        return self._collect(key, self._ask(key, params, timeout_s))
+
+    def _ask(
+        self, key: str, params: Mapping[str, object] | None = None, timeout_s: float | None = None
+    ) -> Any:
+        """Send one query; its replies arrive on the returned handler (see :meth:`_collect`)."""
+        return self._session.get(
             _selector(key, params),
             timeout=self.timeout_s if timeout_s is None else timeout_s,
             consolidation=zenoh.ConsolidationMode.NONE,
         )
+
+    def _collect(self, key: str, replies: Any) -> list[tuple[str, bytes | None, str | None]]:
+        """Wait for the replies of a query sent by :meth:`_ask`, as :meth:`_get` returns them."""
+        out: list[tuple[str, bytes | None, str | None]] = []
         for reply in replies:
             if reply.ok is not None:
                 payload = reply.ok.payload
@@ -286,26 +299,76 @@ class MonitorClient:
         MonitorReplyError
             If every answer was an error.
         """
-        params: dict[str, object] = {"indicator": indicator, "offset": int(offset)}
-        if start_ns is not None:
-            params["start_ns"] = int(start_ns)
-        if end_ns is not None:
-            params["end_ns"] = int(end_ns)
-        if limit is not None:
-            params["limit"] = int(limit)
-        best: TrendReply | None = None
-        errors: list[str] = []
-        for key, payload, err in self._get(keys.trend(machine, bearing), params):
-            if err is not None or payload is None:
-                errors.append(err or "empty reply")
-                continue
+        params = _trend_params(indicator, start_ns, end_ns, limit, offset)
+        return _best_trend(self._get(keys.trend(machine, bearing), params))
+
+    def trends(
+        self, machine: str, bearing: str, queries: Sequence[Mapping[str, Any]]
+    ) -> list[TrendReply | MonitorReplyError | None]:
+        """Several pages of a bearing's trends, asked at once so that the queries travel and
+        are answered concurrently.
+
+        Parameters
+        ----------
+        queries : sequence of mapping
+            Keyword arguments of :meth:`trend` (``indicator`` and optionally ``start_ns``,
+            ``end_ns``, ``limit``, ``offset``), one mapping per page.
+
+        Returns
+        -------
+        list
+            Per query, in order, what :meth:`trend` would return, or the
+            :class:`MonitorReplyError` it would raise (for the caller to raise in order).
+        """
+        key = keys.trend(machine, bearing)
+        pending = [self._ask(key, _trend_params(**q)) for q in queries]
+        out: list[TrendReply | MonitorReplyError | None] = []
+        for replies in pending:
             try:
-                rep = parse_trend_reply(payload)
-            except (ValidationError, ValueError):
-                errors.append(f"malformed trend reply on {key}")
-                continue
-            if best is None or rep.total > best.total:
-                best = rep
-        if best is None and errors:
-            raise MonitorReplyError("; ".join(errors))
-        return best
+                out.append(_best_trend(self._collect(key, replies)))
+            except MonitorReplyError as exc:
+                out.append(exc)
+        return out
+
+
+def _trend_params(
+    indicator: str,
+    start_ns: int | None = None,
+    end_ns: int | None = None,
+    limit: int | None = None,
+    offset: int = 0,
+) -> dict[str, object]:
+    params: dict[str, object] = {"indicator": indicator, "offset": int(offset)}
+    if start_ns is not None:
+        params["start_ns"] = int(start_ns)
+    if end_ns is not None:
+        params["end_ns"] = int(end_ns)
+    if limit is not None:
+        params["limit"] = int(limit)
+    return params
+
+
+def _best_trend(replies: list[tuple[str, bytes | None, str | None]]) -> TrendReply | None:
+    """The reply with the most points in the range; None without replies.
+
+    Raises
+    ------
+    MonitorReplyError
+        If every answer was an error.
+    """
+    best: TrendReply | None = None
+    errors: list[str] = []
+    for key, payload, err in replies:
+        if err is not None or payload is None:
+            errors.append(err or "empty reply")
+            continue
+        try:
+            rep = parse_trend_reply(payload)
+        except (ValidationError, ValueError):
+            errors.append(f"malformed trend reply on {key}")
+            continue
+        if best is None or rep.total > best.total:
+            best = rep
+    if best is None and errors:
+        raise MonitorReplyError("; ".join(errors))
+    return best

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from dashboard_api import health
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
@@ -12,9 +12,16 @@ from dashboard_api.models import (
     IndicatorHealthOut,
     IsoZoneOut,
     finite,
+    json_response,
     ns_to_datetime,
 )
-from dashboard_api.queries import fetch_series, first_values, machine_view, trend_page
+from dashboard_api.queries import (
+    fetch_many_series,
+    first_values,
+    machine_view,
+    trend_page,
+    trend_pages,
+)
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
 from schemas.records import TrendPoint
@@ -37,6 +44,29 @@ def _latest_point(
     return tail.points[-1] if tail.points else None
 
 
+def _latest_points(
+    client: MonitorClient, machine: str, bearing: str, indicators: list[str], total: int | None
+) -> list[TrendPoint | None]:
+    """:func:`_latest_point` of several indicators. ``total`` is the length of another
+    indicator's series of the bearing (a record carries every indicator): their points at
+    ``total - 1`` are asked at once, and each answer whose total agrees is exact; the others
+    are asked the long way."""
+    if not total or not indicators:
+        return [_latest_point(client, machine, bearing, ind) for ind in indicators]
+    tails = trend_pages(
+        client,
+        machine,
+        bearing,
+        [{"indicator": i, "limit": 1, "offset": total - 1} for i in indicators],
+    )
+    return [
+        (tail.points[-1] if tail.points else None)
+        if tail.total == total
+        else _latest_point(client, machine, bearing, ind)
+        for ind, tail in zip(indicators, tails, strict=True)
+    ]
+
+
 def _rule(settings: Settings, indicator: str) -> health.Rule:
     t = settings.thresholds[indicator]
     return health.Rule(
@@ -56,7 +86,7 @@ def _rule(settings: Settings, indicator: str) -> health.Rule:
 )
 def get_health(
     machine: MachineDep, bearing: BearingDep, client: ClientDep, settings: SettingsDep
-) -> HealthOut:
+) -> Response:
     """Latest values, change from the bearing's baseline and an ok / watch / alarm state.
 
     The baseline of each indicator is the median of the bearing's first ``baseline_windows``
@@ -70,10 +100,11 @@ def get_health(
     latest: dict[str, float | None] = {}
     rows: list[IndicatorHealthOut] = []
     t_latest: int | None = None
-    for ind in settings.thresholds:
-        if ind not in view.indicators:
-            continue
-        points, total = fetch_series(client, settings, machine, bearing, ind)
+    known_total: int | None = None
+    judged = [ind for ind in settings.thresholds if ind in view.indicators]
+    series = fetch_many_series(client, settings, machine, bearing, judged)
+    for ind, (points, total) in zip(judged, series, strict=True):
+        known_total = total
         values = [p.value for p in points]
         base = None
         if total > len(points):  # a long series: the baseline comes from its very start
@@ -97,10 +128,10 @@ def get_health(
                 alarm=rule.alarm,
             )
         )
-    for ind in view.indicators:
-        if ind not in latest and ind != VELOCITY_INDICATOR:
-            p = _latest_point(client, machine, bearing, ind)
-            latest[ind] = finite(p.value) if p is not None else None
+    others = [i for i in view.indicators if i not in latest and i != VELOCITY_INDICATOR]
+    tails = _latest_points(client, machine, bearing, others, known_total)
+    for ind, p in zip(others, tails, strict=True):
+        latest[ind] = finite(p.value) if p is not None else None
     iso, note = None, None
     if VELOCITY_INDICATOR in view.indicators:
         try:
@@ -123,14 +154,16 @@ def get_health(
             )
     else:
         note = "velocity RMS is not among the monitor's indicators (needed for ISO 10816-3)"
-    return HealthOut(
-        machine=machine,
-        bearing=bearing,
-        state=health.worst(r.state for r in rows),
-        time=ns_to_datetime(t_latest) if t_latest is not None else None,
-        latest=latest,
-        baseline_windows=n,
-        indicators=rows,
-        iso10816=iso,
-        iso10816_note=note,
+    return json_response(
+        HealthOut(
+            machine=machine,
+            bearing=bearing,
+            state=health.worst(r.state for r in rows),
+            time=ns_to_datetime(t_latest) if t_latest is not None else None,
+            latest=latest,
+            baseline_windows=n,
+            indicators=rows,
+            iso10816=iso,
+            iso10816_note=note,
+        )
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime, timedelta
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Response
 
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import BadParameter
@@ -15,10 +15,10 @@ from dashboard_api.models import (
     ComparisonRow,
     ErrorOut,
     MonotonicityOut,
-    PointOut,
     TrendPage,
     finite,
-    ns_to_datetime,
+    iso_times,
+    json_response,
 )
 from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, trend_page
 from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE
@@ -77,7 +77,7 @@ def get_trend(
         str | None,
         Query(pattern=r"^[0-9]{1,12}$", description="the `next` of the previous page"),
     ] = None,
-) -> TrendPage:
+) -> Response:
     """Points of ``indicator`` with window start in ``[start, end)``, oldest first.
 
     Pages hold at most ``limit`` points (default 1000, at most 5000); ``next`` is the cursor
@@ -99,13 +99,20 @@ def get_trend(
     rep = trend_page(client, machine, bearing, indicator, start_ns, end_ns, size, offset)
     points = rep.points[:size]
     after = offset + len(points)
-    return TrendPage(
-        machine=machine,
-        bearing=bearing,
-        indicator=indicator,
-        points=[PointOut(time=ns_to_datetime(p.t_ns), value=finite(p.value)) for p in points],
-        total=rep.total,
-        next=str(after) if points and after < rep.total else None,
+    # A TrendPage written directly from the validated reply: building and validating one
+    # PointOut model per point cost more than the rest of the request.
+    return json_response(
+        {
+            "machine": machine,
+            "bearing": bearing,
+            "indicator": indicator,
+            "points": [
+                {"time": t, "value": finite(p.value)}
+                for t, p in zip(iso_times([p.t_ns for p in points]), points, strict=True)
+            ],
+            "total": rep.total,
+            "next": str(after) if points and after < rep.total else None,
+        }
     )
 
 
