@@ -13,6 +13,7 @@ It is thread-safe: the monitor's worker adds records while Zenoh threads answer 
 from __future__ import annotations
 
 import bisect
+import json
 import threading
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -173,6 +174,23 @@ class TrendHistory:
 
     def query(self, bearing: str, q: TrendQuery) -> TrendReply:
         """Answer a trend query for one bearing (an unknown bearing has no points)."""
+        total, pts = self._select(bearing, q)
+        points = [TrendPoint(t_ns=t, value=v) for t, v in pts]
+        return TrendReply(
+            machine=self.machine, bearing=bearing, indicator=q.indicator, points=points, total=total
+        )
+
+    def query_json(self, bearing: str, q: TrendQuery) -> bytes:
+        """:meth:`query` as :class:`~schemas.records.TrendReply` JSON, built without models
+        (the hot path of the trend queryable; values are finite by construction)."""
+        total, pts = self._select(bearing, q)
+        body = ",".join(f'{{"t_ns":{t},"value":{v!r}}}' for t, v in pts)
+        head = json.dumps(
+            {"machine": self.machine, "bearing": bearing, "indicator": q.indicator}
+        )[:-1]
+        return f'{head},"points":[{body}],"total":{total}}}'.encode()
+
+    def _select(self, bearing: str, q: TrendQuery) -> tuple[int, list[tuple[int, float]]]:
         col = INDICATOR_NAMES.index(q.indicator)
         with self._lock:
             s = self._series.get(bearing)
@@ -192,7 +210,4 @@ class TrendHistory:
                 matching = [i for i in range(lo, hi) if keys[i][1] == q.sensor]
                 total = len(matching)
                 sel = matching[q.offset : q.offset + q.limit]  # type: ignore[assignment]
-            points = [TrendPoint(t_ns=keys[i][0], value=values[i][col]) for i in sel]
-        return TrendReply(
-            machine=self.machine, bearing=bearing, indicator=q.indicator, points=points, total=total
-        )
+            return total, [(keys[i][0], values[i][col]) for i in sel]

@@ -529,6 +529,7 @@ class Monitor:
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
         self._node: Node | None = None
+        self._info_bytes: bytes | None = None
         self._storage: Storage = NullStorage()
         self._ind_pubs: dict[str, Any] = {}
         self._status_pub: Any = None
@@ -763,7 +764,9 @@ class Monitor:
         }
 
     def _info_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
-        return True, json.dumps(self.info()).encode()
+        if self._info_bytes is None:  # the info never changes while a monitor runs
+            self._info_bytes = json.dumps(self.info()).encode()
+        return True, self._info_bytes
 
     def _trend_handler(self, bearing: str) -> Callable[[QueryRequest], tuple[bool, bytes | str]]:
         def handler(req: QueryRequest) -> tuple[bool, bytes | str]:
@@ -771,7 +774,7 @@ class Monitor:
                 q = parse_trend_query(req.as_dict())
             except TrendQueryError as exc:
                 return False, str(exc)
-            return True, self.history.query(bearing, q).model_dump_json().encode()
+            return True, self.history.query_json(bearing, q)
 
         return handler
 
