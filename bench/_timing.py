@@ -43,10 +43,18 @@ def machine_info() -> dict[str, Any]:
         "cpu": cpu,
         "python": platform.python_version(),
     }
-    for mod in ("numpy", "scipy", "zenoh", "mcap", "numba", "fastapi"):
+    from importlib.metadata import PackageNotFoundError, version
+
+    for mod, dist in (
+        ("numpy", "numpy"),
+        ("scipy", "scipy"),
+        ("zenoh", "eclipse-zenoh"),
+        ("mcap", "mcap"),
+        ("numba", "numba"),
+        ("fastapi", "fastapi"),
+    ):
         try:
-            m = __import__(mod)
-            info[mod] = getattr(m, "__version__", "?")
-        except ImportError:
+            info[mod] = version(dist)
+        except PackageNotFoundError:
             info[mod] = None
     return info
