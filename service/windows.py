@@ -40,7 +40,7 @@ DEFAULT_REORDER_TIMEOUT_S = 1.0
 TIME_TOLERANCE_NS = 1_000_000
 #: Released frames a :class:`Reorderer` remembers (seq -> start time), to tell a late or
 #: duplicate frame far behind from a publisher restart.
-RECENT_FRAMES = 4096
+RECENT_FRAMES = 1024
 #: Ranges of given-up sequence numbers a :class:`Reorderer` remembers.
 RECENT_GAPS = 64
 #: Sample rates whose window sizes one :class:`RunWindower` caches.

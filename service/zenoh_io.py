@@ -34,6 +34,9 @@ log = logging.getLogger(__name__)
 #: Endpoint used when no ``--listen`` / ``--connect`` is given.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES: tuple[str, ...] = ("peer", "client", "router")
+#: How long a BLOCK publisher may wait for a congested link before Zenoh closes it (us);
+#: Zenoh's default is 5 s.
+BLOCK_WAIT_BEFORE_CLOSE_US = 60_000_000
 #: Connection retry of the default configuration: first retry after 0.25 s, then at most every
 #: 1 s, so that a restarted monitor or router is found again within about a second.
 CONNECT_RETRY: dict[str, float] = {
@@ -126,6 +129,13 @@ def build_config(opts: TransportOptions) -> zenoh.Config:
         cfg.insert_json5("scouting/gossip/enabled", "false")
         # reconnect to a restarted peer or router within ~1 s (Zenoh's default backs off to 4 s)
         cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
+        # with congestion control BLOCK, Zenoh closes a link whose queue stays blocked for
+        # 5 s, losing every frame in flight: a monitor busy for a few seconds must throttle
+        # its publishers, not cut them off
+        cfg.insert_json5(
+            "transport/link/tx/queue/congestion_control/block/wait_before_close",
+            str(BLOCK_WAIT_BEFORE_CLOSE_US),
+        )
     for key, value in opts.extra.items():
         cfg.insert_json5(key, json.dumps(value))
     return cfg
