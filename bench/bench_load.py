@@ -227,12 +227,18 @@ def run(
                         queue_max = max(queue_max, col.status.queue_depth)
                     _prune(ldir / "logs" / MACHINE_ID)
             t_end = time.monotonic()
-            # the backlog: wait until every window's records are in (or 60 s)
+            # the backlog: wait until every window's records are in and every frame sent has
+            # been counted by the monitor (or 60 s); stopping it earlier would cut off frames
+            # still in flight and count them as lost
             want = windows_per_sensor * sensors
             deadline = time.monotonic() + 60.0
             while time.monotonic() < deadline:
                 with col.lock:
-                    done = col.status is not None and col.status.windows_computed >= want
+                    done = (
+                        col.status is not None
+                        and col.status.windows_computed >= want
+                        and col.status.frames_received >= sent
+                    )
                 if done and len(col.records) >= want:
                     break
                 time.sleep(0.1)
