@@ -294,7 +294,10 @@ class WindowAnalyzer:
             if band not in envelopes:
                 envelopes[band] = band_envelope(x, self.fs_hz, band, spectrum=full)
             env, fs_env = envelopes[band]
-            env_nperseg = max(8, min(round(nperseg * fs_env / fs_d), env.size - env.size % 2))
+            env_nperseg = min(
+                sp_fft.next_fast_len(max(8, round(nperseg * fs_env / fs_d)), real=True),
+                env.size - env.size % 2,
+            )
             key = (band, env_nperseg)
             if key not in env_amps:
                 E = segment_spectra(env, env_nperseg, round(ind.overlap * env_nperseg), single=True)

@@ -197,11 +197,9 @@ def refine_lines(
     hi = np.clip(np.asarray(k_hi, dtype=np.intp), 1, n - 2)
     hi = np.maximum(hi, lo)
     width = int((hi - lo).max()) + 1 if lo.size else 1
-    idx = lo[:, None] + np.arange(width)[None, :]
-    valid = idx <= hi[:, None]
-    idx = np.minimum(idx, hi[:, None])
-    vals = np.where(valid, amp[idx], -np.inf)
-    k = idx[np.arange(idx.shape[0]), np.argmax(vals, axis=1)]
+    # bins past a band's end repeat its last bin, which leaves the band's maximum unchanged
+    idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
+    k = idx[np.arange(idx.shape[0]), np.argmax(amp[idx], axis=1)]
     peak = amp[k].astype(np.float64)
     left = amp[k - 1].astype(np.float64)
     right = amp[k + 1].astype(np.float64)
