@@ -271,7 +271,21 @@ class WindowAnalyzer:
         env_amps: dict[tuple[tuple[float, float], int], NDArray[np.float64]] = {}
         out: dict[str, BearingIndicators] = {}
         h = np.arange(1, ind.fault_harmonics + 1)
+        done: dict[tuple[object, ...], BearingIndicators] = {}
         for bid, p in self.plans.items():
+            # bearings with the same plan (B3 and B4 of a shaft: same type, same carriers)
+            # have the same indicators: compute them once
+            same = (
+                p.nperseg,
+                p.bpfo_per_ref_hz,
+                p.carriers_per_ref_hz,
+                p.carrier_band_hz,
+                p.envelope_band_hz,
+                p.excluded,
+            )
+            if same in done:
+                out[bid] = done[same]
+                continue
             nperseg = min(p.nperseg // q, m - m % 2)
             noverlap = round(ind.overlap * nperseg)
             if nperseg not in spectra:
@@ -315,7 +329,7 @@ class WindowAnalyzer:
             bad = [k for k, v in values.items() if not math.isfinite(v)]
             if bad:
                 raise AnalysisError(f"bearing {bid}: non-finite indicator(s) {bad}")
-            out[bid] = BearingIndicators(**values)
+            out[bid] = done[same] = BearingIndicators(**values)
         return out
 
 
