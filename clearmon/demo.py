@@ -17,7 +17,6 @@ import logging
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from clearmon.progress import progress
+from service.zenoh_io import free_local_port
 
 log = logging.getLogger(__name__)
 
@@ -48,13 +48,6 @@ class DemoOptions:
     zenoh_port: int | None = None
     status_every_s: float = 2.0
     extra_env: dict[str, str] = field(default_factory=dict)
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def ensure_dataset(opts: DemoOptions) -> Path:
@@ -182,7 +175,7 @@ def run_demo(opts: DemoOptions) -> int:
     for sub in ("mcap", "run"):
         (data / sub).mkdir(parents=True, exist_ok=True)
     dataset = ensure_dataset(DemoOptions(**{**opts.__dict__, "data_dir": data}))
-    zport = opts.zenoh_port or free_port()
+    zport = opts.zenoh_port or free_local_port()
     zep = f"tcp/127.0.0.1:{zport}"
     base = f"http://127.0.0.1:{opts.port}"
     env = {"PYTHONUNBUFFERED": "1", **opts.extra_env}

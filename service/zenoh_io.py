@@ -400,3 +400,12 @@ def split_endpoints(values: Sequence[str]) -> tuple[str, ...]:
     for v in values:
         out.extend(p.strip() for p in v.split(",") if p.strip())
     return tuple(out)
+
+
+def free_local_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now (for loopback endpoints in tests and demos)."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])

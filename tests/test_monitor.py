@@ -4,12 +4,11 @@ Zenoh sessions on loopback (queries, status, liveliness, restart from the logs).
 from __future__ import annotations
 
 import json
-import socket
 import struct
-import time
 
 import numpy as np
 import pytest
+from _util import free_port, wait_for
 
 from schemas import keys
 from schemas.frames import encode_frame
@@ -26,12 +25,6 @@ except ImportError:  # pragma: no cover - tests/ as a package
 
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def frames_of(x, *, sensor="acc1", machine="stream-rig", n=512, rpm=None, seq0=0, t0=T0):
@@ -201,15 +194,6 @@ class TestHistory:
 
 
 # ---- in-process Zenoh -------------------------------------------------------------------------
-def wait_for(pred, timeout=10.0, step=0.05):
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
-
-
 @pytest.fixture
 def port():
     return free_port()

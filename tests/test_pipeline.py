@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _util import free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -34,12 +33,6 @@ T0 = 1_600_000_000 * 10**9
 RPMS = [1500.0, 1490.0, 1510.0]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def clearmon(*args: str, **kw) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "clearmon.cli", "--log-level", "INFO", *args],
@@ -49,15 +42,6 @@ def clearmon(*args: str, **kw) -> subprocess.Popen:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
         **kw,
     )
-
-
-def wait_for(pred, timeout=20.0, step=0.1):
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
 
 
 @pytest.fixture

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _util import free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -51,23 +52,6 @@ N = 512
 T0 = 1_700_000_000_000_000_000
 HOUR_NS = 3600 * 10**9
 FLUSH_S = 0.5
-
-
-def free_port() -> int:
-    """A free TCP port on loopback."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(pred, timeout: float = 20.0, step: float = 0.05) -> bool:
-    """Poll ``pred`` until true or ``timeout`` seconds pass."""
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
 
 
 def clearmon(*args: str) -> subprocess.Popen:
@@ -560,7 +544,7 @@ def test_block_publisher_survives_a_consumer_stalled_beyond_5_s():
         assert wait_for(lambda: pub.matching)
         t0 = time.monotonic()
         for i in range(n_frames):
-            pub.put(i.to_bytes(4, "little") + bytes(8000))
+            pub.put(i.to_bytes(4, "little") + bytes(65000))
         publish_s = time.monotonic() - t0
         assert wait_for(lambda: len(got) == n_frames, 20.0), len(got)
     assert stalled.is_set() and publish_s > 5.0  # the publisher was held, not cut off

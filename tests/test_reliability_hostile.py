@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 import re
-import socket
 import struct
 import time
 from collections import Counter
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _util import free_port, wait_for
 
 from schemas import keys
 from schemas.frames import FrameError, decode_frame, encode_frame
@@ -53,23 +53,6 @@ def three_sensor_machine() -> MachineConfig:
 
 
 M3 = three_sensor_machine()
-
-
-def free_port() -> int:
-    """A free TCP port on loopback."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(pred, timeout: float = 20.0, step: float = 0.05) -> bool:
-    """Poll ``pred`` until true or ``timeout`` seconds pass."""
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
 
 
 def frames(

@@ -2,31 +2,14 @@
 
 from __future__ import annotations
 
-import socket
-import time
-
 import pytest
+from _util import free_port, wait_for
 
 from clearmon.cli import main
 from service.audit import audit
 from service.mcap_log import iter_frames, iter_records
 from service.replay import Pacer, parse_rate
 from tests.test_audit import short_machine, write_log
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(cond, timeout: float = 15.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return bool(cond())
 
 
 class TestRate:

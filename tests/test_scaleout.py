@@ -23,13 +23,13 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
+from _util import free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -149,21 +149,6 @@ def _write_dataset(directory: Path, machine: MachineConfig, seed: int) -> dict[t
         ),
     )
     return expected
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(pred: Callable[[], object], timeout: float, step: float = 0.2) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
 
 
 def clearmon(*args: str, log: Path) -> subprocess.Popen:
