@@ -191,9 +191,10 @@ class QueryReply:
     payload: bytes
 
 
-def _open_interruptibly(cfg: Any) -> Any:
+def _open_interruptibly(cfg: Any, stop: threading.Event | None = None) -> Any:
     """``zenoh.open`` in a helper thread, so that signals (SIGTERM, Ctrl-C) are handled while
-    a client waits for its router: the native call would otherwise hold the main thread."""
+    a client waits for its router: the native call would otherwise hold the main thread.
+    Setting ``stop`` (e.g. from a signal handler) abandons the wait with KeyboardInterrupt."""
     box: dict[str, Any] = {}
     done = threading.Event()
 
@@ -209,7 +210,8 @@ def _open_interruptibly(cfg: Any) -> Any:
     t.start()
     try:
         while not done.wait(0.2):
-            pass
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt("stopped while joining the Zenoh network")
     except BaseException:
         # Interrupted while waiting: close the session if it opens after all.
         def closer() -> None:
@@ -233,9 +235,9 @@ class Node:
         How to join the network.
     """
 
-    def __init__(self, opts: TransportOptions):
+    def __init__(self, opts: TransportOptions, stop: threading.Event | None = None):
         self.opts = opts
-        self._session = _open_interruptibly(build_config(opts))
+        self._session = _open_interruptibly(build_config(opts), stop)
         self._entities: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
@@ -366,9 +368,9 @@ class Node:
 
 
 @contextmanager
-def open_node(opts: TransportOptions) -> Iterator[Node]:
-    """Open a :class:`Node` and always close it."""
-    node = Node(opts)
+def open_node(opts: TransportOptions, stop: threading.Event | None = None) -> Iterator[Node]:
+    """Open a :class:`Node` (abandoned if ``stop`` is set while joining) and always close it."""
+    node = Node(opts, stop)
     try:
         yield node
     finally:

@@ -355,7 +355,7 @@ def publish(
     from service.zenoh_io import open_node
 
     if node is None:
-        with open_node(transport) as own:
+        with open_node(transport, stop) as own:
             return publish(
                 frames,
                 machine,
