@@ -3,71 +3,28 @@
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import time
 
+from _util import free_port
+
 from service.mcap_read import iter_records
 
 
-def test_sigterm_while_waiting_for_the_router(tmp_path):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # nothing listens there
+def sigterm_while_waiting(tmp_path, *args: str) -> tuple[int, str]:
+    """Start ``clearmon ARGS`` as a client of a router that never comes (nothing listens on
+    the port, connect timeout -1), check it is still waiting after 3 s, send SIGTERM and
+    return its exit code and output."""
+    port = free_port()
     cfg = tmp_path / "client.json5"
     cfg.write_text(
         f'{{ mode: "client", connect: {{ endpoints: ["tcp/127.0.0.1:{port}"], timeout_ms: -1 }},'
         " scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }"
     )
     p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "clearmon.cli",
-            "monitor",
-            "--machine",
-            "paper-spur",
-            "--log-dir",
-            str(tmp_path / "logs"),
-            "--zenoh-config",
-            str(cfg),
-            "--mode",
-            "client",
-            "--connect",
-            f"tcp/127.0.0.1:{port}",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        time.sleep(3.0)
-        assert p.poll() is None  # still waiting for the router
-        p.send_signal(signal.SIGTERM)
-        out, _ = p.communicate(timeout=10)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    assert p.returncode == 0, out
-    assert "stopped while joining" in out
-    files = list((tmp_path / "logs").rglob("*.mcap"))
-    assert files and list(iter_records(tmp_path / "logs")) == []
-
-
-def test_simulator_sigterm_while_waiting_for_the_router(tmp_path):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    cfg = tmp_path / "client.json5"
-    cfg.write_text(
-        f'{{ mode: "client", connect: {{ endpoints: ["tcp/127.0.0.1:{port}"], timeout_ms: -1 }},'
-        " scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }"
-    )
-    p = subprocess.Popen(
-        [sys.executable, "-m", "clearmon.cli", "simulate", "--machine", "paper-spur",
-         "--source", "physics", "--zenoh-config", str(cfg), "--mode", "client",
-         "--connect", f"tcp/127.0.0.1:{port}"],
+        [sys.executable, "-m", "clearmon.cli", *args, "--zenoh-config", str(cfg),
+         "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
@@ -78,5 +35,23 @@ def test_simulator_sigterm_while_waiting_for_the_router(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode in (0, 130), out
+    return p.returncode, out
+
+
+def test_monitor_sigterm_while_waiting_for_the_router(tmp_path):
+    logs = tmp_path / "logs"
+    rc, out = sigterm_while_waiting(
+        tmp_path, "monitor", "--machine", "paper-spur", "--log-dir", str(logs)
+    )
+    assert rc == 0, out
+    assert "stopped while joining" in out
+    files = list(logs.rglob("*.mcap"))
+    assert files and list(iter_records(logs)) == []
+
+
+def test_simulator_sigterm_while_waiting_for_the_router(tmp_path):
+    rc, out = sigterm_while_waiting(
+        tmp_path, "simulate", "--machine", "paper-spur", "--source", "physics"
+    )
+    assert rc in (0, 130), out
     assert "Traceback" not in out
