@@ -84,6 +84,12 @@ MAX_ID_LEN = 64
 MAX_UNIT_LEN = 32
 
 _HEADER = struct.Struct("<4sBBHHHIQqddiBBBB")
+_F4 = np.dtype("<f4")
+_ADD_REDUCE = np.add.reduce
+_NEW = object.__new__
+#: Valid (machine, sensor, unit) per (id lengths, header id bytes), so a steady stream decodes its ids once.
+_ID_CACHE: dict[tuple[int, int, bytes], tuple[str, str, str]] = {}
+_ID_CACHE_MAX = 4096
 #: Size of the fixed part of the header (bytes).
 FIXED_HEADER_BYTES = _HEADER.size
 assert FIXED_HEADER_BYTES == 56
@@ -471,37 +477,56 @@ def decode_frame(buf: bytes | bytearray | memoryview, max_bytes: int = MAX_FRAME
         raise BadUnit(f"unit length {ulen} exceeds {MAX_UNIT_LEN}")
     if size < header_len:
         raise TruncatedHeader(f"{size} bytes < header_len {header_len}")
-    raw = bytes(buf[FIXED_HEADER_BYTES:header_len])
-    try:
-        machine = raw[:mlen].decode("ascii")
-        sensor = raw[mlen : mlen + slen].decode("ascii")
-    except UnicodeDecodeError:
-        raise BadIdentifier("machine or sensor id is not ASCII") from None
-    try:
-        unit = raw[mlen + slen :].decode("ascii")
-    except UnicodeDecodeError:
-        raise BadUnit("unit is not ASCII") from None
-    _check_ids(machine, sensor, unit)
+    id_bytes = bytes(buf[FIXED_HEADER_BYTES:header_len])
+    ids = _ID_CACHE.get((mlen, slen, id_bytes))
+    if ids is None:
+        ids = _decode_ids(id_bytes, mlen, slen)
+    machine, sensor, unit = ids
     _check_numbers(start_ns, fs, rpm, n, ch, ridx, flags)
     expected = n * ch * 4
     if size - header_len != expected:
         raise PayloadSizeMismatch(
             f"{size - header_len} sample bytes, expected {n} x {ch} x 4 = {expected}"
         )
-    samples = np.frombuffer(buf, dtype="<f4", count=n * ch, offset=header_len).reshape(n, ch)
-    if not np.isfinite(samples).all():
-        bad = int(np.count_nonzero(~np.isfinite(samples)))
+    flat = np.frombuffer(buf, dtype=_F4, count=n * ch, offset=header_len)
+    # The float64 sum of float32 samples cannot overflow, so it is finite exactly when every
+    # sample is; it costs less than an elementwise isfinite.
+    if not math.isfinite(_ADD_REDUCE(flat, dtype=np.float64)):
+        bad = int(np.count_nonzero(~np.isfinite(flat)))
         raise NonFiniteSamples(f"{bad} of {n * ch} samples are NaN or infinite")
-    return Frame(
+    samples = flat.reshape(n, ch)
+    # Every field is validated above: build the frozen frame without its __init__ checks.
+    frame = _NEW(Frame)
+    frame.__dict__.update(
         machine=machine,
         sensor=sensor,
-        seq=int(seq),
-        start_ns=int(start_ns),
-        sample_rate_hz=float(fs),
+        seq=seq,
+        start_ns=start_ns,
+        sample_rate_hz=fs,
         samples=samples,
         unit=unit,
-        rpm=None if math.isnan(rpm) else float(rpm),
+        rpm=None if rpm != rpm else rpm,
         end_of_record=bool(flags & FLAG_END_OF_RECORD),
-        record_index=int(ridx) if flags & FLAG_HAS_RECORD_INDEX else None,
-        version=int(version),
+        record_index=ridx if flags & FLAG_HAS_RECORD_INDEX else None,
+        version=version,
     )
+    return frame
+
+
+def _decode_ids(id_bytes: bytes, mlen: int, slen: int) -> tuple[str, str, str]:
+    """Decode and check the identifiers of a header; remember the valid ones."""
+    try:
+        machine = id_bytes[:mlen].decode("ascii")
+        sensor = id_bytes[mlen : mlen + slen].decode("ascii")
+    except UnicodeDecodeError:
+        raise BadIdentifier("machine or sensor id is not ASCII") from None
+    try:
+        unit = id_bytes[mlen + slen :].decode("ascii")
+    except UnicodeDecodeError:
+        raise BadUnit("unit is not ASCII") from None
+    _check_ids(machine, sensor, unit)
+    if len(_ID_CACHE) >= _ID_CACHE_MAX:  # a peer cycling through ids: start again
+        _ID_CACHE.clear()
+    ids = (machine, sensor, unit)
+    _ID_CACHE[(mlen, slen, id_bytes)] = ids
+    return ids

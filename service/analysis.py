@@ -88,9 +88,21 @@ class WindowAnalyzer:
         If a predicted line of a watched bearing lies above the Nyquist frequency.
     KeyError
         For an unknown sensor.
+
+    Notes
+    -----
+    ``plan_cache`` (a dict owned by the caller, keyed by ``(bearing_id, fs_hz)``) lets the
+    analyzers of several sensors of the same machine share their bearing plans: a plan depends
+    on the machine, the bearing and the sample rate only, and costs about 0.5 ms to make.
     """
 
-    def __init__(self, machine: MachineConfig, sensor_id: str, fs_hz: float):
+    def __init__(
+        self,
+        machine: MachineConfig,
+        sensor_id: str,
+        fs_hz: float,
+        plan_cache: dict[tuple[str, float], BearingPlan] | None = None,
+    ):
         self.machine = machine
         self.sensor_id = sensor_id
         self.fs_hz = float(fs_hz)
@@ -98,7 +110,13 @@ class WindowAnalyzer:
         self.window_samples = round(ind.window_s * self.fs_hz)
         self.hop_samples = max(1, round(ind.hop_s * self.fs_hz))
         self.bearing_ids = machine.sensor_bearings(sensor_id)
-        self.plans = {b: self._plan(b) for b in self.bearing_ids}
+        cache: dict[tuple[str, float], BearingPlan] = {} if plan_cache is None else plan_cache
+        self.plans: dict[str, BearingPlan] = {}
+        for b in self.bearing_ids:
+            plan = cache.get((b, self.fs_hz))
+            if plan is None:
+                plan = cache[(b, self.fs_hz)] = self._plan(b)
+            self.plans[b] = plan
         self.decimation = self._decimation()
 
     # ---- planning ---------------------------------------------------------------------

@@ -36,7 +36,7 @@ from schemas.errors import SchemaError
 from schemas.frames import FrameError, decode_frame
 from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES, IndicatorRecord
-from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, WindowAnalyzer
+from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
 from service.mcap_log import read_log_config
 from service.mcap_read import (
     META_SOFTWARE,
@@ -245,13 +245,14 @@ class _Session:
         self.timeout_s = float(params.get("reorder_timeout_s", DEFAULT_REORDER_TIMEOUT_S))
         self.streams: dict[str, SensorStream] = {}
         self.analyzers: dict[tuple[str, float], WindowAnalyzer | None] = {}
+        self._plans: dict[tuple[str, float], BearingPlan] = {}
         self.next_stale = -math.inf
 
     def analyzer(self, sensor: str, fs: float) -> WindowAnalyzer | None:
         key = (sensor, fs)
         if key not in self.analyzers:
             try:
-                self.analyzers[key] = WindowAnalyzer(self.machine, sensor, fs)
+                self.analyzers[key] = WindowAnalyzer(self.machine, sensor, fs, self._plans)
             except (AnalysisError, KeyError) as exc:
                 logger.warning("sensor %s at %g Hz cannot be analysed: %s", sensor, fs, exc)
                 self.analyzers[key] = None

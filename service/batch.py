@@ -12,7 +12,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from schemas.machine import MachineConfig
-from service.analysis import WindowAnalyzer, analyze_array
+from service.analysis import BearingPlan, WindowAnalyzer, analyze_array
 from service.readers import RawRecord, ReaderError, read_path
 
 log = logging.getLogger(__name__)
@@ -87,13 +87,14 @@ def analyze_paths(
     if sensor is not None:
         machine.sensor(sensor)  # KeyError early
     analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
+    plans: dict[tuple[str, float], BearingPlan] = {}  # shared by the sensors' analyzers
     for path in paths:
         for rec in read_path(path):
             for sid, col in _sensor_columns(machine, rec, sensor, channel):
                 fs = fs_hz or rec.fs_hz or machine.sensor(sid).sample_rate_hz
                 key = (sid, fs)
                 if key not in analyzers:
-                    analyzers[key] = WindowAnalyzer(machine, sid, fs)
+                    analyzers[key] = WindowAnalyzer(machine, sid, fs, plans)
                 use_rpm = rpm if rpm is not None else rec.rpm
                 results = analyze_array(
                     rec.data[:, col],

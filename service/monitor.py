@@ -44,7 +44,7 @@ from schemas import keys
 from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import BearingIndicators, IndicatorRecord, MonitorStatus
-from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, WindowAnalyzer
+from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.mcap_log import McapLogger
 from service.mcap_read import load_history
@@ -169,6 +169,9 @@ class MonitorCore:
         # bounded: a peer cycling through sample rates must not grow them without end
         self._analyzers: OrderedDict[tuple[str, float], WindowAnalyzer] = OrderedDict()
         self._bad_rates: OrderedDict[tuple[str, float], str] = OrderedDict()
+        # (bearing, fs) -> plan, shared by the analyzers of all sensors
+        self._plans: dict[tuple[str, float], BearingPlan] = {}
+        self._key_ids: dict[str, tuple[str, str]] = {}  # keys seen to match their frames
         self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
         #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
         self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
@@ -192,7 +195,9 @@ class MonitorCore:
             if key in self._bad_rates:
                 raise AnalysisError(self._bad_rates[key])
             try:
-                an = WindowAnalyzer(self.machine, sensor, fs_hz)
+                if len(self._plans) > 64 * max(1, len(self.machine.bearings)):
+                    self._plans.clear()  # a peer cycling through sample rates
+                an = WindowAnalyzer(self.machine, sensor, fs_hz, self._plans)
             except AnalysisError as exc:
                 self._bad_rates[key] = str(exc)
                 if len(self._bad_rates) > self._max_analyzers:
@@ -250,7 +255,7 @@ class MonitorCore:
         if frame.sensor not in self._sensor_ids:
             self._drop("unknown_sensor", f"frame of unknown sensor {frame.sensor!r}")
             return None, []
-        if key is not None:
+        if key is not None and self._key_ids.get(key) != (frame.machine, frame.sensor):
             parts = keys.split(key)
             if (
                 len(parts) == 4
@@ -260,11 +265,15 @@ class MonitorCore:
             ):
                 self._drop("key_mismatch", f"frame of {frame.sensor!r} arrived on {key}")
                 return None, []
-        try:
-            self.analyzer(frame.sensor, frame.sample_rate_hz)
-        except AnalysisError as exc:
-            self._drop("unanalysable_rate", str(exc))
-            return None, []
+            if len(self._key_ids) >= 4 * self._max_analyzers:
+                self._key_ids.clear()
+            self._key_ids[key] = (frame.machine, frame.sensor)
+        if (frame.sensor, frame.sample_rate_hz) not in self._analyzers:
+            try:
+                self.analyzer(frame.sensor, frame.sample_rate_hz)
+            except AnalysisError as exc:
+                self._drop("unanalysable_rate", str(exc))
+                return None, []
         with self.counters._lock:
             self.counters.frames_accepted += 1
         stream = self._streams.get(frame.sensor)
@@ -428,6 +437,54 @@ def load_logged_history(log_dir: Path, machine_id: str) -> list[IndicatorRecord]
 
 
 # ---- the Zenoh monitor ----------------------------------------------------------------------
+class FrameQueue:
+    """The bounded queue between the Zenoh callback and the worker.
+
+    A C ``SimpleQueue`` with a size check in front: put and get cost a fraction of a
+    microsecond, several times less than ``queue.Queue`` (whose locks and conditions are
+    Python code), which matters at tens of thousands of frames per second. The bound is
+    exact with one producer thread and can be passed by one item per further producer.
+
+    Parameters
+    ----------
+    maxsize : int
+        Items held at most (>= 1).
+    """
+
+    def __init__(self, maxsize: int):
+        if maxsize < 1:
+            raise ValueError(f"queue size must be >= 1, got {maxsize}")
+        self.maxsize = int(maxsize)
+        self._q: queue.SimpleQueue[tuple[float, str, bytes]] = queue.SimpleQueue()
+
+    def put(self, item: tuple[float, str, bytes], block_s: float) -> bool:
+        """Add ``item``, waiting up to ``block_s`` (s) for room; False if there was none."""
+        q = self._q
+        if q.qsize() >= self.maxsize:
+            deadline = time.monotonic() + block_s
+            while q.qsize() >= self.maxsize:
+                if time.monotonic() >= deadline:
+                    return False
+                time.sleep(0.001)
+        q.put(item)
+        return True
+
+    def get(self, timeout: float) -> tuple[float, str, bytes] | None:
+        """The oldest item, or None after ``timeout`` (s) without one."""
+        try:
+            return self._q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def qsize(self) -> int:
+        """Items held now."""
+        return self._q.qsize()
+
+    def empty(self) -> bool:
+        """Whether no item is held."""
+        return self._q.empty()
+
+
 @dataclass(frozen=True)
 class MonitorSettings:
     """Everything about a monitor except the machine and the transport.
@@ -525,7 +582,7 @@ class Monitor:
         self.core.on_problem = self._problem
         self.history = TrendHistory(machine.machine, s.history_max_points)
         self.started_ns = time.time_ns()
-        self._queue: queue.Queue[tuple[float, str, bytes]] = queue.Queue(maxsize=s.queue_size)
+        self._queue = FrameQueue(s.queue_size)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
         self._node: Node | None = None
@@ -626,9 +683,7 @@ class Monitor:
         t = time.monotonic()
         if self.first_frame_at is None:
             self.first_frame_at = t
-        try:
-            self._queue.put((t, key, payload), timeout=self.settings.queue_block_s)
-        except queue.Full:
+        if not self._queue.put((t, key, payload), self.settings.queue_block_s):
             self.core.counters.received()
             self.core.counters.drop("queue_full")
             self._problem("queue_full", f"queue full ({self._queue.maxsize}): frame on {key}")
@@ -643,21 +698,20 @@ class Monitor:
             stopping = self._stop.is_set()
             if stopping and (self._queue.empty() or time.monotonic() > self._drain_deadline):
                 break
-            try:
-                t_recv, key, raw = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                t_recv = None
-            if t_recv is not None:
+            item = self._queue.get(0.1)
+            if item is not None:
+                t_recv, key, raw = item
                 self._busy = True
                 try:
                     self._process(raw, key)
                 except Exception:  # never let one frame stop the monitor
                     log.exception("processing a frame failed")
                     self.core.counters.drop("internal_error")
-                self.last_done_at = time.monotonic()
-                self._lag_s = self.last_done_at - t_recv
+                now = self.last_done_at = time.monotonic()
+                self._lag_s = now - t_recv
                 self._busy = False
-            now = time.monotonic()
+            else:
+                now = time.monotonic()
             if now >= next_stale:
                 next_stale = now + 0.2
                 self._emit(self.core.flush_stale(now))

@@ -184,6 +184,11 @@ class Reorderer:
             self._released[s] = frame.start_ns
             out.append((frame, "seq_reset", 0))
             return out, None
+        if s == self.next_seq and not self._pending:  # in order, nothing held: the usual case
+            self._release(frame)
+            self.next_seq = s + 1
+            out.append((frame, None, 0))
+            return out, None
         if s in self._pending:
             return out, "duplicate"
         self._pending[s] = (frame, now)
@@ -205,13 +210,17 @@ class Reorderer:
         out = []
         while self.next_seq in self._pending:
             frame, _ = self._pending.pop(self.next_seq)
-            self._released[frame.seq] = frame.start_ns
-            if len(self._released) > RECENT_FRAMES:
-                self._released.popitem(last=False)
+            self._release(frame)
             out.append((frame, gap, missing))
             gap, missing = None, 0
             self.next_seq += 1
         return out
+
+    def _release(self, frame: Frame) -> None:
+        released = self._released
+        released[frame.seq] = frame.start_ns
+        if len(released) > RECENT_FRAMES:
+            released.popitem(last=False)
 
     def _skip_to_oldest(self) -> list[tuple[Frame, str | None, int]]:
         first = min(self._pending)
@@ -272,6 +281,7 @@ class RunWindower:
         self._active = False
         # run state
         self._fs = 0.0
+        self._tol_ns = 0.0
         self._ch = 0
         self._start_ns = 0
         self._total = 0  # samples in the run so far
@@ -305,10 +315,10 @@ class RunWindower:
             return None
         if frame.sample_rate_hz != self._fs:
             return "rate_change"
-        if frame.n_channels != self._ch:
+        if frame.samples.shape[1] != self._ch:
             return "channel_change"
-        dt = frame.start_ns - self.expected_start_ns()
-        tol = 0.5e9 / self._fs + TIME_TOLERANCE_NS
+        dt = frame.start_ns - (self._start_ns + round(self._total / self._fs * 1e9))
+        tol = self._tol_ns
         if dt > tol:
             return "time_jump"
         if dt < -tol:
@@ -340,6 +350,7 @@ class RunWindower:
         self._reset()
         self._active = True
         self._fs = frame.sample_rate_hz
+        self._tol_ns = 0.5e9 / self._fs + TIME_TOLERANCE_NS
         self._ch = frame.n_channels
         self._start_ns = frame.start_ns
         self._sz = self._sizes(self._fs)

@@ -155,6 +155,32 @@ class TestDecodeRules:
         with pytest.raises(fr.BadMagic):
             decode_frame(bytes(range(200)))
 
+    def test_largest_finite_samples_are_accepted(self, recwarn):
+        # the finiteness test sums in float64: float32 extremes must neither fail nor warn
+        big = np.full(4096, np.finfo(np.float32).max, np.float32)
+        big[::2] *= -1
+        got = decode_frame(_frame(samples=big)).samples[:, 0]
+        assert np.array_equal(got, big)
+        assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+    @pytest.mark.parametrize("pos", [0, 1, 500, 999])
+    @pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+    def test_non_finite_anywhere(self, pos, bad):
+        x = np.ones(1000, np.float32)
+        x[pos] = bad
+        raw = bytearray(_frame(samples=np.ones(1000, np.float32)))
+        off = len(raw) - 4000 + 4 * pos
+        raw[off : off + 4] = struct.pack("<f", bad)
+        with pytest.raises(fr.NonFiniteSamples, match="1 of 1000"):
+            decode_frame(bytes(raw))
+
+    def test_id_cache_keeps_id_boundaries(self):
+        # "ab" + "c" and "a" + "bc" have the same id bytes: they must decode apart
+        one = decode_frame(_frame(machine="ab", sensor="c"))
+        two = decode_frame(_frame(machine="a", sensor="bc"))
+        assert (one.machine, one.sensor) == ("ab", "c")
+        assert (two.machine, two.sensor) == ("a", "bc")
+
     def test_random_bytes_never_raise_anything_else(self):
         rng = np.random.default_rng(1)
         good = _frame()
