@@ -87,7 +87,8 @@ _HEADER = struct.Struct("<4sBBHHHIQqddiBBBB")
 _F4 = np.dtype("<f4")
 _ADD_REDUCE = np.add.reduce
 _NEW = object.__new__
-#: Valid (machine, sensor, unit) per (id lengths, header id bytes), so a steady stream decodes its ids once.
+#: Valid (machine, sensor, unit) per (id lengths, header id bytes): a steady stream
+#: decodes and checks its ids once.
 _ID_CACHE: dict[tuple[int, int, bytes], tuple[str, str, str]] = {}
 _ID_CACHE_MAX = 4096
 #: Size of the fixed part of the header (bytes).

@@ -185,9 +185,9 @@ class TrendHistory:
         (the hot path of the trend queryable; values are finite by construction)."""
         total, pts = self._select(bearing, q)
         body = ",".join(f'{{"t_ns":{t},"value":{v!r}}}' for t, v in pts)
-        head = json.dumps(
-            {"machine": self.machine, "bearing": bearing, "indicator": q.indicator}
-        )[:-1]
+        head = json.dumps({"machine": self.machine, "bearing": bearing, "indicator": q.indicator})[
+            :-1
+        ]
         return f'{head},"points":[{body}],"total":{total}}}'.encode()
 
     def _select(self, bearing: str, q: TrendQuery) -> tuple[int, list[tuple[int, float]]]:

@@ -852,7 +852,6 @@ def run_monitor(
     stop = stop_event or threading.Event()
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
-
         started = threading.Event()
 
         def _handler(signum: int, _frame: Any) -> None:
