@@ -21,13 +21,13 @@ from schemas.machine import MachineConfig
 from schemas.records import BearingIndicators
 from service.dsp.envelope import band_envelope
 from service.dsp.indicators import (
-    line_amplitude,
+    line_amplitudes,
     msb_se_band,
     msb_se_lines,
     time_indicators,
 )
 from service.dsp.segments import blocked_pairs, choose_segment_s
-from service.dsp.spectra import segment_spectra
+from service.dsp.spectra import mean0, segment_spectra
 
 log = logging.getLogger(__name__)
 
@@ -273,10 +273,12 @@ class WindowAnalyzer:
             raise AnalysisError(f"rpm must be positive and finite, got {rpm}")
         f_ref = rpm / 60.0
         ind = self.machine.indicator
-        td = time_indicators(x)
+        y = x - np.float32(x.mean(dtype=np.float64))
+        td = time_indicators(y, centered=True)
         # One FFT of the window serves the decimation (brick wall at the new Nyquist, every
         # line the MSB needs lies below 0.45 x the new rate) and every envelope band.
-        full = sp_fft.rfft(x - np.float32(x.mean(dtype=np.float64)))
+        full = sp_fft.rfft(y, overwrite_x=True)  # y is not used again
+        del y
         q = self.decimation
         if q > 1:
             m = n // q
@@ -308,7 +310,7 @@ class WindowAnalyzer:
             noverlap = round(ind.overlap * nperseg)
             if nperseg not in spectra:
                 X = segment_spectra(xd, nperseg, noverlap, single=True)
-                spectra[nperseg] = (X, np.abs(X).mean(axis=0))
+                spectra[nperseg] = (X, mean0(np.abs(X)))
             X, amp = spectra[nperseg]
             df = fs_d / nperseg
             fx = h * p.bpfo_per_ref_hz * f_ref
@@ -333,10 +335,10 @@ class WindowAnalyzer:
             key = (band, env_nperseg)
             if key not in env_amps:
                 E = segment_spectra(env, env_nperseg, round(ind.overlap * env_nperseg), single=True)
-                env_amps[key] = np.abs(E).mean(axis=0)
+                env_amps[key] = mean0(np.abs(E))
             env_df = fs_env / env_nperseg
             env_amp = float(
-                sum(line_amplitude(env_amps[key], env_df, f, tolerance=ind.tolerance) for f in fx)
+                sum(line_amplitudes(env_amps[key], env_df, fx, tolerance=ind.tolerance).tolist())
             )
             values = {
                 "msb_se": sb.msb_se,

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from service.dsp.spectra import mean0
+
 __all__ = ["MsbTerms", "msb", "msb_matrix", "msb_terms"]
 
 _TINY = 1e-300
@@ -71,9 +73,9 @@ def msb_terms(
     )
     pc2 = np.abs(Xc) ** 2
     term = prod * np.conj(Xc) ** 2
-    b = term.mean(axis=0)
-    se = (term / np.maximum(pc2, _TINY)).mean(axis=0)
-    denom = (pc2**2).mean(axis=0) * (np.abs(prod) ** 2).mean(axis=0)
+    b = mean0(term)
+    se = mean0(term / np.maximum(pc2, _TINY))
+    denom = mean0(pc2**2) * mean0(np.abs(prod) ** 2)
     coh = np.abs(b) ** 2 / np.maximum(denom, _TINY)
     return MsbTerms(msb=b, msb_se=se, coherence=np.minimum(coh, 1.0), n_segments=X.shape[0])
 

@@ -49,11 +49,14 @@ def band_envelope(
     R. B. Randall, J. Antoni, "Rolling element bearing diagnostics - a tutorial", MSSP 25
     (2011) 485-520, Sec. 3 (envelope analysis via the analytic signal of a band).
     """
-    x = np.asarray(x, dtype=np.float64)
+    if spectrum is None:
+        x = np.asarray(x, dtype=np.float64)
+        n = x.size
+    else:
+        n = np.shape(x)[-1]  # only the length is needed
     lo, hi = float(band_hz[0]), float(band_hz[1])
     if not (0.0 <= lo < hi <= fs_hz / 2.0 + 1e-9):
         raise ValueError(f"band must satisfy 0 <= low < high <= fs/2, got {band_hz} at {fs_hz} Hz")
-    n = x.size
     X = sp_fft.rfft(x) if spectrum is None else spectrum
     k_lo = int(np.ceil(lo * n / fs_hz))
     k_hi = min(int(np.floor(hi * n / fs_hz)), X.size - 1)
@@ -61,10 +64,13 @@ def band_envelope(
         raise ValueError(f"band {band_hz} holds no frequency bin for {n} samples at {fs_hz} Hz")
     width = k_hi - k_lo + 1
     # The envelope of a band of width B has content up to B: keep at least 2B (+ margin).
-    m = min(n, sp_fft.next_fast_len(max(2 * width + 8, 16)))
+    # 5-smooth length: pocketfft is several times slower on lengths with factors 7 and 11
+    m = min(n, sp_fft.next_fast_len(max(2 * width + 8, 16), real=True))
     Z = np.zeros(m, dtype=np.result_type(X.dtype, np.complex64))
     Z[:width] = X[k_lo : k_hi + 1]
     if k_lo == 0:
         Z[0] *= 0.5  # the DC bin is shared by the positive and negative halves
-    z = sp_fft.ifft(Z) * (2.0 * m / n)
-    return np.abs(z), fs_hz * m / n
+    z = sp_fft.ifft(Z, overwrite_x=True)
+    env = np.abs(z)
+    env *= env.dtype.type(2.0 * m / n)
+    return env, fs_hz * m / n

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.dsp.bispectrum import msb_terms
-from service.dsp.spectra import hann_gain, refine_line, refine_lines, segment_spectra
+from service.dsp.spectra import hann_gain, mean0, refine_line, refine_lines, segment_spectra
 
 __all__ = [
     "SidebandResult",
@@ -99,19 +99,18 @@ def msb_se_lines(
     fc = np.atleast_1d(np.asarray(carriers_hz, dtype=np.float64))
     fx = np.atleast_1d(np.asarray(fault_hz, dtype=np.float64))
     if amp is None:
-        amp = np.abs(X).mean(axis=0)
+        amp = mean0(np.abs(X))
     lo, hi = _band_bins(fc, np.maximum(tolerance * fc, df_hz), df_hz)
     k0, d0 = refine_lines(amp, lo, hi)
     fc_found = (k0 + d0) * df_hz
     half = np.maximum(tolerance * fx, 0.6 * df_hz)[None, :]
     up = fc_found[:, None] + fx[None, :]
     dn = fc_found[:, None] - fx[None, :]
-    k1, d1 = refine_lines(
-        amp, *_band_bins(up.ravel(), np.broadcast_to(half, up.shape).ravel(), df_hz)
-    )
-    k2, d2 = refine_lines(
-        amp, *_band_bins(dn.ravel(), np.broadcast_to(half, dn.shape).ravel(), df_hz)
-    )
+    # upper and lower sidebands in one pass (each band is searched on its own)
+    sides = np.concatenate((up.ravel(), dn.ravel()))
+    ks, ds = refine_lines(amp, *_band_bins(sides, np.tile(half.ravel(), 2 * fc.size), df_hz))
+    k1, k2 = ks[: up.size], ks[up.size :]
+    d1, d2 = ds[: up.size], ds[up.size :]
     kc = np.repeat(k0, fx.size)
     kp, km = k1, k2
     gain = hann_gain(d1) * hann_gain(d2)
@@ -208,6 +207,27 @@ def line_amplitude(
     return float(amp[k] / hann_gain(d))
 
 
+def line_amplitudes(
+    amp: NDArray[np.floating], df_hz: float, f_hz: ArrayLike, *, tolerance: float = 0.005
+) -> NDArray[np.float64]:
+    """:func:`line_amplitude` of several lines at once (the same values, one pass).
+
+    Parameters
+    ----------
+    amp : ndarray
+        Amplitude spectrum (mean ``|X|`` over segments).
+    df_hz : float
+        Bin spacing (Hz).
+    f_hz : array_like, shape (L,)
+        Predicted frequencies (Hz).
+    tolerance : float
+        Relative half-width of the search bands (at least 0.6 bin).
+    """
+    f = np.atleast_1d(np.asarray(f_hz, dtype=np.float64))
+    k, d = refine_lines(amp, *_band_bins(f, np.maximum(tolerance * f, 0.6 * df_hz), df_hz))
+    return amp[k].astype(np.float64) / hann_gain(d)
+
+
 def envelope_line_sum(
     envelope: ArrayLike,
     fs_env_hz: float,
@@ -237,20 +257,22 @@ def envelope_line_sum(
     Randall & Antoni, MSSP 25 (2011) 485-520 (envelope spectrum at the fault frequency).
     """
     E = segment_spectra(envelope, nperseg, noverlap)
-    amp = np.abs(E).mean(axis=0)
+    amp = mean0(np.abs(E))
     df = fs_env_hz / nperseg
     return float(
         sum(line_amplitude(amp, df, f, tolerance=tolerance) for f in np.atleast_1d(fault_hz))
     )
 
 
-def time_indicators(x: ArrayLike) -> dict[str, float]:
+def time_indicators(x: ArrayLike, *, centered: bool = False) -> dict[str, float]:
     """RMS, Pearson kurtosis, crest factor and peak of a window (mean removed).
 
     Parameters
     ----------
     x : array_like
         Window samples (any unit).
+    centered : bool
+        ``x`` already has its mean removed (the caller made the centred copy for other uses).
 
     Returns
     -------
@@ -270,7 +292,7 @@ def time_indicators(x: ArrayLike) -> dict[str, float]:
     if x.size == 0:
         return {"rms": 0.0, "kurtosis": 0.0, "crest_factor": 0.0, "peak": 0.0}
     # Work in the input's precision, accumulate in float64 (pairwise sums).
-    y = x - x.dtype.type(x.mean(dtype=np.float64))
+    y = x if centered else x - x.dtype.type(x.mean(dtype=np.float64))
     y2 = np.square(y)
     m2 = float(y2.sum(dtype=np.float64)) / y.size
     rms = float(np.sqrt(m2))

@@ -93,12 +93,17 @@ def _segment_spectra(
     w = _hann(nperseg, x.dtype.type)
     if detrend:
         segs = segs - segs.mean(axis=1, keepdims=True)
-    X = sp_fft.rfft(segs * w, axis=1)
+    X = sp_fft.rfft(segs * w, axis=1, overwrite_x=True)  # the product is a temporary
     X *= 2.0 / float(w.sum(dtype=np.float64))
     X[:, 0] *= 0.5
     if nperseg % 2 == 0:
         X[:, -1] *= 0.5
     return X
+
+
+def mean0(a: NDArray) -> NDArray:
+    """``a.mean(axis=0)`` (the same numbers) without ``numpy.mean``'s Python overhead."""
+    return np.add.reduce(a, axis=0) / a.shape[0]
 
 
 def hann_gain(delta: ArrayLike) -> NDArray[np.float64]:
@@ -193,8 +198,9 @@ def refine_lines(
         Offsets of the lines from them (bins, ``-0.5 .. 0.5``).
     """
     n = amp.shape[-1]
-    lo = np.clip(np.asarray(k_lo, dtype=np.intp), 1, n - 2)
-    hi = np.clip(np.asarray(k_hi, dtype=np.intp), 1, n - 2)
+    # ufunc minimum/maximum: np.clip's Python wrapper costs more than the work here
+    lo = np.minimum(np.maximum(np.asarray(k_lo, dtype=np.intp), 1), n - 2)
+    hi = np.minimum(np.maximum(np.asarray(k_hi, dtype=np.intp), 1), n - 2)
     hi = np.maximum(hi, lo)
     width = int((hi - lo).max()) + 1 if lo.size else 1
     # bins past a band's end repeat its last bin, which leaves the band's maximum unchanged
@@ -207,5 +213,5 @@ def refine_lines(
     nb = np.maximum(left, right)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(peak > 0, nb / np.where(peak > 0, peak, 1.0), 0.0)
-    delta = np.clip((2.0 * r - 1.0) / (1.0 + r), 0.0, 0.5)
+    delta = np.minimum(np.maximum((2.0 * r - 1.0) / (1.0 + r), 0.0), 0.5)
     return k, np.where(peak > 0, sign * delta, 0.0)
