@@ -13,6 +13,7 @@ from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from dashboard_api.cache import ResponseCache
 from dashboard_api.deps import require_token
 from dashboard_api.errors import ApiError
 from dashboard_api.routes import dashboard, events, health, machines, ops, trend
@@ -116,6 +117,7 @@ def create_app(
     )
     app.state.settings = settings
     app.state.client = client
+    app.state.cache = ResponseCache(settings.cache_s)
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:

@@ -1,4 +1,8 @@
-"""FastAPI dependencies: the settings, the monitor client, auth and validated path ids."""
+"""FastAPI dependencies: the settings, the monitor client, auth and validated path ids.
+
+They are ``async``: none of them blocks, and FastAPI runs a plain ``def`` dependency in the
+thread pool (one thread hop per dependency per request).
+"""
 
 from __future__ import annotations
 
@@ -19,12 +23,12 @@ _MACHINE_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
 _PART_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The app's settings (``app.state.settings``)."""
     return request.app.state.settings
 
 
-def get_client(request: Request) -> MonitorClient:
+async def get_client(request: Request) -> MonitorClient:
     """The app's monitor client (``app.state.client``)."""
     return request.app.state.client
 
@@ -49,7 +53,9 @@ def token_ok(request: Request, settings: Settings) -> bool:
     return any(token_matches(c, settings) for c in candidates)
 
 
-def require_token(request: Request, settings: Annotated[Settings, Depends(get_settings)]) -> None:
+async def require_token(
+    request: Request, settings: Annotated[Settings, Depends(get_settings)]
+) -> None:
     """Reject the request with 401 unless it carries the token (when one is configured)."""
     if not token_ok(request, settings):
         raise HTTPException(
@@ -59,7 +65,9 @@ def require_token(request: Request, settings: Annotated[Settings, Depends(get_se
         )
 
 
-def machine_id(machine: Annotated[str, Path(description="machine id, e.g. paper-spur")]) -> str:
+async def machine_id(
+    machine: Annotated[str, Path(description="machine id, e.g. paper-spur")],
+) -> str:
     """The ``machine`` path segment; ids outside ``[a-z0-9_-]{1,64}`` are unknown (404).
 
     Validating here also keeps Zenoh wildcards (``*``, ``**``) out of key expressions.
@@ -69,7 +77,7 @@ def machine_id(machine: Annotated[str, Path(description="machine id, e.g. paper-
     return machine
 
 
-def bearing_id(bearing: Annotated[str, Path(description="bearing id, e.g. B1")]) -> str:
+async def bearing_id(bearing: Annotated[str, Path(description="bearing id, e.g. B1")]) -> str:
     """The ``bearing`` path segment; ids outside ``[A-Za-z0-9_.-]{1,64}`` are unknown (404)."""
     if not _PART_RE.match(bearing):
         raise NotFound(f"unknown bearing {bearing[:80]!r}")

@@ -87,6 +87,9 @@ class Settings(BaseModel):
     heartbeat_s: float = Field(default=15.0, gt=0)
     #: Status messages older than this (s) mark a monitor as stale.
     status_stale_s: float = Field(default=30.0, gt=0)
+    #: Longest time (s) a bearing's trend/health answer is served again while no new record
+    #: of the bearing arrives (see :mod:`dashboard_api.cache`); 0 turns the cache off.
+    cache_s: float = Field(default=2.0, ge=0, le=3600)
 
     @model_validator(mode="after")
     def _pages(self) -> Settings:

@@ -120,6 +120,7 @@ class MonitorClient:
         self._status: dict[tuple[str, str], CachedStatus] = {}
         self._alive: set[tuple[str, str]] = set()
         self._latest: dict[tuple[str, str], IndicatorRecord] = {}
+        self._versions: dict[tuple[str, str | None], int] = {}  # records seen per bearing
         self._listeners: dict[int, tuple[str, Listener]] = {}
         self._ids = itertools.count(1)
         self._closed = False
@@ -185,6 +186,9 @@ class MonitorClient:
             log.warning("ignoring a record whose ids do not match its key %s", sample.key_expr)
             return
         with self._lock:
+            for v in (ident, (rec.machine, None)):
+                if v in self._versions or len(self._versions) < MAX_CACHE:
+                    self._versions[v] = self._versions.get(v, 0) + 1
             old = self._latest.get(ident)
             if (old is None and len(self._latest) < MAX_CACHE) or (
                 old is not None and rec.window_start_ns >= old.window_start_ns
@@ -196,6 +200,12 @@ class MonitorClient:
                 cb(rec)
             except Exception:  # a listener must never break the subscriber
                 log.exception("indicator listener failed")
+
+    def record_version(self, machine: str, bearing: str | None = None) -> int:
+        """How many records of ``bearing`` (None: of any bearing of ``machine``) the
+        subscription has seen: an answer built from the monitors is current while it holds."""
+        with self._lock:
+            return self._versions.get((machine, bearing), 0)
 
     def add_listener(self, machine: str, callback: Listener) -> int:
         """Call ``callback(record)`` (on a Zenoh thread) for each new record of ``machine``."""

@@ -305,7 +305,9 @@ class TestHealth:
         assert ind["msb_se"]["ratio"] is None
         assert d["state"] == "ok"
 
-    def test_iso_zone_with_velocity(self, fake: FakeMonitor, api: TestClient) -> None:
+    def test_iso_zone_with_velocity(self, fake: FakeMonitor, client: MonitorClient) -> None:
+        # a monitor's info changing without a new record shows after cache_s: no cache here
+        api = TestClient(create_app(build_settings(cache_s=0), client))
         fake.extra_info = {"indicators": ["velocity_rms"]}
         try:
             b1 = api.get(f"{BASE}/bearings/B1/health").json()

@@ -43,6 +43,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds to wait for monitors' replies (default 2)",
     )
+    parser.add_argument(
+        "--cache-s",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="serve a bearing's trend/health answer again for up to S seconds while no new "
+        "record of it arrives (default 2; 0: off)",
+    )
     add_transport_arguments(parser)
 
 
@@ -104,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
             token=token,
             allow_insecure=args.allow_insecure,
             query_timeout_s=args.query_timeout,
+            cache_s=args.cache_s,
         )
         return serve(settings, transport_options(args, serve=False))
     except InsecureBindError as exc:

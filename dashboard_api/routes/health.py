@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 
 from dashboard_api import health
+from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.models import (
     ErrorOut,
@@ -84,8 +85,12 @@ def _rule(settings: Settings, indicator: str) -> health.Rule:
     responses={404: {"model": ErrorOut, "description": "unknown machine or bearing"}},
     summary="A bearing's health state",
 )
-def get_health(
-    machine: MachineDep, bearing: BearingDep, client: ClientDep, settings: SettingsDep
+async def get_health(
+    request: Request,
+    machine: MachineDep,
+    bearing: BearingDep,
+    client: ClientDep,
+    settings: SettingsDep,
 ) -> Response:
     """Latest values, change from the bearing's baseline and an ok / watch / alarm state.
 
@@ -94,6 +99,15 @@ def get_health(
     (thresholds in ``docs/api.md``). The bearing's state is the worst of its indicators'.
     The ISO 10816-3 zone is given when a monitor serves ``velocity_rms`` (mm/s).
     """
+    return await cached_answer(
+        request,
+        request.app.state.cache,
+        lambda: client.record_version(machine, bearing),
+        lambda: _health(client, settings, machine, bearing),
+    )
+
+
+def _health(client: MonitorClient, settings: Settings, machine: str, bearing: str) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     n = settings.baseline_windows

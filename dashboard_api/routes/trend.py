@@ -5,8 +5,9 @@ from __future__ import annotations
 from datetime import UTC, datetime, timedelta
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 
+from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import BadParameter
 from dashboard_api.models import (
@@ -21,7 +22,8 @@ from dashboard_api.models import (
     json_response,
 )
 from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, trend_page
-from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE
+from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE, Settings
+from dashboard_api.zenoh_client import MonitorClient
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
 
@@ -59,7 +61,8 @@ def to_ns(dt: datetime, name: str) -> int:
     responses=_ERRORS,
     summary="One page of a bearing's indicator trend",
 )
-def get_trend(
+async def get_trend(
+    request: Request,
     machine: MachineDep,
     bearing: BearingDep,
     client: ClientDep,
@@ -84,6 +87,25 @@ def get_trend(
     of the following page, ``null`` on the last one. When both ends are given the range is
     at most ``max_range_days`` (default 3660 days).
     """
+    return await cached_answer(
+        request,
+        request.app.state.cache,
+        lambda: client.record_version(machine, bearing),
+        lambda: _trend(client, settings, machine, bearing, indicator, start, end, limit, cursor),
+    )
+
+
+def _trend(
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    bearing: str,
+    indicator: str,
+    start: datetime | None,
+    end: datetime | None,
+    limit: int | None,
+    cursor: str | None,
+) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     view.check_indicator(indicator)
@@ -122,7 +144,8 @@ def get_trend(
     responses=_ERRORS,
     summary="Monotonicity of a bearing's indicator trend",
 )
-def get_monotonicity(
+async def get_monotonicity(
+    request: Request,
     machine: MachineDep,
     bearing: BearingDep,
     client: ClientDep,
@@ -130,8 +153,27 @@ def get_monotonicity(
     indicator: Indicator = "msb_se",
     method: Method = "sign",
     smooth: Smooth = 1,
-) -> MonotonicityOut:
+) -> Response:
     """Monotonicity (0..1) over the trend's latest ``max_series`` points (default 50 000)."""
+    return await cached_answer(
+        request,
+        request.app.state.cache,
+        lambda: client.record_version(machine, bearing),
+        lambda: json_response(
+            _monotonicity(client, settings, machine, bearing, indicator, method, smooth)
+        ),
+    )
+
+
+def _monotonicity(
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    bearing: str,
+    indicator: str,
+    method: str,
+    smooth: int,
+) -> MonotonicityOut:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     view.check_indicator(indicator)
@@ -154,14 +196,26 @@ def get_monotonicity(
     responses={404: _ERRORS[404]},
     summary="Table 11: monotonicity of every bearing x indicator",
 )
-def get_comparison(
+async def get_comparison(
+    request: Request,
     machine: MachineDep,
     client: ClientDep,
     settings: SettingsDep,
     method: Method = "sign",
     smooth: Smooth = 1,
-) -> ComparisonOut:
+) -> Response:
     """MSB-SE, envelope BPFO, RMS and kurtosis monotonicity of every bearing (Table 11)."""
+    return await cached_answer(
+        request,
+        request.app.state.cache,
+        lambda: client.record_version(machine),
+        lambda: json_response(_comparison(client, settings, machine, method, smooth)),
+    )
+
+
+def _comparison(
+    client: MonitorClient, settings: Settings, machine: str, method: str, smooth: int
+) -> ComparisonOut:
     view = machine_view(client, machine)
     indicators = [i for i in COMPARED_INDICATORS if i in view.indicators]
     rows = []
