@@ -13,6 +13,9 @@ Set-up, all on loopback:
 - ``python -m bench.bench_api --minimal-server PORT DIR`` in a separate process: uvicorn with
   a FastAPI app whose two routes (same paths) return the bytes the real API answered, from
   memory (``async def`` returning a pre-built ``Response``: the ceiling of FastAPI here);
+- a second ``clearmon api`` with ``--cache-s 0``, measured against the same minimal server:
+  every request asks the monitor, which is what a request costs when a new record arrived
+  since the previous one (the ``*_uncached`` figures);
 - one keep-alive ``httpx`` client in this process sends sequential requests.
 
 After a warm-up, the two servers are measured in alternating blocks of ``n`` requests
@@ -153,11 +156,14 @@ def server_process(args: list[str], url: str, ready_path: str) -> Iterator[str]:
 
 
 @contextmanager
-def real_api(zenoh_port: int) -> Iterator[str]:
-    """``clearmon api`` on a free port, connected to the monitor at ``zenoh_port``."""
+def real_api(zenoh_port: int, cache_s: float | None = None) -> Iterator[str]:
+    """``clearmon api`` on a free port, connected to the monitor at ``zenoh_port``
+    (``cache_s``: its ``--cache-s``; None: the default)."""
     port = free_port()
     args = ["clearmon.cli", "--log-level", "WARNING", "api", "--port", str(port)]
     args += ["--connect", f"tcp/127.0.0.1:{zenoh_port}"]
+    if cache_s is not None:
+        args += ["--cache-s", str(cache_s)]
     with server_process(args, f"http://127.0.0.1:{port}", "/readyz") as url:
         yield url
 
@@ -313,7 +319,12 @@ def run(quick: bool = False, tiny: bool = False) -> dict:
         "trend": f"/api/machines/{m}/bearings/{b}/trend?indicator=msb_se&limit={POINTS}",
         "health": f"/api/machines/{m}/bearings/{b}/health",
     }
-    with quiet_http_log(), seeded_monitor(machine) as (_mon, zport), real_api(zport) as api_url:
+    with (
+        quiet_http_log(),
+        seeded_monitor(machine) as (_mon, zport),
+        real_api(zport) as api_url,
+        real_api(zport, cache_s=0) as uncached_url,
+    ):
         bodies = {}
         for path in paths.values():
             r = httpx.get(api_url + path, timeout=30)
@@ -325,6 +336,10 @@ def run(quick: bool = False, tiny: bool = False) -> dict:
             raise RuntimeError(f"trend has {len(trend['points'])} points, expected {POINTS}")
         with minimal_server(bodies) as mini_url:
             res = measure_pair(api_url, mini_url, paths, n, repeat, warmup)
+            # every request asks the monitor (a new record before each poll, or --cache-s 0)
+            miss = measure_pair(uncached_url, mini_url, paths, n, repeat, warmup)
+    for name, fig in miss.items():
+        res[f"{name}_uncached"] = fig
     res["trend"]["bytes"] = len(bodies[paths["trend"].split("?")[0]])
     res["health"]["bytes"] = len(bodies[paths["health"].split("?")[0]])
     return {
