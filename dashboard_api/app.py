@@ -24,7 +24,8 @@ log = logging.getLogger(__name__)
 
 DESCRIPTION = """Streaming condition monitoring of gearbox ball-bearing clearance (MSB-SE).
 
-The API keeps no state of its own: every answer comes from the monitors over Zenoh.
+The API keeps no state of its own: every answer comes from the monitors over Zenoh (a
+bearing's answers are reused until its next record arrives, for at most a few seconds).
 Unknown machines, bearings and indicators are 404; bad parameters 422. When a token is
 configured every route but `/healthz` needs `Authorization: Bearer <token>`.
 """

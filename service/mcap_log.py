@@ -45,7 +45,6 @@ import mcap
 import numpy as np
 from mcap.records import Channel, Metadata, Schema
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import IndicatorRecord
@@ -68,6 +67,7 @@ from service.mcap_read import (
     read_metadata,
     scan_file,
 )
+from service.mcap_writer import McapWriter
 
 __all__ = [
     "LogReadError",
@@ -101,7 +101,7 @@ def _software_version() -> str:
         return "0.0.0+unknown"
 
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "none": ""}  # option name -> MCAP chunk compression
 #: Suffix of a file being rewritten by :func:`recover_file`.
 RECOVERING_SUFFIX = ".recovering"
 #: Suffix given to a file that could not be read at all, or to a kept original.
@@ -109,7 +109,12 @@ CORRUPT_SUFFIX = ".corrupt"
 
 
 # ---- protobuf, by hand (wire format: developers.google.com/protocol-buffers/docs/encoding) ---
+_VARINT1 = [bytes((v,)) for v in range(0x80)]
+
+
 def _varint(v: int) -> bytes:
+    if 0 <= v < 0x4000:  # lengths and keys: one or two bytes
+        return _VARINT1[v] if v < 0x80 else bytes(((v & 0x7F) | 0x80, v >> 7))
     v &= 0xFFFFFFFFFFFFFFFF  # negative int32/int64: two's complement, 10 bytes
     out = bytearray()
     while v > 0x7F:
@@ -431,7 +436,7 @@ class McapLogger:
         self.messages_dropped = 0
         self.files_opened = 0
         self._file: IO[bytes] | None = None
-        self._writer: Writer | None = None
+        self._writer: McapWriter | None = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._seq: dict[int, int] = {}
@@ -616,10 +621,7 @@ class McapLogger:
 
     def _after_write(self) -> None:
         now = time.monotonic()
-        try:
-            size = self._file.tell() if self._file is not None else 0
-        except (OSError, ValueError):
-            size = 0
+        size = self._writer.bytes_written if self._writer is not None else 0
         if size >= self.rotate_bytes or now - self._opened_mono >= self.rotate_s:
             self._rotate()
         elif now - self._last_flush_mono >= self.flush_s:
@@ -652,7 +654,7 @@ class McapLogger:
             fh = self._opener(path) if self._opener is not None else open(path, "xb")
             self._file = fh
             self.path = path
-            writer = Writer(
+            writer = McapWriter(
                 fh, chunk_size=self.chunk_size, compression=_COMPRESSION[self.compression]
             )
             writer.start(profile="", library=f"clearmon/{_software_version()}")
@@ -765,7 +767,7 @@ def recover_file(path: str | os.PathLike[str], keep_original: bool = False) -> P
     try:
         items = scan_file(src, res, raw_records=True)
         with open(tmp, "wb") as fh:
-            writer = Writer(fh, compression=CompressionType.ZSTD)
+            writer = McapWriter(fh)
             writer.start(profile="", library=f"clearmon/{_software_version()} (recovered)")
             schema_ids: dict[int, int] = {}
             channel_ids: dict[int, int] = {}
