@@ -7,7 +7,8 @@ bearings; 20 s windows), over TCP on loopback (shared memory as Zenoh's default 
 
 1. ``bare``: a Zenoh subscriber whose callback only counts frames and bytes (the ceiling).
 2. ``monitor_ingest``: a :class:`service.monitor.Monitor` with the publisher at ``max`` rate,
-   without MCAP, indicators off (decode, validate, reorder, window) and on.
+   without MCAP, indicators off (decode, validate, reorder, window) and on; and indicators
+   off with every frame logged to MCAP (zstd) in a temporary directory.
 3. ``realtime``: ``N`` sensors published at real time into a monitor with indicators on;
    the monitor keeps up when every window is computed, nothing is dropped and the backlog
    left after the publisher's last frame clears within one hop.
@@ -24,6 +25,7 @@ import argparse
 import json
 import logging
 import socket
+import statistics
 import subprocess
 import sys
 import threading
@@ -159,16 +161,26 @@ def bare(n_sensors: int, seconds: float) -> dict[str, Any]:
     }
 
 
-def monitor_ingest(n_sensors: int, seconds: float, indicators: bool) -> dict[str, Any]:
-    """A monitor fed at ``max`` rate: frames/s and MB/s from first frame to last processed."""
+def monitor_ingest(
+    n_sensors: int, seconds: float, indicators: bool, log: bool = False
+) -> dict[str, Any]:
+    """A monitor fed at ``max`` rate: frames/s and MB/s from first frame to last processed
+    (``log``: writing every frame and record to MCAP in a temporary directory)."""
+    import tempfile
+
     from service.monitor import Monitor, MonitorSettings
     from service.zenoh_io import loopback_options
 
     port = _free_port()
     machine = bench_machine(n_sensors)
     total = n_sensors * round(seconds / FRAME_S)
+    tmp = tempfile.TemporaryDirectory(prefix="clearmon-bench-") if log else None
     settings = MonitorSettings(
-        monitor_id="bench", status_interval_s=3600, compute_indicators=indicators
+        monitor_id="bench",
+        status_interval_s=3600,
+        compute_indicators=indicators,
+        log_dir=Path(tmp.name) if tmp is not None else None,
+        load_history=False,
     )
     with Monitor(machine, loopback_options(port, serve=True), settings) as mon:
         proc = _spawn_publisher(port, n_sensors, seconds, "max")
@@ -181,11 +193,14 @@ def monitor_ingest(n_sensors: int, seconds: float, indicators: bool) -> dict[str
         pub = _finish(proc, 60)
         c = mon.core.counters.snapshot()
         t0, t1 = mon.first_frame_at or 0.0, mon.last_done_at or 0.0
+    if tmp is not None:
+        tmp.cleanup()
     dt = max(t1 - t0, 1e-9)
     frame_bytes = len(encode_frame("bench", "s000", 0, 0, FS, np.zeros(round(FRAME_S * FS))))
     data_s = c["frames_accepted"] * FRAME_S / n_sensors
     return {
         "indicators": indicators,
+        "mcap": log,
         "frames": c["frames_received"],
         "dropped": c["frames_dropped"],
         "windows": c["windows_computed"]
@@ -252,22 +267,52 @@ def run(quick: bool = False) -> dict[str, Any]:
     """
     logging.getLogger("service").setLevel(logging.WARNING)
     n_ingest, s_ingest = (20, 20.0) if quick else (40, 40.0)
-    b = bare(n_ingest, s_ingest)
-    plain = monitor_ingest(n_ingest, s_ingest, indicators=False)
-    full = monitor_ingest(n_ingest, s_ingest, indicators=True)
+    repeat = 3 if quick else 5
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in ("bare", "plain", "logged", "full")}
+    for _ in range(repeat):  # interleaved, so a noisy neighbour hits every variant alike
+        runs["bare"].append(bare(n_ingest, s_ingest))
+        runs["plain"].append(monitor_ingest(n_ingest, s_ingest, indicators=False))
+        runs["logged"].append(monitor_ingest(n_ingest, s_ingest, indicators=False, log=True))
+        runs["full"].append(monitor_ingest(n_ingest, s_ingest, indicators=True))
+
+    def median_run(name: str) -> dict[str, Any]:
+        """The run with the median frames/s, with the spread over all runs."""
+        rs = sorted(runs[name], key=lambda r: r["frames_per_s"])
+        out = dict(rs[len(rs) // 2])
+        out["frames_per_s_min"] = rs[0]["frames_per_s"]
+        out["frames_per_s_max"] = rs[-1]["frames_per_s"]
+        out["repeat"] = len(rs)
+        return out
+
+    def ratio(name: str) -> dict[str, float]:
+        """Median, min and max over repeats of frames/s against the bare run of that repeat."""
+        rs = [
+            r["frames_per_s"] / max(b["frames_per_s"], 1)
+            for r, b in zip(runs[name], runs["bare"], strict=True)
+        ]
+        return {
+            "median": round(statistics.median(rs), 3),
+            "min": round(min(rs), 3),
+            "max": round(max(rs), 3),
+        }
+
+    b, plain, logged, full = (median_run(k) for k in ("bare", "plain", "logged", "full"))
     rt_counts = [100] if quick else [100, 150]
     rt = [realtime(n, 21.0 if quick else 41.0) for n in rt_counts]
     out = {
         "frame": {"fs_hz": FS, "frame_s": FRAME_S, "machine": "huddersfield-2stage x N"},
         "bare": b,
         "monitor_no_indicators": plain,
+        "monitor_no_indicators_mcap": logged,
         "monitor": full,
-        "ratio_no_indicators": round(plain["frames_per_s"] / max(b["frames_per_s"], 1), 3),
-        "ratio": round(full["frames_per_s"] / max(b["frames_per_s"], 1), 3),
+        "ratio_no_indicators": ratio("plain"),
+        "ratio_no_indicators_mcap": ratio("logged"),
+        "ratio": ratio("full"),
         "realtime": rt,
     }
     out["goals"] = {
-        "ingest_ge_50pct_of_bare": out["ratio"] >= 0.5,
+        "ingest_ge_50pct_of_bare": out["ratio"]["median"] >= 0.5,
+        "ingest_without_indicators_ge_50pct_of_bare": out["ratio_no_indicators"]["median"] >= 0.5,
         "realtime_ge_100_sensors": any(r["kept_up"] and r["sensors"] >= 100 for r in rt),
     }
     return out

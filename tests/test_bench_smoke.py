@@ -24,13 +24,13 @@ def test_bench_api_tiny() -> None:
 
     res = bench_api.run(quick=True, tiny=True)
     assert res["points"] == bench_api.POINTS
-    for name in ("trend", "health"):
+    for name in ("trend", "health", "trend_uncached", "health_uncached"):
         r = res[name]
         for who in ("api", "minimal"):
             for key in ("req_s", "req_s_min", "req_s_max", "p50_ms", "p99_ms"):
                 assert _positive(r[who][key]), (name, who, key, r[who][key])
             assert r[who]["p50_ms"] <= r[who]["p99_ms"]
-        assert _positive(r["ratio"]) and _positive(r["bytes"])
+        assert _positive(r["ratio"]) and (name.endswith("_uncached") or _positive(r["bytes"]))
         assert r["ratio_min"] <= r["ratio"] <= r["ratio_max"]
 
 
