@@ -330,7 +330,8 @@ class HealthOut(BaseModel):
                 }
             ],
             "iso10816": None,
-            "iso10816_note": "velocity RMS is not among the monitor's indicators",
+            "iso10816_note": "no velocity RMS for this bearing (its sensor's unit is not an "
+            "acceleration, or no window yet)",
         }
     )
     machine: str

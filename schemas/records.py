@@ -19,6 +19,7 @@ INDICATOR_NAMES: tuple[str, ...] = (
     "kurtosis",
     "crest_factor",
     "peak",
+    "velocity_rms",
 )
 
 
@@ -26,7 +27,8 @@ class BearingIndicators(BaseModel):
     """Indicators of one bearing over one window (units of the sensor where dimensional).
 
     Every value is finite: NaN and infinity are rejected, so a record's JSON is always
-    valid JSON that reads back into the same record.
+    valid JSON that reads back into the same record. ``velocity_rms`` alone may be absent
+    (None), for sensors that do not measure acceleration.
     """
 
     model_config = ConfigDict(frozen=True, allow_inf_nan=False)
@@ -38,6 +40,12 @@ class BearingIndicators(BaseModel):
     kurtosis: float = Field(description="Pearson kurtosis of the window (3 for Gaussian)")
     crest_factor: float = Field(description="peak / rms")
     peak: float = Field(description="largest absolute sample (unit)")
+    velocity_rms: float | None = Field(
+        default=None,
+        ge=0,
+        description="broadband vibration velocity RMS, 10-1000 Hz (mm/s, ISO 10816-3); None "
+        "when the sensor's unit is not an acceleration (g, m/s^2, mm/s^2)",
+    )
 
 
 class IndicatorRecord(BaseModel):

@@ -28,6 +28,7 @@ from service.dsp.indicators import (
 )
 from service.dsp.segments import blocked_pairs, choose_segment_s
 from service.dsp.spectra import mean0, segment_spectra
+from service.dsp.velocity import ISO10816_BAND_HZ, unit_to_m_s2, velocity_rms_mm_s
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +111,8 @@ class WindowAnalyzer:
         self.window_samples = round(ind.window_s * self.fs_hz)
         self.hop_samples = max(1, round(ind.hop_s * self.fs_hz))
         self.bearing_ids = machine.sensor_bearings(sensor_id)
+        #: Size of the sensor's unit in m/s^2 (None: not an acceleration, no velocity RMS).
+        self.unit_m_s2 = unit_to_m_s2(machine.sensor(sensor_id).unit)
         cache: dict[tuple[str, float], BearingPlan] = {} if plan_cache is None else plan_cache
         self.plans: dict[str, BearingPlan] = {}
         for b in self.bearing_ids:
@@ -225,6 +228,7 @@ class WindowAnalyzer:
             "tolerance": ind.tolerance,
             "overlap": ind.overlap,
             "decimation": self.decimation,
+            "velocity_band_hz": list(ISO10816_BAND_HZ) if self.unit_m_s2 is not None else None,
             "bearings": {
                 b: {
                     "nperseg": p.nperseg,
@@ -279,6 +283,8 @@ class WindowAnalyzer:
         # line the MSB needs lies below 0.45 x the new rate) and every envelope band.
         full = sp_fft.rfft(y, overwrite_x=True)  # y is not used again
         del y
+        if self.unit_m_s2 is not None:
+            td["velocity_rms"] = velocity_rms_mm_s(full, n, self.fs_hz, self.unit_m_s2)
         q = self.decimation
         if q > 1:
             m = n // q
@@ -346,7 +352,7 @@ class WindowAnalyzer:
                 "bpfo_envelope": env_amp,
                 **td,
             }
-            bad = [k for k, v in values.items() if not math.isfinite(v)]
+            bad = [k for k, v in values.items() if v is not None and not math.isfinite(v)]
             if bad:
                 raise AnalysisError(f"bearing {bid}: non-finite indicator(s) {bad}")
             out[bid] = done[same] = BearingIndicators(**values)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 from schemas.records import INDICATOR_NAMES, IndicatorRecord, TrendPoint, TrendReply
 
+_NAN = float("nan")  # an absent value (velocity RMS of a sensor that is no accelerometer)
+
 #: Default and largest number of points in one reply.
 DEFAULT_LIMIT = 10_000
 MAX_LIMIT = 1_000_000
@@ -110,7 +112,9 @@ class _BearingSeries:
     def add(self, rec: IndicatorRecord) -> bool:
         key = (rec.window_start_ns, rec.sensor)
         ind = rec.indicators
-        vals = tuple(float(getattr(ind, name)) for name in INDICATOR_NAMES)
+        vals = tuple(
+            _NAN if (v := getattr(ind, name)) is None else float(v) for name in INDICATOR_NAMES
+        )
         if not self.keys or key > self.keys[-1]:  # the usual case: in time order
             self.keys.append(key)
             self.values.append(vals)
@@ -182,9 +186,13 @@ class TrendHistory:
 
     def query_json(self, bearing: str, q: TrendQuery) -> bytes:
         """:meth:`query` as :class:`~schemas.records.TrendReply` JSON, built without models
-        (the hot path of the trend queryable; values are finite by construction)."""
+        (the hot path of the trend queryable). Values are finite by construction, except an
+        absent velocity RMS, written as ``null``."""
         total, pts = self._select(bearing, q)
-        body = ",".join(f'{{"t_ns":{t},"value":{v!r}}}' for t, v in pts)
+        body = ",".join(
+            f'{{"t_ns":{t},"value":{v!r}}}' if v == v else f'{{"t_ns":{t},"value":null}}'
+            for t, v in pts
+        )
         head = json.dumps({"machine": self.machine, "bearing": bearing, "indicator": q.indicator})[
             :-1
         ]

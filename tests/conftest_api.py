@@ -65,7 +65,7 @@ def series(bearing: str, indicator: str, k: int) -> float:
     - B2: everything flat with alternation: ok.
     - B3: MSB-SE steps x5 at window 40: watch.
     - B4: MSB-SE is 0 (no baseline ratio), RMS is NaN in window 30.
-    - ``velocity_rms`` (served only when listed in ``extra_info["indicators"]``): B1 grows
+    - ``velocity_rms`` (null points unless listed in ``extra_info["indicators"]``): B1 grows
       as 1 + 0.05 k mm/s, the others 0.5 + 0.001 k.
     """
     alt = 1.0 if k % 2 == 0 else -1.0
@@ -177,8 +177,16 @@ class FakeMonitor:
         end = int(p.get("end_ns")) if p.get("end_ns") else None
         limit = int(p.get("limit")) if p.get("limit") else None
         offset = int(p.get("offset") or 0)
+        # velocity RMS: null points (a sensor that is no accelerometer) unless extra_info
+        # lists it, as the tests of the ISO zone do
+        absent = indicator == "velocity_rms" and indicator not in self.extra_info.get(
+            "indicators", ()
+        )
         pts = [
-            TrendPoint(t_ns=T0_NS + k * HOP_NS, value=series(bearing, indicator, k))
+            TrendPoint(
+                t_ns=T0_NS + k * HOP_NS,
+                value=math.nan if absent else series(bearing, indicator, k),
+            )
             for k in range(self.windows)
         ]
         pts = [

@@ -72,6 +72,11 @@ def test_api_over_real_monitor() -> None:
                 "rms",
                 "kurtosis",
             }
+            # the sensor is in g: the monitor computes velocity RMS, the API its ISO zone
+            vel = api.get(f"{base}/trend", params={"indicator": "velocity_rms"}).json()
+            assert vel["total"] == 4 and all(p["value"] > 0 for p in vel["points"])
+            assert h["iso10816"]["velocity_mm_s"] == pytest.approx(vel["points"][-1]["value"])
+            assert h["iso10816"]["zone"] in ("A", "B", "C", "D")
             cmp = api.get("/api/machines/stream-rig/monotonicity").json()
             assert cmp["rows"][0]["cells"]["msb_se"]["n"] == 4
             assert api.get("/readyz").json()["ready"] is True

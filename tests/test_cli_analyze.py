@@ -42,7 +42,17 @@ def test_json_lines(am_file, capsys):
         "kurtosis",
         "crest_factor",
         "peak",
+        "velocity_rms",
     }
+    # paper-spur's sensor is in m/s^2: velocity of the carrier and both sidebands (mm/s RMS)
+    want = (
+        1e3
+        / np.sqrt(2)
+        * np.sqrt(
+            sum((a / (2 * np.pi * f)) ** 2 for a, f in ((1, 625), (0.15, 714.416), (0.15, 535.584)))
+        )
+    )
+    assert r["bearings"]["B1"]["velocity_rms"] == pytest.approx(want, rel=0.01)
 
 
 def test_table(am_file, capsys):

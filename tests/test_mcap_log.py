@@ -143,8 +143,10 @@ class TestRoundTrip:
         schema = json.loads(record_json_schema())
         assert "$defs" not in json.dumps(schema) and "$ref" not in json.dumps(schema)
         props = schema["properties"]["indicators"]["properties"]
+        vel = props.pop("velocity_rms")
         assert all(p["type"] == "number" for p in props.values())
         assert len(props) == 7
+        assert {t["type"] for t in vel["anyOf"]} == {"number", "null"}  # absent: no accelerometer
 
     def test_frame_with_samples_not_at_the_end_keeps_raw(self, tmp_path, machine):
         rng = np.random.default_rng(2)

@@ -69,7 +69,10 @@ def run(args: argparse.Namespace) -> int:
             when = row["time"] or f"{row['window_start_s']:.2f}s"
             for bid, vals in row["bearings"].items():
                 cells = [when[:20].rjust(20), row["sensor"][:13].rjust(13), bid[:13].rjust(13)]
-                cells += [f"{vals[k]:13.5g}" for k in INDICATOR_NAMES]
+                cells += [
+                    f"{vals[k]:13.5g}" if vals.get(k) is not None else f"{'-':>13}"
+                    for k in INDICATOR_NAMES
+                ]
                 out.write(" ".join(cells) + "\n")
     except ReaderError as exc:
         print(f"clearmon analyze: {exc}", file=sys.stderr)

@@ -147,27 +147,27 @@ def _health(client: MonitorClient, settings: Settings, machine: str, bearing: st
     for ind, p in zip(others, tails, strict=True):
         latest[ind] = finite(p.value) if p is not None else None
     iso, note = None, None
-    if VELOCITY_INDICATOR in view.indicators:
-        try:
-            p = _latest_point(client, machine, bearing, VELOCITY_INDICATOR)
-        except MonitorReplyError:
-            p = None
-        v = finite(p.value) if p is not None else None
-        if v is None or v < 0:
-            note = "no finite velocity RMS yet"
-        else:
-            latest[VELOCITY_INDICATOR] = v
-            iso = IsoZoneOut(
-                velocity_mm_s=v,
-                zone=health.iso10816_zone(v, settings.iso_group, settings.iso_foundation),
-                group=settings.iso_group,
-                foundation=settings.iso_foundation,
-                limits_mm_s=list(
-                    health.ISO10816_3_LIMITS[(settings.iso_group, settings.iso_foundation)]
-                ),
-            )
+    try:
+        p = _latest_point(client, machine, bearing, VELOCITY_INDICATOR)
+    except MonitorReplyError:  # a monitor older than the velocity indicator
+        p = None
+    v = finite(p.value) if p is not None else None
+    if v is None or v < 0:
+        note = (
+            "no velocity RMS for this bearing (its sensor's unit is not an acceleration, "
+            "or no window yet)"
+        )
     else:
-        note = "velocity RMS is not among the monitor's indicators (needed for ISO 10816-3)"
+        latest[VELOCITY_INDICATOR] = v
+        iso = IsoZoneOut(
+            velocity_mm_s=v,
+            zone=health.iso10816_zone(v, settings.iso_group, settings.iso_foundation),
+            group=settings.iso_group,
+            foundation=settings.iso_foundation,
+            limits_mm_s=list(
+                health.ISO10816_3_LIMITS[(settings.iso_group, settings.iso_foundation)]
+            ),
+        )
     return json_response(
         HealthOut(
             machine=machine,

@@ -86,7 +86,7 @@ def _latest_from_queries(client: MonitorClient, machine: str, bearing: str) -> d
             tail = trend_page(client, machine, bearing, ind, None, None, 1, head.total - 1)
         except (ApiError, MonitorReplyError):
             continue
-        if tail.points:
+        if tail.points and math.isfinite(tail.points[-1].value):  # NaN: no value (velocity)
             out[ind] = tail.points[-1].value
     return out
 
@@ -96,7 +96,7 @@ def render_metrics(client: MonitorClient) -> str:
     latest: dict[tuple[str, str], dict[str, float]] = {}
     recs: dict[tuple[str, str], IndicatorRecord] = client.latest_records()
     for ident, rec in recs.items():
-        latest[ident] = rec.indicators.model_dump()
+        latest[ident] = {k: v for k, v in rec.indicators.model_dump().items() if v is not None}
     # bearings with no record seen since the API started: ask their monitor for the last point
     for info in client.monitor_infos("*"):
         text = info.data.get("machine_toml")
