@@ -191,7 +191,7 @@ class QueryReply:
     payload: bytes
 
 
-def _open_interruptibly(cfg: Any, stop: threading.Event | None = None) -> Any:
+def open_session(cfg: Any, stop: threading.Event | None = None) -> Any:
     """``zenoh.open`` in a helper thread, so that signals (SIGTERM, Ctrl-C) are handled while
     a client waits for its router: the native call would otherwise hold the main thread.
     Setting ``stop`` (e.g. from a signal handler) abandons the wait with KeyboardInterrupt."""
@@ -237,7 +237,7 @@ class Node:
 
     def __init__(self, opts: TransportOptions, stop: threading.Event | None = None):
         self.opts = opts
-        self._session = _open_interruptibly(build_config(opts), stop)
+        self._session = open_session(build_config(opts), stop)
         self._entities: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False

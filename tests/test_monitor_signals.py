@@ -55,3 +55,10 @@ def test_simulator_sigterm_while_waiting_for_the_router(tmp_path):
     )
     assert rc in (0, 130), out
     assert "Traceback" not in out
+
+
+def test_api_sigterm_while_waiting_for_the_router(tmp_path):
+    rc, out = sigterm_while_waiting(tmp_path, "api", "--port", str(free_port()))
+    assert rc == 0, out
+    assert "stopped while joining" in out
+    assert "Traceback" not in out

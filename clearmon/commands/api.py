@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
+import threading
 from typing import TYPE_CHECKING
 
 from clearmon.commands._common import add_transport_arguments, transport_options
@@ -78,22 +80,42 @@ def serve(settings: Settings, transport: TransportOptions) -> int:
 
     from dashboard_api.app import create_app
     from dashboard_api.settings import check_bind
-    from service.zenoh_io import build_config
+    from dashboard_api.zenoh_client import MonitorClient
+    from service.zenoh_io import build_config, open_session
 
     check_bind(settings)
-    app = create_app(settings, zenoh_config=build_config(transport))
-    host, port = settings.host, settings.port
-    shown = f"[{host}]" if ":" in host else host
-    log.info("dashboard at http://%s:%d/", shown, port)
-    # open event streams never end by themselves: give them 3 s at shutdown, then cancel
-    uvicorn.run(
-        app,
-        host=host,
-        port=port,
-        log_level="warning",
-        access_log=False,
-        timeout_graceful_shutdown=3,
-    )
+    # Join the Zenoh network before uvicorn owns the signals: a client waiting for its router
+    # must still stop on SIGTERM (docker stop) or Ctrl-C.
+    stop = threading.Event()
+    previous = {
+        sig: signal.signal(sig, lambda _s, _f: stop.set())
+        for sig in (signal.SIGTERM, signal.SIGINT)
+    }
+    try:
+        session = open_session(build_config(transport), stop)
+    except KeyboardInterrupt:
+        log.info("api stopped while joining the Zenoh network")
+        return 0
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    client = MonitorClient(session, timeout_s=settings.query_timeout_s, owns_session=True)
+    try:
+        app = create_app(settings, client)
+        host, port = settings.host, settings.port
+        shown = f"[{host}]" if ":" in host else host
+        log.info("dashboard at http://%s:%d/", shown, port)
+        # open event streams never end by themselves: give them 3 s at shutdown, then cancel
+        uvicorn.run(
+            app,
+            host=host,
+            port=port,
+            log_level="warning",
+            access_log=False,
+            timeout_graceful_shutdown=3,
+        )
+    finally:
+        client.close()
     return 0
 
 
