@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.dsp.bispectrum import msb_terms
-from service.dsp.spectra import hann_gain, mean0, refine_line, refine_lines, segment_spectra
+from service.dsp.spectra import hann_gain, mean0, refine_lines, segment_spectra
 
 __all__ = [
     "SidebandResult",
@@ -203,8 +203,7 @@ def line_amplitude(
     tolerance : float
         Relative half-width of the search band (at least 0.6 bin).
     """
-    k, d = refine_line(amp, *_band_bins(f_hz, max(tolerance * f_hz, 0.6 * df_hz), df_hz))
-    return float(amp[k] / hann_gain(d))
+    return float(line_amplitudes(amp, df_hz, [f_hz], tolerance=tolerance)[0])
 
 
 def line_amplitudes(
