@@ -34,7 +34,7 @@ def run(quick: bool = False) -> dict:
     an = WindowAnalyzer(machine, "acc1", FS)
     window_s = machine.indicator.window_s
     x = _signal(window_s)
-    repeat = 3 if quick else 7
+    repeat = 5 if quick else 7
     ours = measure(lambda: an.analyze(x), repeat=repeat)
     q = an.decimation
     sets_raw = {(p.nperseg, p.noverlap) for p in an.plans.values()}

@@ -2,8 +2,9 @@
 
 Figures (``run(quick)`` returns them as a dict, ``python bench/bench_physics.py`` prints a table):
 
-- ``single_x_realtime``: one run (static start, settle, record) end to end (best of 3);
-- ``kernel_x_realtime``: the compiled RK4 stepping alone (4 steps per sample, best of 3);
+- ``single_x_realtime``: one run (static start, settle, record) end to end (median of 5,
+  with min and max);
+- ``kernel_x_realtime``: the compiled RK4 stepping alone (4 steps per sample, median of 5);
 - ``python_x_realtime``: the same equations stepped by the uncompiled Python/numpy function
   for a few hundred steps (the baseline measured in the same run);
 - ``kernel_vs_python``: ratio of the two;
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import statistics
 import time
 
 import numpy as np
@@ -64,22 +66,23 @@ def run(quick: bool = False) -> dict:
     duration = 0.5 if quick else 2.0
     _one(20.0, 0.05)  # compile / load the numba cache
 
-    repeats = 1 if quick else 3  # best of: the machine may be shared
-    single = 0.0
+    repeats = 5  # median and spread: the machine may be shared
+    singles = []
     for _ in range(repeats):
         t = time.perf_counter()
         sim_s = _one(20.0, duration)
-        single = max(single, sim_s / (time.perf_counter() - t))
+        singles.append(sim_s / (time.perf_counter() - t))
 
     model = build_model(GearboxParams(), (20e-6, 20e-6), 0.0, 1500.0, 60.0, (0.0, 0.0))
     dt = 1.0 / (4 * FS)
     n = round(duration * FS) * 4
-    kernel = 0.0
+    kernels = []
     for _ in range(repeats):
         y = static_equilibrium(model)
         t = time.perf_counter()
         rk4_steps(y, 0.0, dt, n, model.p, model.k_table)
-        kernel = max(kernel, n * dt / (time.perf_counter() - t))
+        kernels.append(n * dt / (time.perf_counter() - t))
+    single, kernel = statistics.median(singles), statistics.median(kernels)
 
     y = static_equilibrium(model)
     n_py = 100 if quick else 400
@@ -101,8 +104,13 @@ def run(quick: bool = False) -> dict:
         "fs_hz": FS,
         "steps_per_sample": 4,
         "record_s": duration,
+        "repeat": repeats,
         "single_x_realtime": single,
+        "single_x_realtime_min": min(singles),
+        "single_x_realtime_max": max(singles),
         "kernel_x_realtime": kernel,
+        "kernel_x_realtime_min": min(kernels),
+        "kernel_x_realtime_max": max(kernels),
         "python_x_realtime": python,
         "kernel_vs_python": kernel / python,
         "batch_size": len(clearances),

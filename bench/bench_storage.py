@@ -86,7 +86,7 @@ def bench_write_read(quick: bool, work: Path, frame_s: float = FRAME_S) -> dict[
 
     machine = load_machine("paper-spur")
     n_frames = round((50.0 if quick else 300.0) / frame_s)
-    repeat = 3 if quick else 5
+    repeat = 5
     frames = _frames(n_frames, machine, frame_s=frame_s)
     total = sum(len(r) for r, _ in frames)
     plain, zstd, none, read = [], [], [], []

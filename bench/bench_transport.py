@@ -267,7 +267,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     """
     logging.getLogger("service").setLevel(logging.WARNING)
     n_ingest, s_ingest = (20, 20.0) if quick else (40, 40.0)
-    repeat = 3 if quick else 5
+    repeat = 5
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in ("bare", "plain", "logged", "full")}
     for _ in range(repeat):  # interleaved, so a noisy neighbour hits every variant alike
         runs["bare"].append(bare(n_ingest, s_ingest))
