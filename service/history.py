@@ -15,6 +15,7 @@ from __future__ import annotations
 import bisect
 import json
 import threading
+from array import array
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -103,34 +104,60 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
 
 
 class _BearingSeries:
-    """Points of one bearing, sorted by ``(window_start_ns, sensor)``."""
+    """Points of one bearing in columns, sorted by ``(window_start_ns, sensor)``.
+
+    One ``array`` per indicator (8 bytes a value), one of window starts and one of sensor
+    numbers: 76 bytes a point, against ~400 as tuples of Python floats.
+    """
 
     def __init__(self) -> None:
-        self.keys: list[tuple[int, str]] = []
-        self.values: list[tuple[float, ...]] = []
+        self.t = array("q")
+        self.sensor = array("I")  # index into self.sensors
+        self.sensors: list[str] = []
+        self._sensor_ix: dict[str, int] = {}
+        self.cols = [array("d") for _ in INDICATOR_NAMES]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def _ix(self, sensor: str) -> int:
+        ix = self._sensor_ix.get(sensor)
+        if ix is None:
+            ix = self._sensor_ix[sensor] = len(self.sensors)
+            self.sensors.append(sensor)
+        return ix
 
     def add(self, rec: IndicatorRecord) -> bool:
-        key = (rec.window_start_ns, rec.sensor)
+        t, sensor = rec.window_start_ns, rec.sensor
         ind = rec.indicators
-        vals = tuple(
-            _NAN if (v := getattr(ind, name)) is None else float(v) for name in INDICATOR_NAMES
-        )
-        if not self.keys or key > self.keys[-1]:  # the usual case: in time order
-            self.keys.append(key)
-            self.values.append(vals)
+        vals = [_NAN if (v := getattr(ind, name)) is None else float(v) for name in INDICATOR_NAMES]
+        n = len(self.t)
+        names = self.sensors
+        if n == 0 or t > self.t[-1] or (t == self.t[-1] and sensor > names[self.sensor[-1]]):
+            self.t.append(t)  # the usual case: in time order
+            self.sensor.append(self._ix(sensor))
+            for col, v in zip(self.cols, vals, strict=True):
+                col.append(v)
             return True
-        i = bisect.bisect_left(self.keys, key)
-        if i < len(self.keys) and self.keys[i] == key:
+        i = bisect.bisect_left(self.t, t)
+        while i < n and self.t[i] == t and names[self.sensor[i]] < sensor:
+            i += 1
+        if i < n and self.t[i] == t and names[self.sensor[i]] == sensor:
             return False
-        self.keys.insert(i, key)
-        self.values.insert(i, vals)
+        self.t.insert(i, t)
+        self.sensor.insert(i, self._ix(sensor))
+        for col, v in zip(self.cols, vals, strict=True):
+            col.insert(i, v)
         return True
 
     def trim(self, max_points: int) -> None:
-        extra = len(self.keys) - max_points
-        if extra > 0:
-            del self.keys[:extra]
-            del self.values[:extra]
+        # drop the oldest in batches of 1 % (a front deletion moves the whole column)
+        extra = len(self.t) - max_points
+        if extra > max_points // 100:
+            del self.t[:extra]
+            del self.sensor[:extra]
+            for col in self.cols:
+                del col[:extra]
 
 
 class TrendHistory:
@@ -173,8 +200,8 @@ class TrendHistory:
         with self._lock:
             if bearing is not None:
                 s = self._series.get(bearing)
-                return len(s.keys) if s else 0
-            return sum(len(s.keys) for s in self._series.values())
+                return len(s) if s else 0
+            return sum(len(s) for s in self._series.values())
 
     def query(self, bearing: str, q: TrendQuery) -> TrendReply:
         """Answer a trend query for one bearing (an unknown bearing has no points)."""
@@ -203,19 +230,17 @@ class TrendHistory:
         with self._lock:
             s = self._series.get(bearing)
             if s is None:
-                keys: list[tuple[int, str]] = []
-                values: list[tuple[float, ...]] = []
-                lo = hi = 0
-            else:
-                keys, values = s.keys, s.values
-                lo = 0 if q.start_ns is None else bisect.bisect_left(keys, (q.start_ns, ""))
-                hi = len(keys) if q.end_ns is None else bisect.bisect_left(keys, (q.end_ns, ""))
+                return 0, []
+            t = s.t
+            lo = 0 if q.start_ns is None else bisect.bisect_left(t, q.start_ns)
+            hi = len(t) if q.end_ns is None else bisect.bisect_left(t, q.end_ns)
+            values = s.cols[col]
             if q.sensor is None:
-                idx = range(lo, hi)
                 total = hi - lo
-                sel = idx[q.offset : q.offset + q.limit]
-            else:
-                matching = [i for i in range(lo, hi) if keys[i][1] == q.sensor]
-                total = len(matching)
-                sel = matching[q.offset : q.offset + q.limit]  # type: ignore[assignment]
-            return total, [(keys[i][0], values[i][col]) for i in sel]
+                a = lo + min(q.offset, total)
+                b = min(hi, a + q.limit)
+                return total, list(zip(t[a:b], values[a:b], strict=True))
+            ix = s._sensor_ix.get(q.sensor)
+            matching = [] if ix is None else [i for i in range(lo, hi) if s.sensor[i] == ix]
+            sel = matching[q.offset : q.offset + q.limit]
+            return len(matching), [(t[i], values[i]) for i in sel]

@@ -62,6 +62,9 @@ from service.windows import (
 from service.zenoh_io import Node, QueryRequest, TransportOptions
 
 log = logging.getLogger(__name__)
+#: Trend points kept in memory per bearing by default: 76 MB a bearing at most, 116 days of
+#: one sensor at a 10 s hop.
+DEFAULT_HISTORY_POINTS = 1_000_000
 
 _ID_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 #: Analyzers (one per sample rate) cached per sensor; least recently used ones are rebuilt.
@@ -511,7 +514,8 @@ class MonitorSettings:
     flush_s, rotate_bytes, rotate_s
         MCAP writer settings (None: the writer's defaults).
     history_max_points : int, optional
-        Most trend points kept per bearing in memory.
+        Most trend points kept per bearing in memory (default ``DEFAULT_HISTORY_POINTS``,
+        76 bytes each; None: no limit). The MCAP logs keep every record.
     load_history : bool
         Rebuild the trend history from ``log_dir`` at start.
     compute_indicators : bool
@@ -530,7 +534,7 @@ class MonitorSettings:
     flush_s: float = 5.0
     rotate_bytes: int | None = None
     rotate_s: float | None = None
-    history_max_points: int | None = None
+    history_max_points: int | None = DEFAULT_HISTORY_POINTS
     load_history: bool = True
     compute_indicators: bool = True
 

@@ -177,6 +177,42 @@ class TestHistory:
         r = h.query("B1", parse_trend_query({"sensor": "b"}))
         assert r.total == 2 and all(p.t_ns >= 2 for p in r.points)
 
+    def test_same_window_of_two_sensors_in_any_order(self):
+        h = TrendHistory("stream-rig")
+        for t, sensor in [(2, "b"), (1, "b"), (2, "a"), (1, "a"), (2, "b"), (3, "a"), (1, "c")]:
+            h.add(self.rec(t, sensor=sensor, value=10.0 * t + ord(sensor)))
+        assert h.count("B1") == 6  # (2, b) came twice
+        pts = h.query("B1", parse_trend_query({"indicator": "rms"})).points
+        got = [(p.t_ns, chr(round(p.value - 10 * p.t_ns))) for p in pts]
+        assert got == [(1, "a"), (1, "b"), (1, "c"), (2, "a"), (2, "b"), (3, "a")]
+        only_b = h.query("B1", parse_trend_query({"sensor": "b"}))
+        assert [p.t_ns for p in only_b.points] == [1, 2] and only_b.total == 2
+        assert h.query("B1", parse_trend_query({"sensor": "zz"})).total == 0
+
+    def test_large_caps_trim_in_batches_and_keep_the_newest(self):
+        h = TrendHistory("stream-rig", max_points=1000)
+        for t in range(1500):
+            h.add(self.rec(t, value=float(t)))
+        n = h.count("B1")
+        assert 1000 <= n <= 1010  # trimmed to the cap once 1 % over it
+        r = h.query("B1", parse_trend_query({"indicator": "rms", "limit": "10000"}))
+        assert r.points[-1].t_ns == 1499 and r.points[0].t_ns == 1500 - n
+        assert [p.value for p in r.points] == [float(p.t_ns) for p in r.points]
+
+    def test_memory_per_point(self):
+        import tracemalloc
+
+        recs = [self.rec(t, value=1.0 + t) for t in range(20_000)]
+        h = TrendHistory("stream-rig")
+        tracemalloc.start()
+        try:
+            h.extend(recs)
+            used, _ = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        # 8 indicator columns + window start (8 bytes each) + sensor number (4): 76 bytes
+        assert used / 20_000 < 90
+
     @pytest.mark.parametrize(
         "params, match",
         [

@@ -66,10 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--history-max-points",
         type=int,
-        default=None,
+        default=1_000_000,
         metavar="N",
-        help="trend points kept in memory per bearing (oldest dropped; default: all; the "
-        "MCAP logs keep everything)",
+        help="trend points kept in memory per bearing, 76 bytes each (oldest dropped; default "
+        "1000000; 0: no limit; the MCAP logs keep everything)",
     )
     add_transport_arguments(parser)
 
@@ -94,9 +94,9 @@ def run(args: argparse.Namespace) -> int:
         rotate_bytes=None if args.rotate_mb is None else int(args.rotate_mb * 1024 * 1024),
         rotate_s=args.rotate_s,
         queue_size=args.queue_size,
-        history_max_points=args.history_max_points,
+        history_max_points=args.history_max_points or None,
     )
-    if args.history_max_points is not None and args.history_max_points < 1:
-        print("clearmon monitor: --history-max-points must be >= 1", file=sys.stderr)
+    if args.history_max_points < 0:
+        print("clearmon monitor: --history-max-points must be >= 0", file=sys.stderr)
         return 2
     return run_monitor(machine, transport_options(args, serve=True), settings)
