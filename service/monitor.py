@@ -727,9 +727,10 @@ class Monitor:
 
     def _process(self, raw: bytes, key: str) -> None:
         frame, records = self.core.handle(raw, key)
-        if frame is not None:
+        if frame is not None and not isinstance(self._storage, NullStorage):
             self._storage_call(self._storage.write_frame, raw, frame)
-        self._emit(records)
+        if records:
+            self._emit(records)
 
     def _emit(self, records: list[IndicatorRecord]) -> None:
         for rec in records:

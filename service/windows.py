@@ -184,9 +184,7 @@ class Reorderer:
             self._released[s] = frame.start_ns
             out.append((frame, "seq_reset", 0))
             return out, None
-        if s == self.next_seq and not self._pending:  # in order, nothing held: the usual case
-            self._release(frame)
-            self.next_seq = s + 1
+        if self.accept_next(frame):
             out.append((frame, None, 0))
             return out, None
         if s in self._pending:
@@ -215,6 +213,15 @@ class Reorderer:
             gap, missing = None, 0
             self.next_seq += 1
         return out
+
+    def accept_next(self, frame: Frame) -> bool:
+        """Release ``frame`` at once if it is the next one expected and nothing is held (the
+        usual case); False leaves everything as it was (use :meth:`push`)."""
+        if frame.seq != self.next_seq or self._pending:
+            return False
+        self._release(frame)
+        self.next_seq = frame.seq + 1
+        return True
 
     def _release(self, frame: Frame) -> None:
         released = self._released
@@ -468,7 +475,10 @@ class SensorStream:
 
     def push(self, frame: Frame, now: float | None = None) -> list[Event]:
         """Add one frame (any order); return the events it caused."""
-        released, dropped = self.reorderer.push(frame, now)
+        r = self.reorderer
+        if r.accept_next(frame):  # the usual case, without the lists of the general one
+            return self.windower.update(frame)
+        released, dropped = r.push(frame, now)
         out: list[Event] = []
         if dropped is not None:
             out.append(FrameDropped(self.sensor, dropped, frame.seq))
