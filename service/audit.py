@@ -369,8 +369,8 @@ class _Auditor:
 
         for name in INDICATOR_NAMES:
             a, b = getattr(rec.indicators, name), getattr(new, name)
-            if a is None and name == "velocity_rms":
-                continue  # logged before the monitor computed it: nothing to compare
+            if a is None:
+                continue  # not logged (velocity RMS before it existed): nothing to compare
             rel = _rel(a, b)
             st = rep.indicators[name]
             st.compared += 1

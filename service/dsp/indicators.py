@@ -259,7 +259,7 @@ def envelope_line_sum(
     amp = mean0(np.abs(E))
     df = fs_env_hz / nperseg
     return float(
-        sum(line_amplitude(amp, df, f, tolerance=tolerance) for f in np.atleast_1d(fault_hz))
+        sum(line_amplitudes(amp, df, np.atleast_1d(fault_hz), tolerance=tolerance).tolist())
     )
 
 
