@@ -21,6 +21,7 @@ Nothing here is tuned to favour an indicator: the choices are listed in ``docs/s
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,9 +58,17 @@ def c3_range_um(designation: str) -> tuple[float, float]:
     return C3_RANGES_UM[-1][2:]
 
 
+#: Phase models of the synthesis (see :class:`SynthParams`).
+PHASE_MODELS = ("independent", "shared")
+
+
 @dataclass(frozen=True)
 class SynthParams:
     """Settings of the synthesis (SI units; see ``docs/synth.md`` for the reasons).
+
+    The defaults reproduce the first published dataset (its Table 11 is confounded by gear
+    wear, record-relative noise and independent phases; ``docs/synth.md``). :data:`HONEST`
+    holds the settings without those confounders.
 
     Attributes
     ----------
@@ -83,8 +92,11 @@ class SynthParams:
         Amplitude (m/s^2) of mesh harmonic 1, 2, 3 per stage id.
     amp_scatter : float
         Relative per-record scatter of the mesh amplitudes (load, temperature).
+    gear_wear_end : float
+        Gear wear level reached at the end of the run (the path is ``w = w_end (t / T)^2``);
+        0: the gears do not wear (mesh amplitudes and shaft-order depths stay constant).
     gear_wear_gain : float
-        Relative growth of the mesh harmonics at full gear wear.
+        Relative growth of the mesh harmonics at full gear wear (``w = 1``).
     shaft_depth : tuple
         Depth of the shaft-order sidebands at no and at full gear wear.
     path_gain : dict
@@ -93,7 +105,31 @@ class SynthParams:
         Transmission path: 4th-order low-pass and one structural resonance.
     process_noise, measurement_noise : float
         RMS of the process noise (through the path) and of the white measurement noise, as a
-        fraction of the deterministic signal's RMS.
+        fraction of the noise reference: the record's deterministic RMS when
+        ``noise_level_m_s2`` is None, else ``noise_level_m_s2``.
+    noise_level_m_s2 : float or None
+        Fixed absolute noise reference (m/s^2 RMS); None: relative to each record.
+    phases : str
+        ``"independent"``: a fresh random phase per line group and record, and a fresh cage
+        angle per (stage, harmonic, bearing). ``"shared"``: every kinematically locked line
+        takes the phase ``2 pi f t0 + offset`` of one random record start ``t0`` (offsets fixed
+        for the run, so equal lines keep their relative phase), and each bearing has one cage
+        angle per record, shared by all its carriers.
+    slip : float
+        Mean rolling-element slip (fraction): each bearing's cage runs at ``(1 - s)`` times its
+        kinematic speed, ``s`` uniform in ``[0.5, 1.5] x slip`` per bearing and record.
+    speed_wander : float
+        RMS relative speed fluctuation within a record (0: constant speed).
+    wander_time_s : float
+        Correlation time (s) of the speed fluctuation (first-order low-pass of white noise).
+    control_bearings : tuple of str
+        Bearings whose clearance stays at its start value (controls).
+    replace_bearing : str or None
+        A bearing replaced during the run: its clearance restarts from a new C3 value.
+    replace_at : float
+        When (fraction of the run, 0..1) ``replace_bearing`` is replaced.
+    clearance_gain : float
+        Scale of every clearance sideband (1: the physics; 0: none, to measure the floor).
     """
 
     record_s: float = 20.0
@@ -113,6 +149,7 @@ class SynthParams:
         }
     )
     amp_scatter: float = 0.05
+    gear_wear_end: float = 1.0
     gear_wear_gain: float = 0.6
     shaft_depth: tuple[float, float] = (0.02, 0.10)
     path_gain: dict[str, float] = field(
@@ -124,14 +161,95 @@ class SynthParams:
     resonance_gain: float = 2.0
     process_noise: float = 0.5
     measurement_noise: float = 1.0
+    noise_level_m_s2: float | None = None
+    phases: str = "independent"
+    slip: float = 0.0
+    speed_wander: float = 0.0
+    wander_time_s: float = 5.0
+    control_bearings: tuple[str, ...] = ()
+    replace_bearing: str | None = None
+    replace_at: float = 0.5
+    clearance_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.phases not in PHASE_MODELS:
+            raise ValueError(f"phases must be one of {PHASE_MODELS}, got {self.phases!r}")
+        for name in ("gear_wear_end", "gear_wear_gain", "slip", "speed_wander", "clearance_gain"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.slip >= 0.2:
+            raise ValueError(f"slip must be < 0.2 (a fraction), got {self.slip}")
+        if self.speed_wander >= 0.1:
+            raise ValueError(f"speed_wander must be < 0.1 (a fraction), got {self.speed_wander}")
+        if self.noise_level_m_s2 is not None and not self.noise_level_m_s2 >= 0:
+            raise ValueError(f"noise_level_m_s2 must be >= 0, got {self.noise_level_m_s2}")
+        if not 0.0 < self.replace_at < 1.0:
+            raise ValueError(f"replace_at must lie in (0, 1), got {self.replace_at}")
+        if self.slip > 0 and self.phases != "shared":
+            raise ValueError("slip needs phases='shared' (one cage per bearing and record)")
+        if not self.wander_time_s > 0:
+            raise ValueError(f"wander_time_s must be > 0, got {self.wander_time_s}")
+
+    def manifest_fields(self) -> dict[str, object]:
+        """The settings that change the physics of a run, for the manifest."""
+        return {
+            "gear_wear_end": self.gear_wear_end,
+            "gear_wear_gain": self.gear_wear_gain,
+            "noise_level_m_s2": self.noise_level_m_s2,
+            "process_noise": self.process_noise,
+            "measurement_noise": self.measurement_noise,
+            "phases": self.phases,
+            "slip": self.slip,
+            "speed_jitter": self.speed_jitter,
+            "speed_wander": self.speed_wander,
+            "wander_time_s": self.wander_time_s,
+            "control_bearings": list(self.control_bearings),
+            "replace_bearing": self.replace_bearing,
+            "replace_at": self.replace_at,
+            "clearance_gain": self.clearance_gain,
+            "wear_um": self.wear_um,
+        }
+
+
+#: The synthesis without the confounders of the default (``docs/synth.md``, "The honest
+#: variant"); each value's physical reason is written there and beside it here.
+HONEST = {
+    # gears that do not wear: every change of the signal is then the bearings'
+    "gear_wear_end": 0.0,
+    # the default's noise reference at the start of the run (deterministic RMS of a new
+    # gearbox, 1.58 m/s^2), fixed: sensor and process noise do not follow the gear mesh
+    "noise_level_m_s2": 1.6,
+    # one cage per bearing, kinematically locked lines share the record's start
+    "phases": "shared",
+    # rolling-element slip 0.5-2 % in practice (Randall & Antoni 2011): 0.625-1.875 %
+    "slip": 0.0125,
+    # speed control under constant load: ~0.5 rpm RMS on 1036.8 rpm, over seconds
+    "speed_wander": 0.0005,
+    # B6 (6308, BPFO 10.42 Hz) has lines no other bearing shares: a clean control
+    "control_bearings": ("B6",),
+    # B5 (6207, BPFO 12.09 Hz, near the sensor) replaced half-way: clearance reset
+    "replace_bearing": "B5",
+}
 
 
 @dataclass(frozen=True)
 class WearPaths:
-    """Ground truth of a run: clearance per bearing (m) and gear wear (0..1) per record."""
+    """Ground truth of a run: clearance per bearing (m) and gear wear (0..1) per record.
+
+    ``replaced`` maps a replaced bearing to the first record of its new life.
+    """
 
     clearance_m: dict[str, np.ndarray]
     gear_wear: np.ndarray
+    replaced: dict[str, int] = field(default_factory=dict)
+
+
+def _gamma_path(n: int, total: float, shape: float, rng: np.random.Generator) -> np.ndarray:
+    inc = rng.gamma(shape, 1.0, size=max(n - 1, 0))
+    path = np.concatenate([[0.0], np.cumsum(inc)])
+    if path[-1] > 0:
+        path *= total / path[-1]
+    return path
 
 
 def wear_paths(
@@ -139,31 +257,119 @@ def wear_paths(
 ) -> WearPaths:
     """Monotone noisy clearance paths (gamma process) from C3 starts, and the gear wear.
 
+    Control bearings keep their start clearance. A replaced bearing restarts, at record
+    ``round(replace_at x n)``, from a new C3 value along a new gamma path whose total is the
+    same share of ``wear_um`` as the rest of the run is of the life.
+
     References
     ----------
     J. M. van Noortwijk, "A survey of the application of gamma processes in maintenance",
     Reliab. Eng. Syst. Saf. 94 (2009) 2-21 (gamma process for monotone wear).
     """
+    ids = {b.id for b in machine.bearings}
+    for b in (*p.control_bearings, *([p.replace_bearing] if p.replace_bearing else [])):
+        if b not in ids:
+            raise ValueError(f"no bearing {b!r} on machine {machine.machine}")
+    if p.replace_bearing in p.control_bearings:
+        raise ValueError(f"bearing {p.replace_bearing} cannot be both control and replaced")
     out = {}
     for b in machine.bearings:
         lo, hi = c3_range_um(b.designation)
         c0 = b.clearance_um if b.clearance_um is not None else rng.uniform(lo, hi)
         total = max(p.wear_um * (1 + p.wear_cv * rng.standard_normal()), 1.0)
-        shape = p.gamma_shape_per_record
-        inc = rng.gamma(shape, 1.0, size=max(n_records - 1, 0))
-        path = np.concatenate([[0.0], np.cumsum(inc)])
-        if path[-1] > 0:
-            path *= total / path[-1]
+        path = _gamma_path(n_records, total, p.gamma_shape_per_record, rng)
+        if b.id in p.control_bearings:
+            path = np.zeros(n_records)
         out[b.id] = (c0 + path) * 1e-6
+    replaced = {}
+    if p.replace_bearing is not None and n_records >= 2:
+        b = machine.bearing(p.replace_bearing)
+        i0 = min(max(round(p.replace_at * n_records), 1), n_records - 1)
+        lo, hi = c3_range_um(b.designation)
+        c_new = rng.uniform(lo, hi)
+        total = max(p.wear_um * (1 + p.wear_cv * rng.standard_normal()), 1.0)
+        path = _gamma_path(n_records - i0, total * (n_records - i0) / n_records, 0.5, rng)
+        out[b.id][i0:] = (c_new + path) * 1e-6
+        replaced[b.id] = i0
     u = np.linspace(0.0, 1.0, n_records)
-    gear = u**2  # slow at first, accelerating towards the end of the run
-    return WearPaths(out, gear)
+    gear = p.gear_wear_end * u**2  # slow at first, accelerating towards the end of the run
+    return WearPaths(out, gear, replaced)
 
 
 def _path_response(f: np.ndarray, p: SynthParams) -> np.ndarray:
     lp = 1.0 / np.sqrt(1.0 + (f / p.lowpass_hz) ** 8)
     r = (f / p.resonance_hz - p.resonance_hz / np.maximum(f, 1e-9)) * p.resonance_q
     return lp * (1.0 + p.resonance_gain / np.sqrt(1.0 + r * r))
+
+
+@dataclass(frozen=True)
+class RecordState:
+    """What one record's lines depend on, besides the clearances.
+
+    Attributes
+    ----------
+    t0_s : float or None
+        Record start in the machine's kinematic cycle (s); None for independent phases.
+    offsets : ndarray or None
+        Run-fixed phase offsets (rad) of the locked lines, indexed by :func:`_offset_index`.
+    cage_rad : dict
+        Cage angle of each bearing at the record's start (rad).
+    slip : dict
+        Slip of each bearing over the record (fraction).
+    """
+
+    t0_s: float | None
+    offsets: np.ndarray | None
+    cage_rad: dict[str, float]
+    slip: dict[str, float]
+
+
+def _offset_index(n_stages: int, harmonics: int) -> tuple[int, int]:
+    """Sizes of the run-fixed offset table: (stage, k) carriers, then (stage, shaft, j)."""
+    return n_stages * harmonics, n_stages * 2 * 2
+
+
+def run_offsets(machine: MachineConfig, rng: np.random.Generator) -> np.ndarray:
+    """Run-fixed phase offsets (rad) of the mesh harmonics and shaft-order modulations."""
+    a, b = _offset_index(len(machine.stages), 3)
+    return rng.uniform(0, 2 * np.pi, size=a + b)
+
+
+def record_state(
+    machine: MachineConfig, p: SynthParams, rng: np.random.Generator, offsets: np.ndarray | None
+) -> RecordState:
+    """Draw a record's start phase, cage angles and slips (shared phase model)."""
+    t0 = float(rng.uniform(0.0, p.interval_s))
+    cage = {b.id: float(rng.uniform(0, 2 * np.pi)) for b in machine.bearings}
+    slip = {b.id: float(p.slip * rng.uniform(0.5, 1.5)) for b in machine.bearings}
+    return RecordState(t0, offsets, cage, slip)
+
+
+def speed_profile(
+    n: int, fs_hz: float, rms: float, time_s: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Relative speed fluctuation ``eps(t)`` of one record: zero mean, RMS ``rms``.
+
+    White noise through a first-order low-pass of time constant ``time_s`` (an
+    Ornstein-Uhlenbeck process), drawn on a 100 Hz grid and interpolated; its mean over the
+    record is removed, so the record's mean speed is the manifest's ``rpm``.
+    """
+    m = max(int(n / fs_hz * 100.0), 4)
+    a = float(np.exp(-1.0 / (100.0 * time_s)))
+    w = rng.standard_normal(m + 200)
+    e = np.empty_like(w)
+    e[0] = w[0]
+    for i in range(1, w.size):  # 2000 steps a 20 s record: cheap
+        e[i] = a * e[i - 1] + np.sqrt(1 - a * a) * w[i]
+    e = e[200:]
+    e -= e.mean()
+    s = float(np.sqrt(np.mean(e * e))) or 1.0
+    e *= rms / s
+    return np.interp(np.arange(n) / fs_hz, np.arange(m) / 100.0, e)
+
+
+#: Oversampling of the angle-domain signal before it is resampled at the wandering speed.
+WANDER_OVERSAMPLE = 4
 
 
 def synth_record(
@@ -175,8 +381,16 @@ def synth_record(
     fs_hz: float,
     rng: np.random.Generator,
     signature: ClearanceSignature,
+    state: RecordState | None = None,
 ) -> np.ndarray:
-    """One record (float64, m/s^2) of the housing accelerometer."""
+    """One record (float64, m/s^2) of the housing accelerometer.
+
+    With ``state`` None the phases are independent (the first published model); otherwise
+    they follow ``state`` (:func:`record_state`). With ``speed_wander > 0`` the lines are
+    built in the angle domain (orders of the mean speed), oversampled and resampled at the
+    instants where the wandering shaft reaches each angle; the path response is applied at
+    the mean frequencies.
+    """
     n = round(p.record_s * fs_hz)
     spec = np.zeros(n // 2 + 1, dtype=np.complex128)
     df = fs_hz / n
@@ -190,38 +404,68 @@ def synth_record(
     freqs = machine.frequencies(rpm)
     wear_scale = 1.0 + p.gear_wear_gain * gear_wear
     depth = p.shaft_depth[0] + (p.shaft_depth[1] - p.shaft_depth[0]) * gear_wear
-    for stage in machine.stages:
+    n_st = len(machine.stages)
+    n_carrier_off = _offset_index(n_st, 3)[0]
+    for si, stage in enumerate(machine.stages):
         fm = freqs.meshes_hz[stage.id]
         amps = p.mesh_amp.get(stage.id, (0.5, 0.3, 0.2))
         shafts = (freqs.shafts_hz[stage.driver_shaft], freqs.shafts_hz[stage.driven_shaft])
         bearings = [b for b in machine.bearings if stage.id in machine.carrier_stage_ids(b.id)]
         for k, a0 in enumerate(amps, start=1):
             a = a0 * wear_scale * (1 + p.amp_scatter * rng.standard_normal())
-            theta = rng.uniform(0, 2 * np.pi)
+            if state is None:
+                theta = rng.uniform(0, 2 * np.pi)
+            else:
+                theta = 2 * np.pi * k * fm * state.t0_s + state.offsets[si * 3 + (k - 1) % 3]
             line(k * fm, a, theta)
-            for fr in shafts:
+            for s_i, fr in enumerate(shafts):
                 for j in (1, 2):
                     d = depth * a * 0.5**j
-                    psi = rng.uniform(0, 2 * np.pi)
+                    if state is None:
+                        psi = rng.uniform(0, 2 * np.pi)
+                    else:
+                        off = state.offsets[n_carrier_off + (si * 2 + s_i) * 2 + (j - 1)]
+                        psi = 2 * np.pi * j * fr * state.t0_s + off
                     line(k * fm + j * fr, d, theta + psi)
                     line(k * fm - j * fr, d, theta - psi)
+            if p.clearance_gain == 0:
+                continue
             for b in bearings:
-                fb = freqs.bearings[b.id].bpfo_hz
                 up, lo, coup = signature.at(clearance_m[b.id])
-                g = p.path_gain.get(b.id, 0.5) * a
-                beta = rng.uniform(0, 2 * np.pi)  # cage position at the record's start
+                g = p.clearance_gain * p.path_gain.get(b.id, 0.5) * a
+                if state is None:
+                    fb = freqs.bearings[b.id].bpfo_hz
+                    beta = rng.uniform(0, 2 * np.pi)  # cage position at the record's start
+                else:
+                    fb = freqs.bearings[b.id].bpfo_hz * (1.0 - state.slip[b.id])
+                    beta = state.cage_rad[b.id]
                 for h in range(1, up.shape[1] + 1):
                     ph = coup[k - 1, h - 1] / 2
                     line(k * fm + h * fb, g * up[k - 1, h - 1], theta + ph + h * beta)
                     line(k * fm - h * fb, g * lo[k - 1, h - 1], theta + ph - h * beta)
     f = np.arange(spec.size) * df
     H = _path_response(f, p)
-    x = np.fft.irfft(spec * H, n)
-    rms = float(np.sqrt(np.mean(x * x))) or 1.0
+    if p.speed_wander > 0:
+        os_ = WANDER_OVERSAMPLE
+        xa = np.fft.irfft(spec * H, n * os_) * os_
+        eps = speed_profile(n, fs_hz, p.speed_wander, p.wander_time_s, rng)
+        # angle reached at each sample, in oversampled samples of the mean-speed grid
+        tau = (np.arange(n) + np.concatenate(([0.0], np.cumsum(eps[:-1])))) * os_
+        x = np.interp(tau, np.arange(n * os_), xa, period=n * os_)
+    else:
+        x = np.fft.irfft(spec * H, n)
+    if p.noise_level_m_s2 is None:
+        ref = float(np.sqrt(np.mean(x * x))) or 1.0
+    else:
+        ref = p.noise_level_m_s2
     noise = rng.standard_normal(n)
     shaped = np.fft.irfft(np.fft.rfft(noise) * H, n)
-    shaped *= p.process_noise * rms / (float(np.sqrt(np.mean(shaped**2))) or 1.0)
-    return x + shaped + p.measurement_noise * rms * rng.standard_normal(n)
+    shaped *= p.process_noise * ref / (float(np.sqrt(np.mean(shaped**2))) or 1.0)
+    return x + shaped + p.measurement_noise * ref * rng.standard_normal(n)
+
+
+#: Ground-truth sidecar of a synthesized dataset (beside ``manifest.json``).
+GROUND_TRUTH_NAME = "ground_truth.json"
 
 
 def synthesize(
@@ -232,7 +476,13 @@ def synthesize(
     params: SynthParams | None = None,
     progress: Callable | None = None,
 ) -> Manifest:
-    """Write a run-to-failure dataset: one float32 ``.npy`` per record and ``manifest.json``.
+    """Write a run-to-failure dataset: one float32 ``.npy`` per record, ``manifest.json`` and
+    the ground-truth sidecar ``ground_truth.json``.
+
+    The manifest holds each record's clearances (m) and gear wear; its ``generator`` holds the
+    synthesis settings (``generator["params"]``), the control bearings and the replacements.
+    ``ground_truth.json`` holds, per record, each bearing's clearance in um and its slip, and
+    each bearing's role (``"wearing"``, ``"control"`` or ``"replaced"``).
 
     Parameters
     ----------
@@ -252,7 +502,8 @@ def synthesize(
     Raises
     ------
     ValueError
-        For a machine without gear stages, or ``n_records < 1``.
+        For a machine without gear stages, ``n_records < 1``, or a control or replaced
+        bearing the machine does not have.
     """
     if n_records < 1:
         raise ValueError(f"n_records must be >= 1, got {n_records}")
@@ -260,22 +511,24 @@ def synthesize(
         raise ValueError(f"machine {machine.machine} has no gear stages to synthesize")
     p = params or SynthParams()
     fs = float(p.fs_hz or machine.sensors[0].sample_rate_hz)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     sig = load_signature()
     paths = wear_paths(machine, n_records, p, rng)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    offsets = run_offsets(machine, rng) if p.phases == "shared" else None
     t0 = datetime.fromisoformat(p.start.replace("Z", "+00:00")).astimezone(UTC)
     t0_ns = int(t0.timestamp()) * 10**9
-    records = []
+    records, truth = [], []
     it = range(n_records)
     if progress is not None:
         it = progress(it, total=n_records, desc="synth")
     width = max(5, len(str(n_records)))
     for i in it:
         rpm = machine.reference_speed_rpm * (1 + p.speed_jitter * rng.standard_normal())
+        state = record_state(machine, p, rng, offsets) if offsets is not None else None
         clear = {b: float(v[i]) for b, v in paths.clearance_m.items()}
-        x = synth_record(machine, clear, float(paths.gear_wear[i]), rpm, p, fs, rng, sig)
+        x = synth_record(machine, clear, float(paths.gear_wear[i]), rpm, p, fs, rng, sig, state)
         name = f"rec_{i:0{width}d}.npy"
         np.save(out / name, x.astype(np.float32))
         records.append(
@@ -287,6 +540,21 @@ def synthesize(
                 gear_wear=round(float(paths.gear_wear[i]), 9),
             )
         )
+        truth.append(
+            {
+                "index": i,
+                "file": name,
+                "clearance_um": {b: round(c * 1e6, 6) for b, c in clear.items()},
+                "slip": {b: round(s, 9) for b, s in (state.slip if state else {}).items()},
+            }
+        )
+    roles = {
+        b.id: "control"
+        if b.id in p.control_bearings
+        else ("replaced" if b.id in paths.replaced else "wearing")
+        for b in machine.bearings
+    }
+    replacements = [{"bearing": b, "record": i} for b, i in paths.replaced.items()]
     man = Manifest(
         machine=machine.machine,
         sample_rate_hz=fs,
@@ -299,8 +567,32 @@ def synthesize(
             "record_s": p.record_s,
             "interval_s": p.interval_s,
             "signature": sig.meta.get("model", ""),
+            "params": p.manifest_fields(),
+            "control_bearings": list(p.control_bearings),
+            "replacements": replacements,
+            "ground_truth": GROUND_TRUTH_NAME,
         },
     )
     write_manifest(out, man)
+    gt = {
+        "unit": "um",
+        "machine": machine.machine,
+        "bearings": roles,
+        "control_bearings": list(p.control_bearings),
+        "replacements": replacements,
+        "records": truth,
+    }
+    (out / GROUND_TRUTH_NAME).write_text(json.dumps(gt, indent=1, sort_keys=True) + "\n")
     log.info("wrote %d records of %.1f s at %g Hz to %s", n_records, p.record_s, fs, out)
     return man
+
+
+def read_ground_truth(directory: str | Path) -> dict:
+    """The ground-truth sidecar of a synthesized dataset (see :func:`synthesize`).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the dataset has none (a recorded run, or one synthesized before it existed).
+    """
+    return json.loads((Path(directory) / GROUND_TRUTH_NAME).read_text(encoding="utf-8"))

@@ -106,9 +106,18 @@ class TestSynth:
         out = tmp_path / "ds"
         assert main(["synth", "--records", "12", "--out", str(out), "--evaluate", "--json"]) == 0
         res = json.loads(capsys.readouterr().out)
+        meta = res.pop("_meta")
         assert set(res) == {"B1", "B2", "B3", "B4", "B5", "B6"}
+        assert meta["envelope_left_out"] == {
+            "B1": [2],
+            "B2": [2],
+            "B3": [],
+            "B4": [],
+            "B5": [],
+            "B6": [],
+        }
         for b in res.values():
-            assert set(b) == {"msb_se", "bpfo_envelope", "rms", "kurtosis"}
+            assert set(b) == {"msb_se", "bpfo_envelope", "bpfo_envelope_fair", "rms", "kurtosis"}
             for v in b.values():
                 assert 0.0 <= v["mon_sign"] <= 1.0
         # MSB-SE follows the clearance on the bearings next to the sensor (B3, B5)
