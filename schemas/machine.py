@@ -33,7 +33,14 @@ Ident = Annotated[str, Field(pattern=r"^[a-z0-9_-]+$", min_length=1, max_length=
 PartId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$", min_length=1, max_length=64)]
 
 #: Names of the presets shipped in ``schemas/presets``.
-PRESETS: tuple[str, ...] = ("paper-spur", "huddersfield-2stage", "cwru-de", "femto", "ims")
+PRESETS: tuple[str, ...] = (
+    "paper-spur",
+    "huddersfield-2stage",
+    "cwru-de",
+    "femto",
+    "ims",
+    "ims-test1",
+)
 
 
 class _Strict(BaseModel):
@@ -167,6 +174,9 @@ class MachineConfig(_Strict):
     description: str = ""
     reference_speed_rpm: float = Field(gt=0, le=1.0e5)
     reference_shaft: PartId
+    #: Number of columns in this machine's recordings, when every recording has the same
+    #: layout (checked by ``clearmon analyze``); None: recordings vary.
+    channels: int | None = Field(default=None, gt=0)
     stages: list[StageConfig] = Field(default_factory=list)
     bearings: list[BearingConfig] = Field(min_length=1)
     sensors: list[SensorConfig] = Field(min_length=1)
@@ -204,6 +214,11 @@ class MachineConfig(_Strict):
             for bid in s.bearings or []:
                 if bid not in bearing_ids:
                     raise ValueError(f"sensor {s.id}: unknown bearing {bid!r}")
+            if self.channels is not None and s.channel >= self.channels:
+                raise ValueError(
+                    f"sensor {s.id}: channel {s.channel} must be less than channels "
+                    f"({self.channels}, the number of columns in the recordings)"
+                )
         ind = self.indicator
         if ind.hop_s > ind.window_s:
             raise ValueError(

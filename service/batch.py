@@ -31,6 +31,13 @@ def iso_utc(ns: int | None) -> str | None:
 def _sensor_columns(
     machine: MachineConfig, rec: RawRecord, sensor: str | None, channel: int | None
 ) -> list[tuple[str, int]]:
+    """The (sensor id, column) pairs to analyse in ``rec``.
+
+    Without ``sensor`` and ``channel``, a machine that declares ``channels`` accepts only
+    records of that many columns, or of one column when it has a single sensor; anything else
+    is a :class:`ReaderError` naming the file, the columns found and the columns expected.
+    ``sensor`` or ``channel`` pick a column explicitly and skip that check.
+    """
     n_cols = rec.data.shape[1]
     if sensor is not None:
         col = channel if channel is not None else machine.sensor(sensor).channel
@@ -43,6 +50,17 @@ def _sensor_columns(
         if channel >= n_cols:
             raise ReaderError(rec.source, f"has {n_cols} column(s); channel {channel} requested")
         return [(machine.sensors[0].id, channel)]
+    expected = machine.channels
+    if (
+        expected is not None
+        and n_cols != expected
+        and not (n_cols == 1 and len(machine.sensors) == 1)
+    ):
+        raise ReaderError(
+            rec.source,
+            f"has {n_cols} column(s) but machine {machine.machine} expects {expected} (its "
+            "channels): a recording of another layout? (--sensor or --channel reads one column)",
+        )
     if n_cols == 1:
         return [(machine.sensors[0].id, 0)]
     cols = [(s.id, s.channel) for s in machine.sensors if s.channel < n_cols]
