@@ -8,8 +8,8 @@ from collections.abc import Iterator
 
 import pytest
 from conftest_api import N_WINDOWS, FakeMonitor, loopback_config, wait_for
+from fastapi.responses import Response
 from fastapi.testclient import TestClient
-from starlette.responses import Response
 
 from dashboard_api import build_settings, create_app
 from dashboard_api.cache import CACHE_HEADER, ResponseCache

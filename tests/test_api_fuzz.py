@@ -128,7 +128,8 @@ def test_fuzz_every_route(app_client: TestClient, operations: list) -> None:
 
 
 def test_schemathesis(app_client: TestClient) -> None:
-    schemathesis = pytest.importorskip("schemathesis")
+    import schemathesis
+
     spec = app_client.get("/openapi.json").json()
     schema = schemathesis.openapi.from_dict(spec).exclude(path_regex="events$")
     failures: list[str] = []

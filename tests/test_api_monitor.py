@@ -15,13 +15,13 @@ from dashboard_api import build_settings, create_app
 from dashboard_api.zenoh_client import MonitorClient
 from schemas import keys
 from schemas.frames import encode_frame
+from service import monitor as monitor_mod
+from service import zenoh_io
 
-monitor_mod = pytest.importorskip("service.monitor")
-zenoh_io = pytest.importorskip("service.zenoh_io")
-try:
+try:  # tests/ is on sys.path under pytest's default import mode
     from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover
-    pytest.skip("test_windows helpers are missing", allow_module_level=True)
+except ImportError:  # pragma: no cover - tests/ as a package
+    from tests.test_windows import MACHINE, _signal
 
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000

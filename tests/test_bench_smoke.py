@@ -8,11 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-import pytest
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the bench/ package
-
-pytest.importorskip("httpx")
 
 
 def _positive(x: object) -> bool:

@@ -3,7 +3,8 @@
 The page is served by the API over a fake monitor on loopback Zenoh; the test checks that the
 page loads, every plot holds the monitor's data, health states and the Table 11 comparison
 show, a live record extends the plots, and the console shows no errors. A screenshot is kept
-in ``tests/artifacts/dashboard.png``. Skips cleanly when chromium or playwright is absent.
+in ``tests/artifacts/dashboard.png``. Skips without chromium (``.ci/run`` installs it; under
+``CI=true`` a missing chromium fails the test).
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from _ci import require
 from conftest_api import N_WINDOWS, FakeMonitor, free_port, loopback_config, wait_for
+from playwright import sync_api
 
 from dashboard_api import build_settings, create_app
 from dashboard_api.routes.dashboard import plotly_js
@@ -34,11 +37,16 @@ FLAGS = [
 ]
 M = "paper-spur"
 
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium is not installed")
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    """The path of Debian's chromium (skips without it, fails under ``CI=true``)."""
+    require(Path(CHROMIUM).exists(), f"chromium is not installed ({CHROMIUM})")
+    return CHROMIUM
 
 
 @pytest.fixture(scope="module")
-def served() -> Iterator[tuple[str, FakeMonitor]]:
+def served(chromium: str) -> Iterator[tuple[str, FakeMonitor]]:
     import uvicorn
 
     with FakeMonitor(M) as fm:
@@ -67,14 +75,12 @@ def served() -> Iterator[tuple[str, FakeMonitor]]:
             c.close()
 
 
-def test_dashboard(served: tuple[str, FakeMonitor]) -> None:
-    sync_api = pytest.importorskip("playwright.sync_api")
-    if plotly_js() is None:
-        pytest.skip("plotly is not installed (the chart library)")
+def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
+    assert plotly_js() is not None, "plotly (a dependency: the chart library) is not installed"
     url, fake = served
     errors: list[str] = []
     with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
+        browser = pw.chromium.launch(executable_path=chromium, args=FLAGS, headless=True)
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 1000})
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)

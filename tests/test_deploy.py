@@ -23,14 +23,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 import zenoh
 
 from clearmon.cli import build_parser
 from schemas import keys
 from schemas.machine import load_machine
 from service.zenoh_io import TransportOptions, build_config
-
-yaml = pytest.importorskip("yaml")
 
 REPO = Path(__file__).resolve().parents[1]
 DOCKER = REPO / "docker"
@@ -327,6 +326,7 @@ def _env(**extra: str) -> dict[str, str]:
     return {**env, **extra}
 
 
+@pytest.mark.may_skip  # no Docker engine or compose plugin in CI
 class TestComposeConfig:
     def test_config_validates_and_normalises(self, tmp_path):
         cmd = _compose_v2()

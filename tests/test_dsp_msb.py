@@ -165,7 +165,8 @@ class TestBandCarriers:
 
 def test_cross_check_with_pybispectra():
     """B_MS from our code equals pybispectra's <k(f1) m(f2) n*(f1+f2)> (NOTES.md recipe)."""
-    pyb = pytest.importorskip("pybispectra")
+    import pybispectra as pyb
+
     fs = 1024.0
     rng = np.random.default_rng(5)
     t = np.arange(round(16 * fs)) / fs

@@ -45,8 +45,7 @@ def test_pure_maths_imports_only_numerics_and_stdlib(package):
 
     stdlib = set(sys.stdlib_module_names)
     files = modules(package)
-    if not files:
-        pytest.skip(f"{package} not built yet")
+    assert files, f"{package} has no modules"
     for f in files:
         for m in imports_of(f):
             t = top(m)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ci import require, tmpfs
 from mcap.reader import make_reader
 
 from schemas.frames import decode_frame, encode_frame
@@ -459,12 +460,7 @@ class TestStorageErrors:
     def test_full_tmpfs(self, tmp_path, machine):
         mnt = tmp_path / "small"
         mnt.mkdir()
-        r = subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True
-        )
-        if r.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
-        try:
+        with tmpfs(mnt):
             filler = mnt / "filler"
             filler.write_bytes(b"\0" * 600_000)
             rng = np.random.default_rng(9)
@@ -495,45 +491,38 @@ class TestStorageErrors:
             # at the next start the cut file is recovered in place (space allowing)
             assert len(recover_dir(mnt, machine.machine)) == 1
             assert all(is_clean(p) for p in (mnt / machine.machine).glob("*.mcap"))
-        finally:
-            subprocess.run(["umount", "-l", str(mnt)], check=False)
 
 
 # ---- independent reader: TypeScript @mcap/core -----------------------------------------------
 JS_DIR = REPO / "tests" / "js"
+# Installed by .ci/run (`npm ci --prefix tests/js`), or here at first use; git-ignored.
+NODE_MODULES = JS_DIR / "node_modules"
 
 
 @pytest.fixture(scope="module")
-def node_modules():
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.skip("node/npm not installed")
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "clearmon-js"
-    cache.mkdir(parents=True, exist_ok=True)
-    pkg = (JS_DIR / "package.json").read_text()
-    if (cache / "package.json").exists() and (cache / "package.json").read_text() != pkg:
-        shutil.rmtree(cache / "node_modules", ignore_errors=True)
-    (cache / "package.json").write_text(pkg)
-    if not (cache / "node_modules" / "@mcap" / "core").is_dir():
+def node() -> str:
+    """``node`` with ``@mcap/core`` in tests/js/node_modules (skips without node/npm)."""
+    exe, npm = shutil.which("node"), shutil.which("npm")
+    require(exe and npm, "node/npm not installed")
+    lock, installed = JS_DIR / "package-lock.json", NODE_MODULES / ".package-lock.json"
+    fresh = installed.exists() and installed.stat().st_mtime >= lock.stat().st_mtime
+    if not (fresh and (NODE_MODULES / "@mcap" / "core").is_dir()):
         r = subprocess.run(
-            [npm, "install", "--no-audit", "--no-fund", "--ignore-scripts"],
-            cwd=cache,
+            [npm, "ci", "--no-audit", "--no-fund", "--ignore-scripts"],
+            cwd=JS_DIR,
             capture_output=True,
             text=True,
             timeout=300,
         )
-        if r.returncode != 0:
-            pytest.skip(f"npm install failed: {r.stderr[-500:]}")
-    return cache / "node_modules"
+        require(r.returncode == 0, f"npm ci in tests/js failed: {r.stderr[-500:]}")
+    return exe
 
 
-def _node_read(node_modules: Path, path: Path, mode: str) -> dict:
-    env = dict(os.environ, NODE_PATH=str(node_modules))
+def _node_read(node: str, path: Path, mode: str) -> dict:
     r = subprocess.run(
-        ["node", str(JS_DIR / "read_mcap.cjs"), str(path), mode],
+        [node, str(JS_DIR / "read_mcap.cjs"), str(path), mode],
         capture_output=True,
         text=True,
-        env=env,
         timeout=120,
     )
     assert r.returncode == 0, r.stderr
@@ -541,7 +530,7 @@ def _node_read(node_modules: Path, path: Path, mode: str) -> dict:
 
 
 class TestIndependentReader:
-    def test_typescript_reader_counts_and_decodes(self, tmp_path, machine, node_modules):
+    def test_typescript_reader_counts_and_decodes(self, tmp_path, machine, node):
         rng = np.random.default_rng(10)
         with McapLogger(tmp_path, machine, {"a": 1}) as lg:
             for i in range(25):
@@ -551,7 +540,7 @@ class TestIndependentReader:
                     lg.write_record(make_record(machine, "acc1", "B1", i, value=0.5))
         path = lg.files[0]
         for mode in ("indexed", "stream"):
-            out = _node_read(node_modules, path, mode)
+            out = _node_read(node, path, mode)
             assert out["counts"] == {"/acc1/frames": 25, "/acc2/frames": 25, "/B1/indicators": 5}
             assert out["encodings"]["/acc1/frames"] == "protobuf/protobuf"
             assert out["encodings"]["/B1/indicators"] == "json/jsonschema"
@@ -570,14 +559,14 @@ class TestIndependentReader:
                 "clearmon.parameters",
             ]
 
-    def test_typescript_reader_on_cut_and_recovered_file(self, tmp_path, machine, node_modules):
+    def test_typescript_reader_on_cut_and_recovered_file(self, tmp_path, machine, node):
         path = _write_log(tmp_path, machine)
         path.write_bytes(path.read_bytes()[:-2000])
         n_py = len(list(iter_frames(path)))
-        out = _node_read(node_modules, path, "stream")
+        out = _node_read(node, path, "stream")
         assert out["counts"]["/acc1/frames"] == n_py and not out["done"]
         recover_file(path)
-        out = _node_read(node_modules, path, "indexed")
+        out = _node_read(node, path, "indexed")
         assert out["counts"]["/acc1/frames"] == n_py
 
     def test_descriptor_is_a_file_descriptor_set(self):

@@ -6,9 +6,9 @@
   and nothing older than the flush interval is lost.
 - The publisher is killed and restarted: the monitor detects the break and never computes a
   window across it.
-- The disk fills up (a 1 MiB tmpfs; skipped where mounting is not permitted): the monitor keeps
-  serving its trend from memory, reports the storage error on its status and on the API's
-  ``/readyz``, and resumes logging when space returns.
+- The disk fills up (a 1 MiB tmpfs; needs root, skips without it, fails under CI=true): the
+  monitor keeps serving its trend from memory, reports the storage error on its status and on
+  the API's ``/readyz``, and resumes logging when space returns.
 - The Zenoh router restarts: the monitor, the publisher and the API reconnect by themselves.
 """
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 import errno
 import os
 import random
-import shutil
 import signal
 import socket
 import subprocess
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ci import tmpfs
 from _util import free_port, wait_for
 
 from schemas import keys
@@ -281,22 +281,11 @@ def test_publisher_killed_and_restarted_gap_detected_not_bridged(tmp_path):
 # ---- disk full --------------------------------------------------------------------------------
 @pytest.fixture
 def tiny_disk(tmp_path):
-    """A 1 MiB tmpfs (skips when mounting is not permitted)."""
+    """A 1 MiB tmpfs (needs root: skips without it, fails under ``CI=true``)."""
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if shutil.which("mount") is None:
-        pytest.skip("no mount command")
-    res = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
-        capture_output=True,
-        text=True,
-    )
-    if res.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip()}")
-    try:
+    with tmpfs(mnt, "1m"):
         yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
 
 
 @pytest.mark.slow
