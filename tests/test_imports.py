@@ -39,7 +39,7 @@ def test_schemas_imports_nothing_of_the_project():
         assert not bad, f"{f.relative_to(REPO)} imports {bad}"
 
 
-@pytest.mark.parametrize("package", ["service/dsp", "simulator/physics"])
+@pytest.mark.parametrize("package", ["service/dsp", "service/prognostics", "simulator/physics"])
 def test_pure_maths_imports_only_numerics_and_stdlib(package):
     import sys
 

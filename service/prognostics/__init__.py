@@ -1,0 +1,19 @@
+"""Prognostics: from indicator values to a bearing's health, onset and remaining useful life.
+
+Pure maths (numpy, scipy, stdlib): no IO, no transport, no project imports outside this
+package. The service layer (:mod:`service.health`) builds the parameters from a machine's
+``[health]`` section and feeds the trackers window by window.
+
+| module | what it holds |
+|---|---|
+| ``params`` | frozen parameter and prior dataclasses (SI units: seconds) |
+| ``baseline`` | robust learned baseline (median and MAD of log indicators) |
+| ``fusion`` | per-indicator deviations and the fused health index |
+| ``states`` | the ok / watch / alarm state machine (confirmation, hysteresis) |
+| ``life`` | Weibull life prior: remaining life of a bearing that has survived its age |
+| ``degradation`` | exponential degradation model with Bayesian updating, time to threshold |
+| ``signal_check`` | sensor faults (flatline, clipping, spikes, lost signal) from raw samples |
+| ``tracker`` | streaming health of one bearing: baseline, state, onset and RUL per window |
+| ``fit`` | priors learned from runs to failure (life, failure level, degradation) |
+| ``metrics`` | evaluation: monotonicity, trendability, prognosability, alarm lead, PHM score |
+"""

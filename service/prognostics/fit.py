@@ -1,0 +1,138 @@
+"""Priors learned from runs to failure: the life distribution, the failure level and the
+degradation model's prior.
+
+Each run is the health index history a :class:`~service.prognostics.tracker.BearingTracker`
+produced over it (ages, health index, states) and its life (the age at its last window: the
+end of life of a run to failure). The fit:
+
+- life: maximum-likelihood Weibull of the runs' lives;
+- failure level: the median over runs of ``ln HI`` at end of life (median of the last
+  ``END_WINDOWS`` windows of each run);
+- degradation prior: per run, the least-squares line of ``ln HI`` against the time since the
+  onset of the departure that lasts to the end of life; the prior mean and covariance of
+  ``(a, b)`` are those of the runs' lines, the noise variance their pooled residual variance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from service.prognostics.life import fit_weibull
+from service.prognostics.params import DegradationPrior, LifeParams, Priors
+
+#: Windows at the end of a run whose median health index is its end-of-life level.
+END_WINDOWS = 5
+#: Floors of the prior's standard deviations of ``a`` (dimensionless) and ``b`` (1/s).
+MIN_SD_A = 0.1
+MIN_SD_B = 1e-5
+
+
+@dataclass(frozen=True)
+class RunHistory:
+    """What a tracker made of one run to failure.
+
+    Attributes
+    ----------
+    name : str
+        The run.
+    age_s : ndarray
+        Age at each window (s).
+    health_index : ndarray
+        Health index at each window (nan while learning or without a healthy sensor).
+    level : ndarray of int
+        State level per window: -1 learning, 0 ok, 1 watch, 2 alarm.
+    onset_s : ndarray
+        Onset age reported at each window (nan while ok).
+    """
+
+    name: str
+    age_s: NDArray[np.float64]
+    health_index: NDArray[np.float64]
+    level: NDArray[np.int64]
+    onset_s: NDArray[np.float64]
+
+    @property
+    def life_s(self) -> float:
+        """End of life: the age at the last window (s)."""
+        return float(self.age_s[-1])
+
+    def final_onset_s(self) -> float | None:
+        """Onset of the departure that lasts to the end of life, if the run ends above ok."""
+        if self.level.size == 0 or self.level[-1] < 1:
+            return None
+        return float(self.onset_s[-1])
+
+
+def _line(tau: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float, float]:
+    if tau.size < 3 or np.ptp(tau) == 0:
+        return float(np.mean(y)), 0.0, 0.0
+    b, a = np.polyfit(tau, y, 1)
+    resid = y - (a + b * tau)
+    return float(a), float(b), float(np.mean(resid**2))
+
+
+def fit_priors(
+    runs: Sequence[RunHistory], *, hi_floor: float = 1e-3, source: str | None = None
+) -> Priors:
+    """Learn life, failure-level and degradation priors from runs to failure.
+
+    Parameters
+    ----------
+    runs : sequence of RunHistory
+        At least two runs.
+    hi_floor : float
+        Smallest health index taken before the logarithm.
+    source : str, optional
+        Description stored with the priors (default: the runs' names).
+
+    Returns
+    -------
+    Priors
+
+    Raises
+    ------
+    ValueError
+        With fewer than two runs, or if no run ends above ok (no degradation to learn from).
+    """
+    if len(runs) < 2:
+        raise ValueError("need at least two runs to failure to learn priors")
+    src = source or "learned from " + ", ".join(r.name for r in runs)
+    scale, shape = fit_weibull([r.life_s for r in runs])
+    ends, lines, resid = [], [], []
+    for r in runs:
+        hi = r.health_index
+        ok = np.isfinite(hi)
+        if ok.sum() == 0:
+            continue
+        ends.append(float(np.median(np.log(np.maximum(hi[ok][-END_WINDOWS:], hi_floor)))))
+        on = r.final_onset_s()
+        if on is None:
+            continue
+        sel = ok & (r.age_s >= on)
+        tau = r.age_s[sel] - on
+        y = np.log(np.maximum(hi[sel], hi_floor))
+        a, b, v = _line(tau, y)
+        lines.append((a, b))
+        resid.append(v)
+    if not lines:
+        raise ValueError("no run ends above ok: no degradation to learn a prior from")
+    ab = np.asarray(lines, dtype=np.float64)
+    mean = ab.mean(axis=0)
+    cov = np.cov(ab.T, ddof=1) if len(lines) >= 3 else np.zeros((2, 2))
+    cov = np.atleast_2d(cov)
+    cov[0, 0] = max(cov[0, 0], MIN_SD_A**2)
+    cov[1, 1] = max(cov[1, 1], MIN_SD_B**2)
+    noise = max(float(np.mean(resid)), 1e-4)
+    deg = DegradationPrior(
+        mean=(float(mean[0]), float(mean[1])),
+        cov=((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
+        noise_var=noise,
+        failure_log_hi=float(np.median(ends)),
+        source=src,
+    )
+    life = LifeParams(scale_s=scale, shape=shape, age_at_start_s=0.0, source=src)
+    return Priors(life=life, degradation=deg)

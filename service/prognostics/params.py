@@ -1,0 +1,133 @@
+"""Parameters and priors of the health layer, as frozen dataclasses in SI units (seconds).
+
+The service layer converts a machine's ``[health]`` section (hours and counts, as engineers
+write them) into these once; everything in :mod:`service.prognostics` trusts them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+#: Health states, from least to most severe. ``learning``: the baseline is not complete.
+STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
+
+
+@dataclass(frozen=True)
+class HealthParams:
+    """How deviations are learned, fused and turned into states.
+
+    Attributes
+    ----------
+    indicators : tuple of str
+        Indicators fused into the health index (names of the indicator records).
+    baseline_windows : int
+        Windows (without sensor fault) that make the baseline.
+    baseline_s : float or None
+        If given, the baseline also lasts at least this long (s of run time).
+    min_scale : float
+        Floor of the robust scale of a log indicator (natural-log units), so that an
+        indicator that hardly moves during learning does not give huge deviations.
+    watch, alarm : float
+        Health-index levels (units of the baseline's robust scale) of the two states.
+    confirm : int
+        Consecutive windows above a level before the state rises to it.
+    clear : int
+        Consecutive windows below ``hysteresis`` x the level before the state falls.
+    hysteresis : float
+        Fraction (0..1) of a level below which a state may clear.
+    smooth : int
+        Windows in the running median of the health index that drives the states (1: none).
+    """
+
+    indicators: tuple[str, ...] = ("rms", "peak", "bpfo_envelope", "msb_se")
+    baseline_windows: int = 100
+    baseline_s: float | None = None
+    min_scale: float = 0.05
+    watch: float = 2.5
+    alarm: float = 5.0
+    confirm: int = 5
+    clear: int = 30
+    hysteresis: float = 0.7
+    smooth: int = 1
+
+
+@dataclass(frozen=True)
+class LifeParams:
+    """Weibull life of the bearing type under the machine's duty.
+
+    Attributes
+    ----------
+    scale_s : float
+        Weibull scale (s): 63.2 % of bearings have failed by this age.
+    shape : float
+        Weibull shape (dimensionless).
+    age_at_start_s : float
+        Age of the bearing when monitoring starts (s), e.g. time since installation.
+    source : str
+        Where the prior comes from (``rated L10``, ``learned from N runs``...).
+    """
+
+    scale_s: float
+    shape: float
+    age_at_start_s: float = 0.0
+    source: str = "configured"
+
+
+@dataclass(frozen=True)
+class DegradationPrior:
+    """Prior of the exponential degradation model ``ln HI = a + b tau`` after onset.
+
+    Attributes
+    ----------
+    mean : tuple of float
+        Prior mean of ``(a, b)``: ``a`` dimensionless (log health index at onset), ``b`` in 1/s.
+    cov : tuple of tuple of float
+        Prior covariance of ``(a, b)`` (2 x 2).
+    noise_var : float
+        Variance of ``ln HI`` about the model (dimensionless).
+    failure_log_hi : float
+        Natural log of the health index at end of life (the failure criterion).
+    source : str
+        Where the prior comes from.
+    """
+
+    mean: tuple[float, float]
+    cov: tuple[tuple[float, float], tuple[float, float]]
+    noise_var: float
+    failure_log_hi: float
+    source: str = "configured"
+
+
+@dataclass(frozen=True)
+class Priors:
+    """Everything learned or configured before monitoring starts, with its version."""
+
+    life: LifeParams
+    degradation: DegradationPrior
+    version: str = "1"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able form (for MCAP metadata and the audit)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Priors:
+        """Inverse of :meth:`to_dict`."""
+        deg = d["degradation"]
+        return cls(
+            life=LifeParams(**d["life"]),
+            degradation=DegradationPrior(
+                mean=(float(deg["mean"][0]), float(deg["mean"][1])),
+                cov=(
+                    (float(deg["cov"][0][0]), float(deg["cov"][0][1])),
+                    (float(deg["cov"][1][0]), float(deg["cov"][1][1])),
+                ),
+                noise_var=float(deg["noise_var"]),
+                failure_log_hi=float(deg["failure_log_hi"]),
+                source=str(deg.get("source", "configured")),
+            ),
+            version=str(d.get("version", "1")),
+            extra=dict(d.get("extra", {})),
+        )

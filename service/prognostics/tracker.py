@@ -1,0 +1,285 @@
+"""Streaming health of one bearing: learned baseline, health index, state, onset and RUL.
+
+:class:`BearingTracker` takes, window by window, the indicator values of every sensor that
+watches the bearing (and each sensor's fault flag) and answers with a :class:`HealthEstimate`.
+It is causal (an answer uses only the windows given so far) and its whole state is a JSON-able
+dict (:meth:`BearingTracker.state_dict`), so a monitor can write it into its logs and resume,
+and an audit can replay it bit for bit.
+
+Time is the bearing's age: seconds since the first window given (or since the last reset),
+plus the configured age at the start of monitoring.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from service.prognostics.baseline import RobustBaseline
+from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
+from service.prognostics.fusion import health_index, indicator_deviations
+from service.prognostics.life import residual_life_quantiles
+from service.prognostics.params import HealthParams, Priors
+from service.prognostics.states import LEVELS, AlarmState, step
+
+#: Probabilities of the RUL band and its median.
+RUL_QUANTILES = (0.1, 0.5, 0.9)
+#: Fewest learned windows for a sensor's baseline to count (fewer: the sensor is left out).
+MIN_SENSOR_WINDOWS = 5
+#: Smallest health index taken before the logarithm in the degradation model.
+HI_FLOOR = 1e-3
+
+
+@dataclass(frozen=True)
+class HealthEstimate:
+    """One bearing's health after one window.
+
+    Attributes
+    ----------
+    state : str
+        ``learning``, ``ok``, ``watch`` or ``alarm``.
+    health_index : float or None
+        Fused health index (units of the baseline's robust scale); None while learning or when
+        no sensor gave a healthy window.
+    deviations : dict
+        Each fused indicator's signed deviation (robust-scale units).
+    indicator_states : dict
+        Each fused indicator's own state (information; the bearing's state follows the index).
+    onset_s : float or None
+        Age at the start of the current departure from baseline (s), None while ok.
+    age_s : float
+        Age now (s).
+    rul_s, rul_low_s, rul_high_s : float or None
+        Median remaining useful life and its 10-90 % band (s); None while learning.
+    rul_source : str or None
+        ``prior`` (life distribution given the age) or ``model`` (degradation model).
+    sensor_faults : dict
+        Sensor id to fault for the sensors whose window was flagged.
+    missing_sensors : tuple of str
+        Sensors expected but absent from this window.
+    baseline_windows : int
+        Windows learned (the baseline's progress).
+    """
+
+    state: str
+    health_index: float | None
+    deviations: dict[str, float]
+    indicator_states: dict[str, str]
+    onset_s: float | None
+    age_s: float
+    rul_s: float | None
+    rul_low_s: float | None
+    rul_high_s: float | None
+    rul_source: str | None
+    sensor_faults: dict[str, str] = field(default_factory=dict)
+    missing_sensors: tuple[str, ...] = ()
+    baseline_windows: int = 0
+
+
+class BearingTracker:
+    """Health of one bearing, updated per window.
+
+    Parameters
+    ----------
+    sensors : sequence of str
+        Sensors that watch the bearing.
+    params : HealthParams
+        Baseline, fusion and state settings.
+    priors : Priors
+        Life and degradation priors.
+    """
+
+    def __init__(self, sensors: Sequence[str], params: HealthParams, priors: Priors):
+        self.sensors = tuple(sensors)
+        self.params = params
+        self.priors = priors
+        self.reset(priors.life.age_at_start_s)
+
+    # ---- state ---------------------------------------------------------------------------
+    def reset(self, age_at_start_s: float = 0.0) -> None:
+        """Start again: new baseline, state learning, age from the next window.
+
+        Parameters
+        ----------
+        age_at_start_s : float
+            Age of the (new or serviced) bearing at the next window (s).
+        """
+        k = len(self.params.indicators)
+        self._baselines = {s: RobustBaseline(k, self.params.min_scale) for s in self.sensors}
+        self._learned = 0
+        self._learning = True
+        self._t0: float | None = None
+        self._age0 = float(age_at_start_s)
+        self._alarm = AlarmState()
+        self._ind_alarm = [AlarmState() for _ in range(k)]
+        self._recent: deque[float] = deque(maxlen=max(1, self.params.smooth))
+        self._pending: deque[tuple[float, float]] = deque(maxlen=max(1, self.params.confirm))
+        self._candidate: float | None = None
+        self._onset: float | None = None
+        self._model = ExponentialModel()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly (JSON-able)."""
+        return {
+            "sensors": list(self.sensors),
+            "baselines": {s: b.state_dict() for s, b in self._baselines.items()},
+            "learned": self._learned,
+            "learning": self._learning,
+            "t0": self._t0,
+            "age0": self._age0,
+            "alarm": [self._alarm.level, self._alarm.up, self._alarm.down],
+            "ind_alarm": [[a.level, a.up, a.down] for a in self._ind_alarm],
+            "recent": list(self._recent),
+            "pending": [list(p) for p in self._pending],
+            "candidate": self._candidate,
+            "onset": self._onset,
+            "model": self._model.state_dict(),
+        }
+
+    def load_state(self, d: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` wrote (same sensors and parameters)."""
+        if tuple(d["sensors"]) != self.sensors:
+            raise ValueError(f"state is for sensors {d['sensors']}, tracker has {self.sensors}")
+        for s, bd in d["baselines"].items():
+            self._baselines[s].load_state(bd)
+        self._learned = int(d["learned"])
+        self._learning = bool(d["learning"])
+        self._t0 = None if d["t0"] is None else float(d["t0"])
+        self._age0 = float(d["age0"])
+        self._alarm = AlarmState(*d["alarm"])
+        self._ind_alarm = [AlarmState(*a) for a in d["ind_alarm"]]
+        self._recent = deque((float(v) for v in d["recent"]), maxlen=max(1, self.params.smooth))
+        self._pending = deque(
+            ((float(a), float(b)) for a, b in d["pending"]), maxlen=max(1, self.params.confirm)
+        )
+        self._candidate = None if d["candidate"] is None else float(d["candidate"])
+        self._onset = None if d["onset"] is None else float(d["onset"])
+        self._model = ExponentialModel.from_state_dict(d["model"])
+
+    # ---- update --------------------------------------------------------------------------
+    def update(
+        self,
+        t_s: float,
+        values: Mapping[str, Mapping[str, float | None]],
+        faults: Mapping[str, str | None] | None = None,
+    ) -> HealthEstimate:
+        """Take one window and answer the bearing's health.
+
+        Parameters
+        ----------
+        t_s : float
+            Time of the window (s, any origin that stays fixed for the bearing).
+        values : mapping of sensor id to mapping of indicator name to value
+            The window's indicators from each sensor that produced it (sensor unit).
+        faults : mapping of sensor id to fault name or None, optional
+            Sensor faults of this window (see :mod:`service.prognostics.signal_check`).
+
+        Returns
+        -------
+        HealthEstimate
+        """
+        p = self.params
+        faults = faults or {}
+        if self._t0 is None:
+            self._t0 = float(t_s)
+        age = float(t_s) - self._t0 + self._age0
+        flagged = {s: f for s, f in faults.items() if f}
+        missing = tuple(s for s in self.sensors if s not in values)
+        healthy: dict[str, np.ndarray] = {}
+        for s in self.sensors:
+            if s in values and s not in flagged:
+                row = values[s]
+                vals = [row.get(k) for k in p.indicators]
+                if all(v is not None for v in vals):
+                    healthy[s] = np.asarray(vals, dtype=np.float64)
+        if self._learning:
+            if healthy:
+                for s, v in healthy.items():
+                    self._baselines[s].add(v)
+                self._learned += 1
+            done = self._learned >= p.baseline_windows and (
+                p.baseline_s is None or age - self._age0 >= p.baseline_s
+            )
+            if done:
+                for b in self._baselines.values():
+                    if b.count >= MIN_SENSOR_WINDOWS:
+                        b.freeze()
+                self._learning = False
+            return HealthEstimate(
+                "learning", None, {}, {}, None, age, None, None, None, None,
+                flagged, missing, self._learned,
+            )  # fmt: skip
+        z = {
+            s: self._baselines[s].deviation(v)
+            for s, v in healthy.items()
+            if self._baselines[s].frozen
+        }
+        hi = health_index(z)
+        devs = indicator_deviations(z, p.indicators)
+        if hi is not None:
+            self._recent.append(hi)
+            hs = float(np.median(np.asarray(self._recent)))
+            self._advance(age, hs, devs)
+        state = LEVELS[self._alarm.level]
+        ind_states = {
+            k: LEVELS[a.level] for k, a in zip(p.indicators, self._ind_alarm, strict=True)
+        }
+        low, med, high, source = self._rul(age)
+        return HealthEstimate(
+            state, hi, devs, ind_states, self._onset, age, med, low, high, source,
+            flagged, missing, self._learned,
+        )  # fmt: skip
+
+    def _advance(self, age: float, hs: float, devs: dict[str, float]) -> None:
+        p = self.params
+        kw = {
+            "watch": p.watch,
+            "alarm": p.alarm,
+            "confirm": p.confirm,
+            "clear": p.clear,
+            "hysteresis": p.hysteresis,
+        }
+        before = self._alarm.level
+        new = step(self._alarm, hs, **kw)
+        log_hi = float(np.log(max(hs, HI_FLOOR)))
+        if before == 0 and new.level == 0:
+            self._candidate = age if new.up == 1 else (self._candidate if new.up else None)
+            self._pending.append((age, log_hi))
+        elif before == 0 and new.level > 0:
+            start = self._candidate if self._candidate is not None else age
+            self._onset = start
+            self._model = ExponentialModel()
+            for a, y in self._pending:
+                if a >= start:
+                    self._model.add(a - start, y)
+            self._model.add(age - start, log_hi)
+            self._pending.clear()
+        elif new.level == 0:  # cleared back to ok
+            self._onset = None
+            self._candidate = None
+            self._model = ExponentialModel()
+            self._pending.clear()
+        else:
+            assert self._onset is not None
+            self._model.add(age - self._onset, log_hi)
+        self._alarm = new
+        for i, k in enumerate(p.indicators):
+            self._ind_alarm[i] = step(self._ind_alarm[i], max(devs.get(k, 0.0), 0.0), **kw)
+
+    def _rul(self, age: float) -> tuple[float, float, float, str]:
+        life = self.priors.life
+        prior_q = residual_life_quantiles(age, life.scale_s, life.shape, RUL_QUANTILES)
+        if self._onset is not None and self._model.n > 0:
+            deg = self.priors.degradation
+            mean, cov = self._model.posterior(deg)
+            tau = age - self._onset
+            q = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, RUL_QUANTILES)
+            if np.isfinite(q[1]):
+                # degradation evidence can only shorten the life the prior gives this age
+                q = np.minimum(q, prior_q)
+                return float(q[0]), float(q[1]), float(q[2]), "model"
+        return float(prior_q[0]), float(prior_q[1]), float(prior_q[2]), "prior"
