@@ -122,6 +122,9 @@ def _stats(v: np.ndarray, truth: np.ndarray, smooth: int) -> dict[str, float | N
             [blk.mean() for blk in np.array_split(v, min(INSTANTS, v.size))], "sign"
         ),
         "mon_sign_15pts": monotonicity(v[pts], "sign"),
+        "median": float(np.median(v)),
+        "median_first": float(np.median(v[: max(1, v.size // 10)])),
+        "median_last": float(np.median(v[-max(1, v.size // 10) :])),
     }
     return {k: (None if not math.isfinite(x) else float(x)) for k, x in res.items()}
 
@@ -137,12 +140,13 @@ def evaluate_dataset(
     Per bearing and indicator (:data:`TABLE11_INDICATORS`): ``mon_sign`` (Eq. (30) over all
     records), ``mon_sign_smoothed`` (after a ``smooth``-record trailing mean), ``mon_rank``
     (``|Spearman|`` with time), ``spearman_time``, ``spearman_clearance`` (None for a bearing
-    whose clearance is constant), and the paper's 15 instants two ways: ``mon_sign_15``, Eq.
-    (30) over the means of 15 equal blocks of records, and ``mon_sign_15pts``, Eq. (30) over
-    15 evenly spaced records. ``_meta`` holds the roles of the bearings (from the manifest),
-    the search tolerance, the envelope harmonics left out, and for a replaced bearing the
-    ratio of its MSB-SE and envelope medians over the 10 % of records after and before the
-    replacement.
+    whose clearance is constant), the medians over all records and over the first and the last
+    10 % of them (``median``, ``median_first``, ``median_last``), and the paper's 15 instants
+    two ways: ``mon_sign_15``, Eq. (30) over the means of 15 equal blocks of records, and
+    ``mon_sign_15pts``, Eq. (30) over 15 evenly spaced records. ``_meta`` holds the roles of
+    the bearings (from the manifest), the search tolerance, the envelope harmonics left out,
+    and for a replaced bearing the ratio of its MSB-SE and envelope medians over the 10 % of
+    records after and before the replacement.
 
     Parameters
     ----------

@@ -361,11 +361,9 @@ def speed_profile(
     e[0] = w[0]
     for i in range(1, w.size):  # 2000 steps a 20 s record: cheap
         e[i] = a * e[i - 1] + np.sqrt(1 - a * a) * w[i]
-    e = e[200:]
+    e = np.interp(np.arange(n) / fs_hz, np.arange(m) / 100.0, e[200:])
     e -= e.mean()
-    s = float(np.sqrt(np.mean(e * e))) or 1.0
-    e *= rms / s
-    return np.interp(np.arange(n) / fs_hz, np.arange(m) / 100.0, e)
+    return e * (rms / (float(np.sqrt(np.mean(e * e))) or 1.0))
 
 
 #: Oversampling of the angle-domain signal before it is resampled at the wandering speed.
