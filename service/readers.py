@@ -177,7 +177,8 @@ class RunClock:
         Start of every snapshot relative to the first one (s); never decreases.
     interval_s : float
         The run's median snapshot interval (s): the median of the positive steps between
-        consecutive times of day (0 when there is none).
+        consecutive times of day that are at most ``max_gap_s`` (of all positive steps when
+        none is; 0 when there is no positive step).
     midnights : tuple of int
         Indices of the snapshots that start a new day.
     glitches : tuple of int
@@ -217,6 +218,7 @@ def run_clock(time_of_day_s: ArrayLike, *, max_gap_s: float = 3600.0) -> RunCloc
     max_gap_s : float, optional
         Longest gap across midnight taken as a day wrap, and longest forward step trusted
         without a look at the next snapshot (s); ten median intervals are always allowed.
+        Also the longest step counted in the median interval.
 
     Returns
     -------
@@ -255,6 +257,8 @@ def run_clock(time_of_day_s: ArrayLike, *, max_gap_s: float = 3600.0) -> RunCloc
     out = np.zeros(n)
     steps = np.diff(t)
     steps = steps[steps > 0]
+    short = steps[steps <= max_gap_s]  # glitches and pauses do not set the interval
+    steps = short if short.size else steps
     interval = float(np.median(steps)) if steps.size else 0.0
     gap = max(max_gap_s, 10.0 * interval)
     midnights: list[int] = []
