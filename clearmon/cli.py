@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "audit",
     "api",
     "demo",
+    "deploy",
     "bench",
 )
 

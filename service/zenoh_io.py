@@ -52,8 +52,9 @@ class TransportOptions:
 
     Attributes
     ----------
-    mode : str
-        ``peer`` (default), ``client`` or ``router``.
+    mode : str, optional
+        ``peer``, ``client`` or ``router``. None: the config file's mode if a file is given
+        (Zenoh's default, ``peer``, if the file has none), else ``peer``.
     listen, connect : tuple of str
         Endpoints such as ``tcp/127.0.0.1:7447``. When both are empty and no config file is
         given, the role decides: ``serve`` listens on :data:`DEFAULT_ENDPOINT`, otherwise the
@@ -64,7 +65,7 @@ class TransportOptions:
         Role used for the default endpoint (see above).
     """
 
-    mode: str = "peer"
+    mode: str | None = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     config_file: str | None = None
@@ -106,7 +107,7 @@ def build_config(opts: TransportOptions) -> zenoh.Config:
     ValueError
         Unknown mode, or an unreadable config file.
     """
-    if opts.mode not in MODES:
+    if opts.mode is not None and opts.mode not in MODES:
         raise ValueError(f"mode {opts.mode!r} must be one of {', '.join(MODES)}")
     listen, connect = opts.endpoints()
     if opts.config_file is not None:
@@ -115,14 +116,15 @@ def build_config(opts: TransportOptions) -> zenoh.Config:
             cfg = zenoh.Config.from_file(str(path))
         except Exception as exc:  # zenoh raises its own error type
             raise ValueError(f"{path}: cannot load Zenoh config: {exc}") from None
-        cfg.insert_json5("mode", json.dumps(opts.mode))
+        if opts.mode is not None:
+            cfg.insert_json5("mode", json.dumps(opts.mode))
         if listen:
             cfg.insert_json5("listen/endpoints", json.dumps(listen))
         if connect:
             cfg.insert_json5("connect/endpoints", json.dumps(connect))
     else:
         cfg = zenoh.Config()
-        cfg.insert_json5("mode", json.dumps(opts.mode))
+        cfg.insert_json5("mode", json.dumps(opts.mode or "peer"))
         cfg.insert_json5("listen/endpoints", json.dumps(listen))
         cfg.insert_json5("connect/endpoints", json.dumps(connect))
         cfg.insert_json5("scouting/multicast/enabled", "false")
@@ -388,7 +390,7 @@ def transport_from_args(args: Any, *, serve: bool) -> TransportOptions:
         Role for the default endpoint (see :class:`TransportOptions`).
     """
     return TransportOptions(
-        mode=getattr(args, "mode", "peer") or "peer",
+        mode=getattr(args, "mode", None),
         listen=split_endpoints(getattr(args, "listen", None) or ()),
         connect=split_endpoints(getattr(args, "connect", None) or ()),
         config_file=getattr(args, "zenoh_config", None),

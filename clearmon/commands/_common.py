@@ -32,8 +32,8 @@ def add_transport_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--mode",
         choices=["peer", "client", "router"],
-        default="peer",
-        help="Zenoh session mode (default peer)",
+        default=None,
+        help="Zenoh session mode (default: the --zenoh-config file's mode, else peer)",
     )
     g.add_argument(
         "--listen",

@@ -1,0 +1,187 @@
+"""Zenoh ``access_control`` of a listener, deny by default, from the identities of a plant.
+
+Zenoh enforces access control on the node that holds the config, on each link to a remote
+node: ``ingress`` is what the remote node sends in, ``egress`` what this node sends out to
+it. A rule allows a message when one of its key expressions *includes* the message's key
+expression (so a rule on ``clearmon/m/*/indicators`` covers a subscription to that pattern and
+to one bearing). A remote node matches its identity's subject by Zenoh user name and, with
+mutual TLS, by certificate common name too (both must match), over TLS links only. Anything
+no rule allows is dropped (``default_permission: deny``), and a node matching no subject may
+do nothing at all.
+
+What each role may do through the listener (``M`` its machine, ``S`` its sensors, ``N`` its
+name, ``*`` any one chunk):
+
+=========  ===========  ===============================  ==================================
+role       flow         messages                         key expressions
+=========  ===========  ===============================  ==================================
+sensor     in           put                              ``clearmon/M/S/frames``
+sensor     out          declare_subscriber               ``clearmon/M/*/frames`` (it sees
+                                                         that a monitor listens)
+monitor    in           declare_subscriber               ``clearmon/M/*/frames``
+monitor    out          put                              ``clearmon/M/*/frames``
+monitor    in           put                              ``clearmon/M/*/indicators``,
+                                                         ``clearmon/M/@status/N``
+monitor    in           declare_queryable, reply         ``clearmon/M/*/trend``,
+                                                         ``clearmon/M/@monitor/N/info``
+monitor    out          query                            ``clearmon/*/*/trend``,
+                                                         ``clearmon/*/@monitor/*/info``
+monitor    in           liveliness_token                 ``clearmon/M/@alive/N``
+monitor    out          declare_subscriber               the API's subscriptions
+api        in           declare_subscriber               ``clearmon/*/*/indicators``,
+                                                         ``clearmon/*/@status/*``
+api        out          put                              the same
+api        in           query                            ``clearmon/*/*/trend``,
+                                                         ``clearmon/*/@monitor/*/info``
+api        out          reply, declare_queryable         the same
+api        in           declare_liveliness_subscriber,   ``clearmon/*/@alive/*``
+                        liveliness_query
+api        out          liveliness_token                 ``clearmon/*/@alive/*``
+router     both         everything                       ``clearmon/**`` (routers of one
+                                                         plant trust each other)
+=========  ===========  ===============================  ==================================
+
+Monitors receive queries on any machine's keys (the API asks ``clearmon/*/@monitor/*/info``
+and Zenoh routes the wildcard query as asked); they can answer only on their own keys.
+
+References
+----------
+Zenoh 1.x access control: https://zenoh.io/docs/manual/access-control/
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from schemas import keys
+from service.security.identities import Identity, check_unique
+
+#: Every message type Zenoh's access control knows.
+ALL_MESSAGES: tuple[str, ...] = (
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+)
+
+Grant = tuple[str, tuple[str, ...], tuple[str, ...]]  # flow, messages, key expressions
+
+
+def grants(ident: Identity) -> list[Grant]:
+    """What ``ident`` may send in and receive through a listener (module table).
+
+    Parameters
+    ----------
+    ident : Identity
+
+    Returns
+    -------
+    list of (flow, messages, key_exprs)
+        ``flow`` is ``ingress`` or ``egress`` from the listener's side.
+    """
+    m, n = ident.machine, ident.name
+    if ident.role == "sensor":
+        assert m is not None
+        own = tuple(keys.frames(m, s) for s in ident.sensors) or (keys.frames(m, "*"),)
+        return [
+            ("ingress", ("put",), own),
+            ("egress", ("declare_subscriber",), (keys.frames(m, "*"),)),
+        ]
+    api_subs = (keys.indicators("*", "*"), keys.status("*", "*"))
+    queries = (keys.trend("*", "*"), keys.monitor_info("*", "*"))
+    if ident.role == "monitor":
+        assert m is not None
+        return [
+            ("ingress", ("declare_subscriber",), (keys.frames(m, "*"),)),
+            ("egress", ("put",), (keys.frames(m, "*"),)),
+            ("ingress", ("put",), (keys.indicators(m, "*"), keys.status(m, n))),
+            (
+                "ingress",
+                ("declare_queryable", "reply"),
+                (keys.trend(m, "*"), keys.monitor_info(m, n)),
+            ),
+            ("egress", ("query",), queries),
+            ("ingress", ("liveliness_token",), (keys.alive(m, n),)),
+            ("egress", ("declare_subscriber",), api_subs),
+        ]
+    if ident.role == "api":
+        alive = (keys.alive("*", "*"),)
+        return [
+            ("ingress", ("declare_subscriber",), api_subs),
+            ("egress", ("put",), api_subs),
+            ("ingress", ("query",), queries),
+            ("egress", ("reply", "declare_queryable"), queries),
+            ("ingress", ("declare_liveliness_subscriber", "liveliness_query"), alive),
+            ("egress", ("liveliness_token",), alive),
+        ]
+    if ident.role == "router":
+        everything = (f"{keys.ROOT}/**",)
+        return [("ingress", ALL_MESSAGES, everything), ("egress", ALL_MESSAGES, everything)]
+    raise ValueError(f"unknown role {ident.role!r}")  # pragma: no cover - validated earlier
+
+
+def access_control(identities: Sequence[Identity], *, mtls: bool) -> dict[str, Any]:
+    """The ``access_control`` block of a listener's Zenoh config.
+
+    Parameters
+    ----------
+    identities : sequence of Identity
+        Who may connect (unique names).
+    mtls : bool
+        Whether subjects also match the certificate common name (mutual TLS on).
+
+    Returns
+    -------
+    dict
+        ``{"enabled": True, "default_permission": "deny", "rules", "subjects", "policies"}``.
+
+    Raises
+    ------
+    service.security.identities.IdentitiesError
+        For duplicate names; ValueError for an empty list (Zenoh needs rules, subjects and
+        policies: deny-all is ``enabled`` with no identity, which this function refuses).
+    """
+    if not identities:
+        raise ValueError("access control needs at least one identity")
+    check_unique(identities)
+    rules: list[dict[str, Any]] = []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    for ident in identities:
+        subject: dict[str, Any] = {
+            "id": f"{ident.name}",
+            "usernames": [ident.name],
+            "link_protocols": ["tls"],
+        }
+        if mtls:
+            subject["cert_common_names"] = [ident.name]
+        subjects.append(subject)
+        ids = []
+        for i, (flow, messages, kes) in enumerate(grants(ident)):
+            rid = f"{ident.name}#{i}"
+            rules.append(
+                {
+                    "id": rid,
+                    "messages": list(messages),
+                    "flows": [flow],
+                    "permission": "allow",
+                    "key_exprs": list(kes),
+                }
+            )
+            ids.append(rid)
+        policies.append(
+            {"id": f"{ident.role}:{ident.name}", "rules": ids, "subjects": [ident.name]}
+        )
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
