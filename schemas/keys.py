@@ -52,6 +52,11 @@ def alive(machine: str = "*", monitor: str = "*") -> str:
     return f"{ROOT}/{machine}/@alive/{monitor}"
 
 
+def health_reset(machine: str, monitor: str = "*") -> str:
+    """Queryable of a monitor that restarts a bearing's health baseline (after a repair)."""
+    return f"{ROOT}/{machine}/@monitor/{monitor}/health_reset"
+
+
 def split(key: str) -> list[str]:
     """Split a concrete key into its segments (``clearmon/m/B1/trend`` -> 4 parts)."""
     return str(key).split("/")

@@ -157,6 +157,83 @@ class IndicatorConfig(_Strict):
     max_segment_s: float = Field(default=4.0, gt=0)
 
 
+class HealthConfig(_Strict):
+    """The ``[health]`` section: baseline, health index, states and RUL priors (all optional).
+
+    Defaults of the baseline, index and states were chosen on the six FEMTO/PRONOSTIA learning
+    runs (README "Bearing health"); the life and degradation defaults are generic assumptions
+    for a machine without runs to failure (stated beside each), to be replaced by learned or
+    rated values.
+    """
+
+    #: Indicators fused into the health index.
+    indicators: list[str] = Field(
+        default_factory=lambda: ["rms", "peak", "bpfo_envelope", "msb_se"], min_length=1
+    )
+    #: Windows (without sensor fault) that make the baseline.
+    baseline_windows: int = Field(default=100, ge=5, le=1_000_000)
+    #: If given, the baseline also lasts at least this long (h of run time).
+    baseline_h: float | None = Field(default=None, gt=0)
+    #: Floor of a log indicator's robust scale (natural-log units).
+    min_scale: float = Field(default=0.05, gt=0, le=5)
+    #: Health-index levels of watch and alarm (robust-scale units).
+    watch: float = Field(default=2.5, gt=0)
+    alarm: float = Field(default=5.0, gt=0)
+    #: Consecutive windows above a level before the state rises to it.
+    confirm: int = Field(default=5, ge=1, le=10_000)
+    #: Consecutive windows below hysteresis x the level before the state falls.
+    clear: int = Field(default=30, ge=1, le=100_000)
+    hysteresis: float = Field(default=0.7, gt=0, lt=1)
+    #: Windows in the running median of the health index (1: none).
+    smooth: int = Field(default=1, ge=1, le=1000)
+    #: Age of the bearings when monitoring starts (h since installation).
+    age_at_start_h: float = Field(default=0.0, ge=0)
+    #: Life prior: a rated L10 life (h) with a Weibull shape (ISO 281 uses 1.5), or a Weibull
+    #: scale (h) learned from runs to failure (then rated_l10_h is ignored). Default 20 000 h:
+    #: a common design life of industrial gearbox bearings.
+    rated_l10_h: float = Field(default=20_000.0, gt=0)
+    life_scale_h: float | None = Field(default=None, gt=0)
+    weibull_shape: float = Field(default=1.5, gt=0, le=20)
+    #: Failure criterion: the health index at end of life. Default 20: the median end-of-life
+    #: level of the FEMTO learning runs (an assumption elsewhere; learn or configure it).
+    failure_health_index: float = Field(default=20.0, gt=0)
+    #: Degradation prior: ln HI = a + b tau after onset. Defaults: a at the watch level with
+    #: a standard deviation of 0.5; b such that watch -> failure takes about 30 days, with a
+    #: standard deviation as large as the mean (a slow industrial wear-out, an assumption).
+    onset_log_hi: float | None = None
+    onset_log_hi_sd: float = Field(default=0.5, gt=0)
+    degradation_rate_per_h: float | None = Field(default=None, gt=0)
+    degradation_rate_sd_per_h: float | None = Field(default=None, gt=0)
+    degradation_rate_ab_corr: float = Field(default=0.0, gt=-1, lt=1)
+    #: Scatter of ln HI about the model (natural-log units).
+    model_noise_sd: float = Field(default=0.3, gt=0)
+    #: Where the priors come from (free text, stored with them).
+    priors_source: str = "configured defaults"
+
+    @field_validator("indicators")
+    @classmethod
+    def _known_indicators(cls, v: list[str]) -> list[str]:
+        from schemas.records import INDICATOR_NAMES
+
+        unknown = [k for k in v if k not in INDICATOR_NAMES]
+        if unknown:
+            raise ValueError(f"unknown indicator(s) {unknown} (known: {list(INDICATOR_NAMES)})")
+        if len(set(v)) != len(v):
+            raise ValueError("indicators must not repeat")
+        return v
+
+    @model_validator(mode="after")
+    def _levels(self) -> HealthConfig:
+        if not self.watch < self.alarm:
+            raise ValueError(f"watch ({self.watch}) must be below alarm ({self.alarm})")
+        if not self.alarm < self.failure_health_index:
+            raise ValueError(
+                f"failure_health_index ({self.failure_health_index}) must be above alarm "
+                f"({self.alarm})"
+            )
+        return self
+
+
 @dataclass(frozen=True)
 class MachineFrequencies:
     """Every predicted line of a machine at one reference speed (Hz)."""
@@ -181,6 +258,7 @@ class MachineConfig(_Strict):
     bearings: list[BearingConfig] = Field(min_length=1)
     sensors: list[SensorConfig] = Field(min_length=1)
     indicator: IndicatorConfig = Field(default_factory=IndicatorConfig)
+    health: HealthConfig = Field(default_factory=HealthConfig)
 
     @field_validator("stages", "bearings", "sensors")
     @classmethod
@@ -433,14 +511,16 @@ def machine_to_toml(cfg: MachineConfig) -> str:
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
-    tables = {k: v for k, v in data.items() if isinstance(v, dict | list) and k != "indicator"}
+    sections = ("indicator", "health")
+    tables = {k: v for k, v in data.items() if isinstance(v, dict | list) and k not in sections}
     for k, v in data.items():
-        if k not in tables and k != "indicator":
+        if k not in tables and k not in sections:
             lines.append(f"{k} = {scalar(v)}")
     for key in ("stages", "bearings", "sensors"):
         for item in data.get(key, []):
             lines.append(f"\n[[{key}]]")
             lines.extend(f"{k} = {scalar(v)}" for k, v in item.items())
-    lines.append("\n[indicator]")
-    lines.extend(f"{k} = {scalar(v)}" for k, v in data["indicator"].items())
+    for sec in sections:
+        lines.append(f"\n[{sec}]")
+        lines.extend(f"{k} = {scalar(v)}" for k, v in data[sec].items())
     return "\n".join(lines) + "\n"

@@ -7,6 +7,7 @@ JSON Schema) in MCAP. Values are plain floats (numpy scalars are converted at th
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -48,6 +49,42 @@ class BearingIndicators(BaseModel):
     )
 
 
+#: Health states, from least to most severe (``learning``: baseline incomplete).
+HEALTH_STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
+
+
+class BearingHealth(BaseModel):
+    """A bearing's health after one window, as the monitor (and ``clearmon analyze``) computed it.
+
+    Times are the bearing's age: seconds since monitoring (or the last reset) started, plus
+    the configured age at start.
+    """
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    state: Literal["learning", "ok", "watch", "alarm"]
+    health_index: float | None = Field(
+        default=None, description="fused health index (units of the baseline's robust scale)"
+    )
+    deviations: dict[str, float] = Field(
+        default_factory=dict, description="each fused indicator's deviation (robust-scale units)"
+    )
+    indicator_states: dict[str, str] = Field(
+        default_factory=dict, description="each fused indicator's own state (information)"
+    )
+    onset_s: float | None = Field(default=None, description="age at onset of the departure (s)")
+    age_s: float = Field(description="age of the bearing at this window (s)")
+    rul_s: float | None = Field(default=None, ge=0, description="median remaining life (s)")
+    rul_low_s: float | None = Field(default=None, ge=0, description="10 % quantile of RUL (s)")
+    rul_high_s: float | None = Field(default=None, ge=0, description="90 % quantile of RUL (s)")
+    rul_source: Literal["prior", "model"] | None = None
+    sensor_faults: dict[str, str] = Field(
+        default_factory=dict, description="sensor id to fault (flatline, clipping, ...)"
+    )
+    missing_sensors: list[str] = Field(default_factory=list)
+    baseline_windows: int = Field(default=0, ge=0, description="windows learned")
+
+
 class IndicatorRecord(BaseModel):
     """One bearing's indicators over one window, as published and logged by a monitor."""
 
@@ -64,6 +101,9 @@ class IndicatorRecord(BaseModel):
     last_seq: int = Field(ge=0, description="sequence number of the last frame in the window")
     monitor: str = Field(default="", description="id of the monitor that computed it")
     indicators: BearingIndicators
+    health: BearingHealth | None = Field(
+        default=None, description="the bearing's health after this window (None: not computed)"
+    )
 
     @property
     def time(self) -> datetime:
@@ -106,3 +146,32 @@ class MonitorStatus(BaseModel):
     storage_ok: bool = True
     storage_error: str | None = None
     last_window_ns: int | None = None
+
+
+class HealthReset(BaseModel):
+    """A request to restart a bearing's health (baseline, state and age), e.g. after a repair.
+
+    Sent by the API (token-protected) to the monitors of the machine on
+    :func:`schemas.keys.health_reset`; the monitor applies it from its next window, logs it
+    in its MCAP file (channel ``clearmon.health_reset``, with who and why) and answers with
+    :class:`HealthResetReply`.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    machine: str = Field(min_length=1, max_length=64)
+    bearing: str = Field(min_length=1, max_length=64)
+    by: str = Field(min_length=1, max_length=200, description="who asked for it")
+    reason: str = Field(min_length=1, max_length=2000, description="why (replaced, serviced...)")
+    age_at_start_h: float = Field(default=0.0, ge=0, description="age of the bearing now (h)")
+    requested_ns: int = Field(ge=0, description="when it was asked, ns since the epoch")
+
+
+class HealthResetReply(BaseModel):
+    """A monitor's answer to a :class:`HealthReset`."""
+
+    monitor: str
+    machine: str
+    bearing: str
+    applied: bool
+    message: str = ""
