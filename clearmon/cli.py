@@ -17,6 +17,7 @@ from clearmon import __version__
 #: Subcommand modules, in the order ``clearmon --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "analyze",
+    "evaluate",
     "synth",
     "physics",
     "simulate",

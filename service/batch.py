@@ -12,7 +12,10 @@ from datetime import UTC, datetime
 from typing import Any
 
 from schemas.machine import MachineConfig
-from service.analysis import BearingPlan, WindowAnalyzer, analyze_array
+from service.analysis import BearingPlan, WindowAnalyzer, WindowResult, analyze_array
+from service.health import MachineHealth
+from service.prognostics.params import Priors
+from service.prognostics.signal_check import signal_fault
 from service.readers import RawRecord, ReaderError, read_path
 
 log = logging.getLogger(__name__)
@@ -77,8 +80,15 @@ def analyze_paths(
     channel: int | None = None,
     fs_hz: float | None = None,
     rpm: float | None = None,
+    with_health: bool = True,
+    priors: Priors | None = None,
 ) -> Iterator[dict[str, Any]]:
-    """Yield one row per window per sensor over every record of ``paths``.
+    """Yield one row per window per sensor over every record of ``paths``, read as one run.
+
+    Each row carries ``run_time_s`` (seconds from the run's start) and, per bearing, its
+    ``health`` after the window (:class:`service.health.MachineHealth`: the same code as the
+    monitor's), fused over the sensors of the same window, so every row of a window carries
+    the same health.
 
     Parameters
     ----------
@@ -94,6 +104,10 @@ def analyze_paths(
         Sample rate (Hz), overriding the file's and the configuration's.
     rpm : float, optional
         Reference-shaft speed (rpm), overriding the file's and the configuration's.
+    with_health : bool
+        Compute the bearings' health (default True).
+    priors : Priors, optional
+        Health priors instead of the machine's ``[health]`` ones (evaluation).
 
     Raises
     ------
@@ -106,8 +120,11 @@ def analyze_paths(
         machine.sensor(sensor)  # KeyError early
     analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
     plans: dict[tuple[str, float], BearingPlan] = {}  # shared by the sensors' analyzers
+    health = MachineHealth(machine, priors) if with_health else None
+    clock = _RunClock()
     for path in paths:
         for rec in read_path(path):
+            per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
             for sid, col in _sensor_columns(machine, rec, sensor, channel):
                 fs = fs_hz or rec.fs_hz or machine.sensor(sid).sample_rate_hz
                 key = (sid, fs)
@@ -123,14 +140,65 @@ def analyze_paths(
                     start_ns=rec.start_ns,
                     analyzer=analyzers[key],
                 )
+                per_sensor.append((sid, col, fs, results))
+            t_rec = clock.record_start_s(rec)
+            # the windows of every sensor at the same offset in the record, in time order
+            groups: dict[float, list[tuple[str, int, float, WindowResult]]] = {}
+            for sid, col, fs, results in per_sensor:
                 for w in results:
+                    groups.setdefault(round(w.window_start_s, 6), []).append((sid, col, fs, w))
+            for offset in sorted(groups):
+                members = groups[offset]
+                run_time = round(t_rec + offset, 6)
+                healths: dict[str, dict[str, Any]] = {}
+                if health is not None:
+                    faults: dict[str, str | None] = {}
+                    for sid, col, fs, w in members:
+                        i0 = round(w.window_start_s * fs)
+                        faults[sid] = signal_fault(rec.data[i0 : i0 + w.n_samples, col])
+                    for b in {b for _, _, _, w in members for b in w.bearings}:
+                        inds = {sid: w.bearings[b] for sid, _, _, w in members if b in w.bearings}
+                        watching = {s: faults[s] for s in inds}
+                        h = health.update(b, run_time, inds, watching)
+                        healths[b] = h.model_dump()
+                for sid, _col, _fs, w in members:
                     row: dict[str, Any] = {
                         "source": rec.source,
                         "sensor": sid,
                         "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
+                        "run_time_s": run_time,
                         "window_s": round(w.window_s, 6),
                         "time": iso_utc(w.start_ns),
                         "rpm": w.rpm,
-                        "bearings": {b: v.model_dump() for b, v in w.bearings.items()},
+                        "bearings": {
+                            b: {
+                                **v.model_dump(),
+                                **({"health": healths[b]} if b in healths else {}),
+                            }
+                            for b, v in w.bearings.items()
+                        },
                     }
                     yield row
+            clock.advance(rec, per_sensor)
+
+
+class _RunClock:
+    """Seconds from the run's start of each record: from its elapsed time (FEMTO time of day),
+    its absolute start, or, for records without either, the durations of those before it."""
+
+    def __init__(self) -> None:
+        self.first_ns: int | None = None
+        self.next_s = 0.0
+
+    def record_start_s(self, rec: RawRecord) -> float:
+        if rec.elapsed_s is not None:
+            return float(rec.elapsed_s)
+        if rec.start_ns is not None:
+            if self.first_ns is None:
+                self.first_ns = rec.start_ns
+            return (rec.start_ns - self.first_ns) / 1e9
+        return self.next_s
+
+    def advance(self, rec: RawRecord, per_sensor: list[Any]) -> None:
+        fs = per_sensor[0][2] if per_sensor else 1.0
+        self.next_s = self.record_start_s(rec) + rec.data.shape[0] / fs

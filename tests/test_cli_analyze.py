@@ -43,7 +43,13 @@ def test_json_lines(am_file, capsys):
         "crest_factor",
         "peak",
         "velocity_rms",
+        "health",
     }
+    # one window: the baseline is still learning, so no health index and no RUL yet
+    h = r["bearings"]["B1"]["health"]
+    assert h["state"] == "learning" and h["baseline_windows"] == 1
+    assert h["health_index"] is None and h["rul_s"] is None
+    assert r["run_time_s"] == 0.0
     # paper-spur's sensor is in m/s^2: velocity of the carrier and both sidebands (mm/s RMS)
     want = (
         1e3

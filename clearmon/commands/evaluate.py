@@ -1,0 +1,135 @@
+"""``clearmon evaluate``: the health answer on runs to failure (leads, nuisance, RUL scores)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from schemas.errors import ConfigError
+from schemas.machine import MachineConfig, load_machine
+from service.analysis import AnalysisError
+from service.evaluation import (
+    RunData,
+    evaluate_runs,
+    fit_machine_priors,
+    priors_toml,
+    read_run,
+)
+from service.readers import ReaderError
+
+NAME = "evaluate"
+HELP = "evaluate health, alarms and RUL on runs to failure (leave one run out)"
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Flags of ``clearmon evaluate``."""
+    p.add_argument("paths", nargs="+", metavar="PATH", help="runs to failure, one per PATH")
+    p.add_argument("--machine", default="femto", help="preset name or machine TOML (femto)")
+    p.add_argument("--rpm", type=float, help="reference shaft speed in rpm (default: per run)")
+    p.add_argument("--bearing", help="the bearing that failed (default: the first)")
+    p.add_argument("--json", action="store_true", help="the report as one JSON object")
+    p.add_argument(
+        "--fit-priors",
+        action="store_true",
+        help="also print the [health] prior keys fitted on all the runs (to freeze in a TOML)",
+    )
+    p.add_argument("--jobs", type=int, default=2, help="runs analysed in parallel (default 2)")
+
+
+def _read(args: tuple[str, MachineConfig, float | None]) -> RunData:
+    path, machine, rpm = args
+    return read_run(path, machine, rpm=rpm)
+
+
+def _fmt(v: Any, spec: str = ".1f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def print_table(rep: dict[str, Any], out: Any) -> None:
+    """The report for people."""
+    s = rep["summary"]
+    out.write(f"bearing {rep['bearing']}: {s['runs']} runs, {s['hours']:.1f} h monitored\n\n")
+    out.write(f"{'run':<14}{'hours':>7}{'alarm lead %':>14}{'lead h':>8}{'watch lead %':>14}"
+              f"{'nuis. alarm':>12}{'nuis. watch':>12}  HI monot. (all / 15)\n")  # fmt: skip
+    for e in rep["runs"]:
+        hi = e["indicators"].get("health_index", {})
+        out.write(
+            f"{e['run']:<14}{e['hours']:>7.2f}{_fmt(e['alarm']['lead_pct']):>14}"
+            f"{_fmt(e['alarm']['lead_h'], '.2f'):>8}{_fmt(e['watch']['lead_pct']):>14}"
+            f"{e['alarm']['nuisance_episodes']:>12}{e['watch']['nuisance_episodes']:>12}"
+            f"  {_fmt(hi.get('monotonicity'), '.3f')} / {_fmt(hi.get('monotonicity_15'), '.3f')}\n"
+        )
+    out.write(
+        f"\nalarm on every run: {s['alarm_on_every_run']}; median alarm lead "
+        f"{s['median_alarm_lead_pct']:.1f} % of life (watch {s['median_watch_lead_pct']:.1f} %); "
+        f"nuisance per 10 h: alarm {_fmt(s['nuisance_alarm_per_10h'], '.2f')}, "
+        f"watch {_fmt(s['nuisance_watch_per_10h'], '.2f')}\n"
+    )
+    if rep["across_runs"]:
+        out.write(f"\n{'indicator':<24}{'trendability':>14}{'prognosability':>16}\n")
+        for k, v in rep["across_runs"].items():
+            out.write(f"{k:<24}{v['trendability']:>14.3f}{v['prognosability']:>16.3f}\n")
+    rul = rep["rul"]
+    if rul:
+        out.write(f"\nRUL ({rul['protocol']})\n")
+        out.write(f"{'run':<14}{'frac':>6}{'actual s':>10}{'RUL s':>10}{'10-90 % s':>18}"
+                  f"{'src':>7}{'Er %':>9}{'score':>7}\n")  # fmt: skip
+        for x in rul["estimates"]:
+            band = f"{x['rul_low_s']:.0f}-{x['rul_high_s']:.0f}"
+            out.write(
+                f"{x['run']:<14}{x['fraction']:>6.3f}{x['actual_rul_s']:>10.0f}{x['rul_s']:>10.0f}"
+                f"{band:>18}{x['rul_source']:>7}{x['percent_error']:>9.1f}{x['score']:>7.3f}"
+                f"{'' if x['challenge'] else '  (extra)'}\n"
+            )
+        out.write(
+            f"\nmean PHM 2012 score at the challenge's fractions: "
+            f"{_fmt(rul['mean_score_challenge_fractions'], '.3f')}; by condition "
+            + ", ".join(f"{k}: {v:.3f}" for k, v in rul["mean_score_by_condition"].items())
+            + f"; actual RUL inside the 10-90 % band: {_fmt(rul['band_coverage'], '.2f')}\n"
+        )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate and print; exit 2 with one line on unreadable input."""
+    if args.rpm is not None and not args.rpm > 0:
+        print(f"clearmon evaluate: --rpm must be positive, got {args.rpm}", file=sys.stderr)
+        return 2
+    try:
+        machine = load_machine(args.machine)
+        if args.bearing is not None:
+            machine.bearing(args.bearing)
+    except ConfigError as exc:
+        print(f"clearmon evaluate: {exc}", file=sys.stderr)
+        return 2
+    except KeyError:
+        print(f"clearmon evaluate: unknown bearing {args.bearing!r}", file=sys.stderr)
+        return 2
+    work = [(p, machine, args.rpm) for p in args.paths]
+    try:
+        if args.jobs > 1 and len(work) > 1:
+            with ProcessPoolExecutor(max_workers=min(args.jobs, len(work))) as ex:
+                runs = list(ex.map(_read, work))
+        else:
+            runs = [_read(w) for w in work]
+    except (ReaderError, AnalysisError) as exc:
+        print(f"clearmon evaluate: {exc}", file=sys.stderr)
+        return 2
+    for r, p in zip(runs, args.paths, strict=True):
+        if len(r.run_time_s) < 2:
+            print(f"clearmon evaluate: {p}: fewer than two windows", file=sys.stderr)
+            return 2
+    rep = evaluate_runs(runs, machine, bearing=args.bearing)
+    if args.fit_priors:
+        rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(runs, rep["bearing"]))
+    if args.json:
+        sys.stdout.write(json.dumps(rep) + "\n")
+    else:
+        print_table(rep, sys.stdout)
+        if args.fit_priors:
+            sys.stdout.write("\n[health] priors fitted on all runs:\n" + rep["fitted_priors_toml"])
+    return 0

@@ -1,0 +1,303 @@
+"""Validation of the health answer on runs to failure: what ``clearmon evaluate`` computes.
+
+Each PATH is one run (a FEMTO folder or learning ``.npz``, an IMS folder, a synthesized
+dataset), read and analysed by :func:`service.batch.analyze_paths`, the code path of
+``clearmon analyze`` and of the monitor. Each run ends at its end of life (its last window).
+
+Per run, per indicator (per sensor) and for the health index: Eq. (30) monotonicity over all
+windows and over 15 block means, rank monotonicity; across runs: trendability and
+prognosability; the lead of the first alarm (and watch) that holds to the end; nuisance episodes
+(raised, then cleared) per 10 h monitored, pooled over all runs; and RUL accuracy with the IEEE
+PHM 2012 score by leave-one-run-out: for each run, priors are fitted on the other runs
+(:func:`service.prognostics.fit.fit_priors`), frozen, and the run's health is recomputed from
+its indicators with them; the RUL estimate at each truncation fraction of its life is scored
+against the true remaining life. The fractions are those at which the challenge cut its 11
+test runs (:data:`CHALLENGE_FRACTIONS`), plus :data:`EXTRA_FRACTIONS`. Priors are pooled over
+the runs given, whatever their operating condition (two runs per FEMTO condition are too few to
+fit a life distribution); the report groups the scores by condition.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from schemas.machine import MachineConfig
+from schemas.records import BearingIndicators
+from service.batch import analyze_paths
+from service.dsp.trend import monotonicity, prognosability, trendability
+from service.health import MachineHealth
+from service.prognostics.fit import RunHistory, fit_priors
+from service.prognostics.metrics import (
+    alarm_lead,
+    nuisance_episodes,
+    percent_error,
+    phm2012_score,
+)
+from service.prognostics.params import Priors
+from service.readers import femto_condition, run_name
+
+log = logging.getLogger(__name__)
+
+#: Fractions of life at which the IEEE PHM 2012 challenge truncated its 11 test runs: the
+#: test files' counts over the full runs' (Bearing1_3 1802/2375, 1_4 1139/1173.9 from its
+#: 339 s actual RUL, 1_5 2302/2463, 1_6 2302/2448, 1_7 1502/2259, 2_3 1202/1955,
+#: 2_4 612/751, 2_5 2002/2311, 2_6 572/701, 2_7 172/230, 3_3 352/434), i.e. the elapsed
+#: snapshots over elapsed plus actual RUL / 10 s of the challenge document's Table 3.
+CHALLENGE_FRACTIONS: tuple[float, ...] = (
+    0.759, 0.971, 0.935, 0.940, 0.665, 0.615, 0.815, 0.866, 0.816, 0.748, 0.811,
+)  # fmt: skip
+#: More truncation points, to see the estimate over the life.
+EXTRA_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.9, 0.98)
+LEVEL = {"learning": -1, "ok": 0, "watch": 1, "alarm": 2}
+N_INSTANTS = 15
+
+
+@dataclass
+class RunData:
+    """One run's windows: indicators per sensor, faults and health per bearing."""
+
+    name: str
+    condition: int | None
+    run_time_s: list[float] = field(default_factory=list)
+    #: per window: bearing -> sensor -> indicators
+    indicators: list[dict[str, dict[str, BearingIndicators]]] = field(default_factory=list)
+    faults: list[dict[str, dict[str, str | None]]] = field(default_factory=list)
+    health: list[dict[str, dict[str, Any]]] = field(default_factory=list)
+
+    @property
+    def hours(self) -> float:
+        """Duration monitored (h)."""
+        return (self.run_time_s[-1] - self.run_time_s[0]) / 3600.0 if self.run_time_s else 0.0
+
+
+def read_run(
+    path: str,
+    machine: MachineConfig,
+    *,
+    rpm: float | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> RunData:
+    """Analyse one run (with the machine's priors) and keep what the evaluation needs."""
+    name = run_name(path)
+    cond = femto_condition(name)
+    run = RunData(name, cond[0] if cond else None)
+    last_t: float | None = None
+    for row in analyze_paths([path], machine, rpm=rpm):
+        t = row["run_time_s"]
+        if t != last_t:
+            run.run_time_s.append(t)
+            run.indicators.append({})
+            run.faults.append({})
+            run.health.append({})
+            last_t = t
+            if progress is not None:
+                progress(1)
+        for b, vals in row["bearings"].items():
+            h = vals.pop("health", None)
+            run.indicators[-1].setdefault(b, {})[row["sensor"]] = BearingIndicators(**vals)
+            if h is not None:
+                run.health[-1][b] = h
+                run.faults[-1].setdefault(b, {})[row["sensor"]] = h["sensor_faults"].get(
+                    row["sensor"]
+                )
+    return run
+
+
+def recompute_health(run: RunData, machine: MachineConfig, priors: Priors | None) -> None:
+    """The run's health again, from its stored indicators, with other priors."""
+    mh = MachineHealth(machine, priors)
+    out = []
+    for t, inds, faults in zip(run.run_time_s, run.indicators, run.faults, strict=True):
+        out.append({b: mh.update(b, t, s, faults.get(b)).model_dump() for b, s in inds.items()})
+    run.health = out
+
+
+def history(run: RunData, bearing: str) -> RunHistory:
+    """The tracker's history of one bearing over a run (for prior fitting)."""
+    hs = [h[bearing] for h in run.health]
+    return RunHistory(
+        run.name,
+        np.array([h["age_s"] for h in hs]),
+        np.array([np.nan if h["health_index"] is None else h["health_index"] for h in hs]),
+        np.array([LEVEL[h["state"]] for h in hs]),
+        np.array([np.nan if h["onset_s"] is None else h["onset_s"] for h in hs]),
+    )
+
+
+def _series(run: RunData, bearing: str) -> dict[str, np.ndarray]:
+    out: dict[str, list[float]] = {}
+    for inds in run.indicators:
+        for s, ind in inds.get(bearing, {}).items():
+            for k, v in ind.model_dump().items():
+                if v is not None:
+                    out.setdefault(f"{k}@{s}", []).append(float(v))
+    hi = [h[bearing]["health_index"] for h in run.health if bearing in h]
+    out["health_index"] = [v for v in hi if v is not None]
+    return {k: np.asarray(v) for k, v in out.items() if len(v) >= 2}
+
+
+def _blocks(y: np.ndarray, n: int = N_INSTANTS) -> np.ndarray:
+    return np.array([b.mean() for b in np.array_split(y, n) if b.size])
+
+
+def evaluate_runs(
+    runs: Sequence[RunData],
+    machine: MachineConfig,
+    *,
+    bearing: str | None = None,
+    fractions: Sequence[float] = CHALLENGE_FRACTIONS + EXTRA_FRACTIONS,
+) -> dict[str, Any]:
+    """The evaluation report of runs to failure (see the module docstring).
+
+    Parameters
+    ----------
+    runs : sequence of RunData
+        The runs, analysed by :func:`read_run` with the machine's own priors.
+    machine : MachineConfig
+        The machine (its ``[health]`` settings are used; its priors only for the alarm
+        figures, which do not depend on them).
+    bearing : str, optional
+        The bearing that failed (default: the machine's first bearing).
+    fractions : sequence of float
+        Truncation fractions of life for the RUL scores.
+
+    Returns
+    -------
+    dict
+        JSON-able report.
+    """
+    b = bearing or machine.bearings[0].id
+    hours = sum(r.hours for r in runs)
+    per_run: list[dict[str, Any]] = []
+    series = {r.name: _series(r, b) for r in runs}
+    nuis = {"alarm": 0, "watch": 0}
+    for r in runs:
+        h = history(r, b)
+        entry: dict[str, Any] = {"run": r.name, "condition": r.condition, "hours": r.hours}
+        for lvl_name, lvl in (("alarm", 2), ("watch", 1)):
+            on = h.level >= lvl
+            lead_s, frac = alarm_lead(on, h.age_s)
+            n = nuisance_episodes(on)
+            nuis[lvl_name] += n
+            entry[lvl_name] = {
+                "lead_h": None if lead_s is None else lead_s / 3600.0,
+                "lead_pct": None if frac is None else 100.0 * frac,
+                "nuisance_episodes": n,
+            }
+        entry["sensor_fault_windows"] = int(
+            sum(1 for f in r.faults if any(v for v in f.get(b, {}).values()))
+        )
+        entry["indicators"] = {
+            k: {
+                "monotonicity": monotonicity(y, "sign"),
+                "monotonicity_15": monotonicity(_blocks(y), "sign"),
+                "rank_monotonicity": monotonicity(y, "rank"),
+            }
+            for k, y in series[r.name].items()
+        }
+        per_run.append(entry)
+    names = sorted({k for s in series.values() for k in s})
+    across: dict[str, Any] = {}
+    for k in names:
+        ys = [series[r.name][k] for r in runs if k in series[r.name]]
+        if len(ys) >= 2:
+            logs = [np.log(np.maximum(y, 1e-12)) for y in ys]
+            across[k] = {"trendability": trendability(logs), "prognosability": prognosability(logs)}
+    rul = _leave_one_out(runs, machine, b, fractions) if len(runs) >= 3 else None
+    leads = [e["alarm"]["lead_pct"] for e in per_run]
+    summary = {
+        "runs": len(runs),
+        "hours": hours,
+        "alarm_on_every_run": all(v is not None for v in leads),
+        "median_alarm_lead_pct": float(np.median([v if v is not None else 0.0 for v in leads])),
+        "median_watch_lead_pct": float(np.median([e["watch"]["lead_pct"] or 0.0 for e in per_run])),
+        "nuisance_alarm_per_10h": 10.0 * nuis["alarm"] / hours if hours > 0 else None,
+        "nuisance_watch_per_10h": 10.0 * nuis["watch"] / hours if hours > 0 else None,
+        "mean_phm2012_score": None if rul is None else rul["mean_score_challenge_fractions"],
+    }
+    return {"bearing": b, "summary": summary, "runs": per_run, "across_runs": across, "rul": rul}
+
+
+def _leave_one_out(
+    runs: Sequence[RunData], machine: MachineConfig, b: str, fractions: Sequence[float]
+) -> dict[str, Any]:
+    hist = {r.name: history(r, b) for r in runs}
+    rows = []
+    for r in runs:
+        others = [hist[o.name] for o in runs if o.name != r.name]
+        priors = fit_priors(others, source=f"leave-one-out: all runs but {r.name}")
+        saved = r.health
+        recompute_health(r, machine, priors)
+        h = [w[b] for w in r.health]
+        r.health = saved
+        age = np.array([w["age_s"] for w in h])
+        life = float(age[-1])
+        for f in fractions:
+            i = round(f * (len(h) - 1))
+            e = h[i]
+            actual = life - float(age[i])
+            if not actual > 0 or e["rul_s"] is None:
+                continue
+            er = percent_error(actual, e["rul_s"])
+            rows.append(
+                {
+                    "run": r.name,
+                    "condition": r.condition,
+                    "fraction": f,
+                    "challenge": f in CHALLENGE_FRACTIONS,
+                    "actual_rul_s": actual,
+                    "rul_s": e["rul_s"],
+                    "rul_low_s": e["rul_low_s"],
+                    "rul_high_s": e["rul_high_s"],
+                    "rul_source": e["rul_source"],
+                    "state": e["state"],
+                    "percent_error": er,
+                    "score": phm2012_score(er),
+                    "in_band": bool(e["rul_low_s"] <= actual <= e["rul_high_s"]),
+                }
+            )
+    ch = [x["score"] for x in rows if x["challenge"]]
+    by_cond: dict[str, float] = {}
+    for c in sorted({x["condition"] for x in rows}, key=str):
+        sc = [x["score"] for x in rows if x["challenge"] and x["condition"] == c]
+        if sc:
+            by_cond[str(c)] = float(np.mean(sc))
+    return {
+        "protocol": "leave one run out: priors fitted on the other runs, frozen, then the run's "
+        "health recomputed causally; RUL at each fraction of its life",
+        "mean_score_challenge_fractions": float(np.mean(ch)) if ch else None,
+        "mean_score_by_condition": by_cond,
+        "band_coverage": float(np.mean([x["in_band"] for x in rows])) if rows else None,
+        "estimates": rows,
+    }
+
+
+def fit_machine_priors(runs: Sequence[RunData], bearing: str) -> Priors:
+    """Priors from all the runs (to freeze into a machine's ``[health]`` section)."""
+    return fit_priors([history(r, bearing) for r in runs])
+
+
+def priors_toml(priors: Priors) -> str:
+    """The ``[health]`` keys that carry learned priors (hours), for a machine TOML."""
+    d = priors.degradation
+    sd_a = d.cov[0][0] ** 0.5
+    sd_b = d.cov[1][1] ** 0.5
+    corr = d.cov[0][1] / (sd_a * sd_b) if sd_a > 0 and sd_b > 0 else 0.0
+    lines = [
+        f"life_scale_h = {priors.life.scale_s / 3600.0:.6g}",
+        f"weibull_shape = {priors.life.shape:.6g}",
+        f"failure_health_index = {float(np.exp(d.failure_log_hi)):.6g}",
+        f"onset_log_hi = {d.mean[0]:.6g}",
+        f"onset_log_hi_sd = {sd_a:.6g}",
+        f"degradation_rate_per_h = {max(d.mean[1], 1e-12) * 3600.0:.6g}",
+        f"degradation_rate_sd_per_h = {sd_b * 3600.0:.6g}",
+        f"degradation_rate_ab_corr = {max(min(corr, 0.99), -0.99):.6g}",
+        f"model_noise_sd = {d.noise_var**0.5:.6g}",
+        f'priors_source = "{d.source}"',
+    ]
+    return "\n".join(lines) + "\n"

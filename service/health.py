@@ -1,0 +1,259 @@
+"""Bearing health of a machine, window by window: the one code path of analyze, monitor,
+audit and evaluate.
+
+:class:`MachineHealth` holds one :class:`~service.prognostics.tracker.BearingTracker` per
+bearing, built from the machine's ``[health]`` section (:func:`health_params`,
+:func:`health_priors`). :meth:`MachineHealth.update` takes one window's indicators from the
+sensors that watch a bearing and returns its :class:`~schemas.records.BearingHealth`; the
+whole state is JSON (:meth:`MachineHealth.state_dict`) so that monitors write it at the start
+of every log file and resume from it.
+
+:class:`WindowJoin` groups, in a stream, the windows of the several sensors that watch one
+bearing, so that each window's health fuses all of them: a group is complete when every
+sensor has given its window or has moved past it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+from schemas.machine import HealthConfig, MachineConfig
+from schemas.records import BearingHealth, BearingIndicators
+from service.prognostics.params import (
+    DegradationPrior,
+    HealthParams,
+    LifeParams,
+    Priors,
+)
+from service.prognostics.tracker import BearingTracker, HealthEstimate
+
+#: Version of the health computation written with its state (bump when results change).
+HEALTH_VERSION = "1"
+HOUR_S = 3600.0
+#: Time from watch to failure that the default degradation-rate prior assumes (h).
+DEFAULT_WATCH_TO_FAILURE_H = 720.0
+
+
+def health_params(cfg: HealthConfig) -> HealthParams:
+    """The pure-maths parameters of a ``[health]`` section (hours to seconds)."""
+    return HealthParams(
+        indicators=tuple(cfg.indicators),
+        baseline_windows=cfg.baseline_windows,
+        baseline_s=None if cfg.baseline_h is None else cfg.baseline_h * HOUR_S,
+        min_scale=cfg.min_scale,
+        watch=cfg.watch,
+        alarm=cfg.alarm,
+        confirm=cfg.confirm,
+        clear=cfg.clear,
+        hysteresis=cfg.hysteresis,
+        smooth=cfg.smooth,
+    )
+
+
+def health_priors(cfg: HealthConfig) -> Priors:
+    """Life and degradation priors of a ``[health]`` section.
+
+    The life prior is the Weibull of ``life_scale_h`` (learned) or of ``rated_l10_h``
+    (rated) with ``weibull_shape``. The degradation prior of ``(a, b)`` in
+    ``ln HI = a + b tau`` has mean ``(onset_log_hi, rate)``: by default ``ln watch`` and the
+    rate that takes the index from watch to the failure level in
+    ``DEFAULT_WATCH_TO_FAILURE_H``.
+    """
+    from service.prognostics.life import weibull_from_l10
+
+    if cfg.life_scale_h is not None:
+        scale = cfg.life_scale_h * HOUR_S
+        life_src = f"Weibull scale {cfg.life_scale_h:g} h, shape {cfg.weibull_shape:g}"
+    else:
+        scale = weibull_from_l10(cfg.rated_l10_h * HOUR_S, cfg.weibull_shape)
+        life_src = f"rated L10 {cfg.rated_l10_h:g} h, Weibull shape {cfg.weibull_shape:g}"
+    a = math.log(cfg.watch) if cfg.onset_log_hi is None else cfg.onset_log_hi
+    d = math.log(cfg.failure_health_index)
+    if cfg.degradation_rate_per_h is not None:
+        b = cfg.degradation_rate_per_h / HOUR_S
+    else:
+        b = (d - math.log(cfg.watch)) / (DEFAULT_WATCH_TO_FAILURE_H * HOUR_S)
+    sd_b = b if cfg.degradation_rate_sd_per_h is None else cfg.degradation_rate_sd_per_h / HOUR_S
+    sd_a = cfg.onset_log_hi_sd
+    c = cfg.degradation_rate_ab_corr * sd_a * sd_b
+    return Priors(
+        life=LifeParams(
+            scale_s=scale,
+            shape=cfg.weibull_shape,
+            age_at_start_s=cfg.age_at_start_h * HOUR_S,
+            source=life_src,
+        ),
+        degradation=DegradationPrior(
+            mean=(a, b),
+            cov=((sd_a**2, c), (c, sd_b**2)),
+            noise_var=cfg.model_noise_sd**2,
+            failure_log_hi=d,
+            source=cfg.priors_source,
+        ),
+        version=HEALTH_VERSION,
+    )
+
+
+def to_record(e: HealthEstimate) -> BearingHealth:
+    """The record form of a tracker's estimate."""
+    return BearingHealth(
+        state=e.state,  # type: ignore[arg-type]  # one of STATES by construction
+        health_index=e.health_index,
+        deviations=e.deviations,
+        indicator_states=e.indicator_states,
+        onset_s=e.onset_s,
+        age_s=e.age_s,
+        rul_s=e.rul_s,
+        rul_low_s=e.rul_low_s,
+        rul_high_s=e.rul_high_s,
+        rul_source=e.rul_source,  # type: ignore[arg-type]
+        sensor_faults=dict(e.sensor_faults),
+        missing_sensors=list(e.missing_sensors),
+        baseline_windows=e.baseline_windows,
+    )
+
+
+class MachineHealth:
+    """Health trackers of every bearing of a machine.
+
+    Parameters
+    ----------
+    machine : MachineConfig
+        The machine; its ``[health]`` section gives the parameters and priors.
+    priors : Priors, optional
+        Priors to use instead of the section's (evaluation with learned priors).
+    """
+
+    def __init__(self, machine: MachineConfig, priors: Priors | None = None):
+        self.machine = machine
+        self.params = health_params(machine.health)
+        self.priors = priors if priors is not None else health_priors(machine.health)
+        self.sensors_of: dict[str, tuple[str, ...]] = {
+            b.id: tuple(s.id for s in machine.sensors if b.id in machine.sensor_bearings(s.id))
+            for b in machine.bearings
+        }
+        self.trackers = {
+            b: BearingTracker(sensors, self.params, self.priors)
+            for b, sensors in self.sensors_of.items()
+            if sensors
+        }
+
+    def update(
+        self,
+        bearing: str,
+        t_s: float,
+        indicators: Mapping[str, BearingIndicators],
+        faults: Mapping[str, str | None] | None = None,
+    ) -> BearingHealth:
+        """One window of one bearing.
+
+        Parameters
+        ----------
+        bearing : str
+            The bearing.
+        t_s : float
+            Time of the window (s; any origin fixed for the run, e.g. ns since the epoch / 1e9).
+        indicators : mapping of sensor id to BearingIndicators
+            The bearing's indicators from each sensor that gave this window.
+        faults : mapping of sensor id to fault name or None, optional
+            Sensor faults of the window (:func:`service.prognostics.signal_check.signal_fault`).
+        """
+        values = {s: ind.model_dump() for s, ind in indicators.items()}
+        return to_record(self.trackers[bearing].update(t_s, values, faults))
+
+    def reset(self, bearing: str, age_at_start_s: float = 0.0) -> None:
+        """Restart a bearing's baseline, state and age (after a repair or replacement)."""
+        self.trackers[bearing].reset(age_at_start_s)
+
+    def header(self) -> dict[str, Any]:
+        """What a log file starts with: version, parameters, priors and every tracker's state."""
+        return {
+            "version": HEALTH_VERSION,
+            "config": self.machine.health.model_dump(mode="json"),
+            "priors": self.priors.to_dict(),
+            "state": {b: t.state_dict() for b, t in self.trackers.items()},
+        }
+
+    def load_header(self, d: Mapping[str, Any]) -> None:
+        """Resume from :meth:`header` (priors and states; the config must match).
+
+        Raises
+        ------
+        ValueError
+            If the header was written by another health version or another ``[health]``.
+        """
+        if d.get("version") != HEALTH_VERSION:
+            raise ValueError(f"health state of version {d.get('version')!r}, not {HEALTH_VERSION}")
+        if d.get("config") != self.machine.health.model_dump(mode="json"):
+            raise ValueError("health state was written with another [health] configuration")
+        self.priors = Priors.from_dict(dict(d["priors"]))
+        for b, t in self.trackers.items():
+            t.priors = self.priors
+            if b in d["state"]:
+                t.load_state(d["state"][b])
+
+
+T = TypeVar("T")
+
+
+@dataclass
+class _Group(Generic[T]):
+    start_ns: int
+    items: dict[str, T] = field(default_factory=dict)
+
+
+class WindowJoin(Generic[T]):
+    """Groups the windows of the sensors that watch one bearing, in a stream.
+
+    Parameters
+    ----------
+    sensors : tuple of str
+        The sensors that watch the bearing.
+    tolerance_ns : int
+        Windows whose starts differ by less than this belong together (ns).
+    max_pending : int
+        Most incomplete groups held; beyond it the oldest is released as it is (a sensor
+        that stopped sending must not hold the others back).
+    """
+
+    def __init__(self, sensors: tuple[str, ...], tolerance_ns: int, max_pending: int = 4):
+        self.sensors = sensors
+        self.tolerance_ns = tolerance_ns
+        self.max_pending = max_pending
+        self._pending: list[_Group[T]] = []
+        self._last: dict[str, int] = {}
+
+    def add(self, sensor: str, start_ns: int, item: T) -> list[tuple[int, dict[str, T]]]:
+        """Add one sensor's window; return the groups now complete, oldest first."""
+        if len(self.sensors) <= 1:
+            return [(start_ns, {sensor: item})]
+        self._last[sensor] = start_ns
+        for g in self._pending:
+            if abs(g.start_ns - start_ns) < self.tolerance_ns and sensor not in g.items:
+                g.items[sensor] = item
+                break
+        else:
+            self._pending.append(_Group(start_ns, {sensor: item}))
+            self._pending.sort(key=lambda g: g.start_ns)
+        ready: list[_Group[T]] = []
+        keep: list[_Group[T]] = []
+        for g in self._pending:
+            done = all(
+                s in g.items or self._last.get(s, -(2**62)) > g.start_ns + self.tolerance_ns
+                for s in self.sensors
+            )
+            (ready if done else keep).append(g)
+        while len(keep) > self.max_pending:
+            ready.append(keep.pop(0))
+        self._pending = keep
+        ready.sort(key=lambda g: g.start_ns)
+        return [(g.start_ns, g.items) for g in ready]
+
+    def flush(self) -> list[tuple[int, dict[str, T]]]:
+        """Release every held group (at shutdown)."""
+        out = [(g.start_ns, g.items) for g in self._pending]
+        self._pending = []
+        return out
