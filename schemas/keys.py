@@ -3,15 +3,20 @@
 ==============================================  =============================================
 ``clearmon/<machine>/<sensor>/frames``          accelerometer frames (:mod:`schemas.frames`)
 ``clearmon/<machine>/<bearing>/indicators``     :class:`~schemas.records.IndicatorRecord` JSON
-``clearmon/<machine>/<bearing>/trend``          queryable: parameters ``indicator``,
-                                                ``start_ns``, ``end_ns``, ``limit``, ``offset``;
-                                                replies :class:`~schemas.records.TrendReply`
+``clearmon/<machine>/<bearing>/trend``          queryable: parameters ``indicator`` (or a
+                                                health series), ``sensor``, ``start_ns``,
+                                                ``end_ns``, ``limit``, ``offset``; replies
+                                                :class:`~schemas.records.TrendReply`
 ``clearmon/<machine>/@status/<monitor>``        :class:`~schemas.records.MonitorStatus` JSON,
                                                 published periodically and on change
 ``clearmon/<machine>/@monitor/<monitor>/info``  queryable: the machine config (TOML) and the
                                                 monitor's algorithm parameters
 ``clearmon/<machine>/@alive/<monitor>``         liveliness token held while a monitor runs
 ==============================================  =============================================
+
+``clearmon/<machine>/@monitor/<monitor>/health_reset`` (:func:`health_reset`) is a queryable
+whose query payload is a :class:`~schemas.records.HealthReset` JSON; each monitor replies a
+:class:`~schemas.records.HealthResetReply` JSON.
 
 Segments starting with ``@`` cannot collide with sensor or bearing ids, which are
 ``[A-Za-z0-9_.-]+``.

@@ -49,6 +49,10 @@ class BearingIndicators(BaseModel):
     )
 
 
+#: Series of a bearing's health served by the trend queryable besides the indicators: one
+#: point per bearing and window (not per sensor), ``null`` where the health has no value yet.
+HEALTH_SERIES: tuple[str, ...] = ("health_index", "rul_s", "rul_low_s", "rul_high_s")
+
 #: Health states, from least to most severe (``learning``: baseline incomplete).
 HEALTH_STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
 
@@ -119,13 +123,25 @@ class TrendPoint(BaseModel):
 
 
 class TrendReply(BaseModel):
-    """A monitor's answer to a trend query (see :mod:`schemas.keys`)."""
+    """A monitor's answer to a trend query (see :mod:`schemas.keys`).
+
+    ``indicator`` is an indicator (a series per sensor: ``sensor`` names the one answered) or
+    one of :data:`HEALTH_SERIES` (one series per bearing: ``sensor`` is None, and ``latest``
+    is the bearing's latest record, whose ``health`` is the bearing's current health).
+    """
 
     machine: str
     bearing: str
     indicator: str
     points: list[TrendPoint]
     total: int = Field(description="points matching the query before the limit was applied")
+    sensor: str | None = Field(default=None, description="the sensor whose series this is")
+    sensors: list[str] = Field(
+        default_factory=list, description="sensors with a series of this bearing"
+    )
+    latest: IndicatorRecord | None = Field(
+        default=None, description="the bearing's latest record (replies of health series)"
+    )
 
 
 class MonitorStatus(BaseModel):

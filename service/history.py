@@ -1,11 +1,20 @@
 """The monitor's in-memory trend store: indicator records per bearing, queried by time range.
 
-:class:`TrendHistory` keeps, per bearing, one point per ``(sensor, window start)`` (a record
-seen twice, e.g. rebuilt from the logs and then replayed, is stored once), sorted by window
-start, and answers trend queries: one indicator, a half-open time range
-``[start_ns, end_ns)``, ``offset`` and ``limit``. :func:`parse_trend_query` validates the
-parameters of a Zenoh query once, at the edge, and raises :class:`TrendQueryError` with a
-message meant for the caller.
+:class:`TrendHistory` keeps, per bearing,
+
+- one indicator series per sensor that watches it (FEMTO: ``horiz`` and ``vert``), one point
+  per window start (a record seen twice, e.g. rebuilt from the logs and then replayed, is
+  stored once);
+- one health series (:data:`~schemas.records.HEALTH_SERIES`: health index, median RUL and its
+  10-90 % band) with one point per window, from the records' ``health`` (every record of a
+  window carries the same health, so the first one of the window is kept);
+- the bearing's latest record (the current health, served with the health series),
+
+sorted by window start, and answers trend queries: one series, a half-open time range
+``[start_ns, end_ns)``, ``offset``, ``limit`` and, for indicators, ``sensor`` (default: the
+bearing's first sensor in sorted order; the reply names it and lists the others).
+:func:`parse_trend_query` validates the parameters of a Zenoh query once, at the edge, and
+raises :class:`TrendQueryError` with a message meant for the caller.
 
 It is thread-safe: the monitor's worker adds records while Zenoh threads answer queries.
 """
@@ -19,7 +28,13 @@ from array import array
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from schemas.records import INDICATOR_NAMES, IndicatorRecord, TrendPoint, TrendReply
+from schemas.records import (
+    HEALTH_SERIES,
+    INDICATOR_NAMES,
+    IndicatorRecord,
+    TrendPoint,
+    TrendReply,
+)
 
 _NAN = float("nan")  # an absent value (velocity RMS of a sensor that is no accelerometer)
 
@@ -29,6 +44,8 @@ MAX_LIMIT = 1_000_000
 #: Parameters a trend query may carry.
 TREND_PARAMS: tuple[str, ...] = ("indicator", "start_ns", "end_ns", "limit", "offset", "sensor")
 _I64 = 2**63
+#: Series a trend query may name: the indicators (per sensor), then the health series.
+TREND_SERIES: tuple[str, ...] = INDICATOR_NAMES + HEALTH_SERIES
 
 
 class TrendQueryError(ValueError):
@@ -66,15 +83,16 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
     Parameters
     ----------
     params : mapping of str to str
-        ``indicator`` (default ``msb_se``, one of :data:`schemas.records.INDICATOR_NAMES`),
-        ``start_ns`` and ``end_ns`` (integers, ns since the epoch, half-open range),
-        ``limit`` (1..1 000 000, default 10 000), ``offset`` (>= 0), ``sensor`` (optional).
+        ``indicator`` (default ``msb_se``, one of :data:`TREND_SERIES`: an indicator or a
+        health series), ``start_ns`` and ``end_ns`` (integers, ns since the epoch, half-open
+        range), ``limit`` (1..1 000 000, default 10 000), ``offset`` (>= 0), ``sensor``
+        (optional, indicators only).
 
     Raises
     ------
     TrendQueryError
-        On an unknown parameter or indicator, a non-integer, a value out of range, or
-        ``end_ns <= start_ns``.
+        On an unknown parameter or indicator, a non-integer, a value out of range,
+        ``end_ns <= start_ns``, or a sensor given with a health series.
     """
     unknown = sorted(set(params) - set(TREND_PARAMS))
     if unknown:
@@ -82,9 +100,9 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
             f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(TREND_PARAMS)}"
         )
     indicator = params.get("indicator") or "msb_se"
-    if indicator not in INDICATOR_NAMES:
+    if indicator not in TREND_SERIES:
         raise TrendQueryError(
-            f"unknown indicator {indicator[:40]!r}; known: {', '.join(INDICATOR_NAMES)}"
+            f"unknown indicator {indicator[:40]!r}; known: {', '.join(TREND_SERIES)}"
         )
     start = _int_param(params, "start_ns", -_I64, _I64 - 1)
     end = _int_param(params, "end_ns", -_I64, _I64 - 1)
@@ -93,6 +111,11 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
     limit = _int_param(params, "limit", 1, MAX_LIMIT)
     offset = _int_param(params, "offset", 0, _I64 - 1)
     sensor = params.get("sensor") or None
+    if sensor is not None and indicator in HEALTH_SERIES:
+        raise TrendQueryError(
+            f"{indicator} is one series per bearing (every sensor's record of a window carries "
+            "the same health): give no sensor"
+        )
     return TrendQuery(
         indicator=indicator,
         start_ns=start,
@@ -103,86 +126,122 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
     )
 
 
-class _BearingSeries:
-    """Points of one bearing in columns, sorted by ``(window_start_ns, sensor)``.
+class _Columns:
+    """Points of one series in columns sorted by window start, one point per start.
 
-    One ``array`` per indicator (8 bytes a value), one of window starts and one of sensor
-    numbers: 76 bytes a point, against ~400 as tuples of Python floats.
+    One ``array`` of window starts and one per value (8 bytes each): 72 bytes a point for the
+    eight indicators, against ~400 as tuples of Python floats.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, n_cols: int) -> None:
         self.t = array("q")
-        self.sensor = array("I")  # index into self.sensors
-        self.sensors: list[str] = []
-        self._sensor_ix: dict[str, int] = {}
-        self.cols = [array("d") for _ in INDICATOR_NAMES]
+        self.cols = [array("d") for _ in range(n_cols)]
 
     def __len__(self) -> int:
         return len(self.t)
 
-    def _ix(self, sensor: str) -> int:
-        ix = self._sensor_ix.get(sensor)
-        if ix is None:
-            ix = self._sensor_ix[sensor] = len(self.sensors)
-            self.sensors.append(sensor)
-        return ix
-
-    def add(self, rec: IndicatorRecord) -> bool:
-        t, sensor = rec.window_start_ns, rec.sensor
-        ind = rec.indicators
-        vals = [_NAN if (v := getattr(ind, name)) is None else float(v) for name in INDICATOR_NAMES]
-        n = len(self.t)
-        names = self.sensors
-        if n == 0 or t > self.t[-1] or (t == self.t[-1] and sensor > names[self.sensor[-1]]):
-            self.t.append(t)  # the usual case: in time order
-            self.sensor.append(self._ix(sensor))
+    def add(self, t: int, vals: list[float]) -> bool:
+        if not self.t or t > self.t[-1]:  # the usual case: in time order
+            self.t.append(t)
             for col, v in zip(self.cols, vals, strict=True):
                 col.append(v)
             return True
         i = bisect.bisect_left(self.t, t)
-        while i < n and self.t[i] == t and names[self.sensor[i]] < sensor:
-            i += 1
-        if i < n and self.t[i] == t and names[self.sensor[i]] == sensor:
+        if i < len(self.t) and self.t[i] == t:
             return False
         self.t.insert(i, t)
-        self.sensor.insert(i, self._ix(sensor))
         for col, v in zip(self.cols, vals, strict=True):
             col.insert(i, v)
         return True
 
-    def trim(self, max_points: int) -> None:
-        # drop the oldest in batches of 1 % (a front deletion moves the whole column)
-        extra = len(self.t) - max_points
-        if extra > max_points // 100:
-            del self.t[:extra]
-            del self.sensor[:extra]
+    def drop_oldest(self, n: int) -> None:
+        if n > 0:
+            del self.t[:n]
             for col in self.cols:
-                del col[:extra]
+                del col[:n]
+
+
+def _value(v: float | None) -> float:
+    return _NAN if v is None else float(v)
+
+
+class _Bearing:
+    """One bearing: an indicator series per sensor, one health series, the latest record."""
+
+    def __init__(self) -> None:
+        self.sensors: dict[str, _Columns] = {}
+        self.health = _Columns(len(HEALTH_SERIES))
+        self.latest: IndicatorRecord | None = None
+
+    def __len__(self) -> int:
+        return sum(len(s) for s in self.sensors.values())
+
+    def add(self, rec: IndicatorRecord) -> bool:
+        t = rec.window_start_ns
+        if self.latest is None or t >= self.latest.window_start_ns:
+            self.latest = rec
+        h = rec.health
+        if h is not None:
+            self.health.add(
+                t,
+                [
+                    _value(h.health_index),
+                    _value(h.rul_s),
+                    _value(h.rul_low_s),
+                    _value(h.rul_high_s),
+                ],
+            )
+        series = self.sensors.get(rec.sensor)
+        if series is None:
+            series = self.sensors[rec.sensor] = _Columns(len(INDICATOR_NAMES))
+            self.sensors = dict(sorted(self.sensors.items()))
+        ind = rec.indicators
+        return series.add(t, [_value(getattr(ind, name)) for name in INDICATOR_NAMES])
+
+    def trim(self, max_points: int) -> None:
+        # Drop the oldest points in batches of 1 % (a front deletion moves whole columns),
+        # counted over the bearing's sensors, oldest first by (window start, sensor).
+        extra = len(self) - max_points
+        if extra > max_points // 100:
+            series = list(self.sensors.values())
+            cut = [0] * len(series)
+            for _ in range(extra):
+                k = min(
+                    (j for j, s in enumerate(series) if cut[j] < len(s)),
+                    key=lambda j: series[j].t[cut[j]],
+                )
+                cut[k] += 1
+            for s, n in zip(series, cut, strict=True):
+                s.drop_oldest(n)
+        extra = len(self.health) - max_points
+        if extra > max_points // 100:
+            self.health.drop_oldest(extra)
 
 
 class TrendHistory:
-    """Indicator trends per bearing, deduplicated by ``(sensor, window start)``.
+    """Indicator trends per bearing and sensor, and health trends per bearing.
 
     Parameters
     ----------
     machine : str
         Machine id (copied into replies).
     max_points : int, optional
-        Most points kept per bearing; the oldest go first. Default: no limit.
+        Most indicator points kept per bearing (over its sensors), and most health points;
+        the oldest go first. Default: no limit.
     """
 
     def __init__(self, machine: str, max_points: int | None = None):
         self.machine = machine
         self.max_points = max_points
-        self._series: dict[str, _BearingSeries] = {}
+        self._series: dict[str, _Bearing] = {}
         self._lock = threading.Lock()
 
     def add(self, rec: IndicatorRecord) -> bool:
-        """Store one record; return False if that point was already there."""
+        """Store one record; return False if its indicator point was already there."""
         with self._lock:
-            series = self._series.setdefault(rec.bearing, _BearingSeries())
+            series = self._series.setdefault(rec.bearing, _Bearing())
             added = series.add(rec)
-            if added and self.max_points is not None:
+            if self.max_points is not None:
                 series.trim(self.max_points)
             return added
 
@@ -195,27 +254,47 @@ class TrendHistory:
         with self._lock:
             return sorted(self._series)
 
+    def sensors(self, bearing: str) -> list[str]:
+        """Sensors with an indicator series of ``bearing``, sorted."""
+        with self._lock:
+            s = self._series.get(bearing)
+            return list(s.sensors) if s else []
+
     def count(self, bearing: str | None = None) -> int:
-        """Points of one bearing (or of all)."""
+        """Indicator points of one bearing (over its sensors), or of all."""
         with self._lock:
             if bearing is not None:
                 s = self._series.get(bearing)
                 return len(s) if s else 0
             return sum(len(s) for s in self._series.values())
 
+    def latest(self, bearing: str) -> IndicatorRecord | None:
+        """The bearing's latest record (by window start), whose ``health`` is its health now."""
+        with self._lock:
+            s = self._series.get(bearing)
+            return s.latest if s else None
+
     def query(self, bearing: str, q: TrendQuery) -> TrendReply:
         """Answer a trend query for one bearing (an unknown bearing has no points)."""
-        total, pts = self._select(bearing, q)
+        total, pts, sensor, sensors, latest = self._select(bearing, q)
         points = [TrendPoint(t_ns=t, value=v) for t, v in pts]
         return TrendReply(
-            machine=self.machine, bearing=bearing, indicator=q.indicator, points=points, total=total
+            machine=self.machine,
+            bearing=bearing,
+            indicator=q.indicator,
+            points=points,
+            total=total,
+            sensor=sensor,
+            sensors=sensors,
+            latest=latest,
         )
 
     def query_json(self, bearing: str, q: TrendQuery) -> bytes:
         """:meth:`query` as :class:`~schemas.records.TrendReply` JSON, built without models
         (the hot path of the trend queryable). Values are finite by construction, except an
-        absent velocity RMS, written as ``null``."""
-        total, pts = self._select(bearing, q)
+        absent value (velocity RMS of a sensor that is no accelerometer, a health value not
+        known yet), written as ``null``."""
+        total, pts, sensor, sensors, latest = self._select(bearing, q)
         body = ",".join(
             f'{{"t_ns":{t},"value":{v!r}}}' if v == v else f'{{"t_ns":{t},"value":null}}'
             for t, v in pts
@@ -223,24 +302,41 @@ class TrendHistory:
         head = json.dumps({"machine": self.machine, "bearing": bearing, "indicator": q.indicator})[
             :-1
         ]
-        return f'{head},"points":[{body}],"total":{total}}}'.encode()
+        tail = json.dumps({"sensor": sensor, "sensors": sensors})[1:-1]
+        rec = "null" if latest is None else latest.model_dump_json()
+        return f'{head},"points":[{body}],"total":{total},{tail},"latest":{rec}}}'.encode()
 
-    def _select(self, bearing: str, q: TrendQuery) -> tuple[int, list[tuple[int, float]]]:
-        col = INDICATOR_NAMES.index(q.indicator)
+    def _select(
+        self, bearing: str, q: TrendQuery
+    ) -> tuple[int, list[tuple[int, float]], str | None, list[str], IndicatorRecord | None]:
+        """``(total, points, sensor, sensors, latest)`` of a query."""
         with self._lock:
-            s = self._series.get(bearing)
-            if s is None:
-                return 0, []
-            t = s.t
+            b = self._series.get(bearing)
+            if b is None:
+                return 0, [], None, [], None
+            sensors = list(b.sensors)
+            if q.indicator in HEALTH_SERIES:
+                series: _Columns | None = b.health
+                col = HEALTH_SERIES.index(q.indicator)
+                sensor, latest = None, b.latest
+            else:
+                sensor = q.sensor if q.sensor is not None else (sensors[0] if sensors else None)
+                series = b.sensors.get(sensor) if sensor is not None else None
+                col = INDICATOR_NAMES.index(q.indicator)
+                latest = None
+            if series is None:
+                return 0, [], sensor, sensors, latest
+            t = series.t
             lo = 0 if q.start_ns is None else bisect.bisect_left(t, q.start_ns)
             hi = len(t) if q.end_ns is None else bisect.bisect_left(t, q.end_ns)
-            values = s.cols[col]
-            if q.sensor is None:
-                total = hi - lo
-                a = lo + min(q.offset, total)
-                b = min(hi, a + q.limit)
-                return total, list(zip(t[a:b], values[a:b], strict=True))
-            ix = s._sensor_ix.get(q.sensor)
-            matching = [] if ix is None else [i for i in range(lo, hi) if s.sensor[i] == ix]
-            sel = matching[q.offset : q.offset + q.limit]
-            return len(matching), [(t[i], values[i]) for i in sel]
+            values = series.cols[col]
+            total = max(hi - lo, 0)
+            a = lo + min(q.offset, total)
+            b_end = min(hi, a + q.limit)
+            return (
+                total,
+                list(zip(t[a:b_end], values[a:b_end], strict=True)),
+                sensor,
+                sensors,
+                latest,
+            )
