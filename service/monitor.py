@@ -43,11 +43,19 @@ from typing import Any, Protocol
 from schemas import keys
 from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
 from schemas.machine import MachineConfig, machine_to_toml
-from schemas.records import BearingIndicators, IndicatorRecord, MonitorStatus
+from schemas.records import (
+    BearingIndicators,
+    HealthReset,
+    HealthResetReply,
+    IndicatorRecord,
+    MonitorStatus,
+)
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
+from service.health import MachineHealth, WindowJoin
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.mcap_log import McapLogger
 from service.mcap_read import load_history
+from service.prognostics.signal_check import signal_fault
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -178,6 +186,17 @@ class MonitorCore:
         self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
         #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
         self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
+        #: Bearing health (baseline, state, RUL), fused over the sensors of each window.
+        self.health = MachineHealth(machine)
+        hop_ns = round(machine.indicator.hop_s * 1e9)
+        self._joins: dict[str, WindowJoin[tuple[IndicatorRecord, str | None]]] = {
+            b: WindowJoin(sensors, tolerance_ns=max(1, hop_ns // 2))
+            for b, sensors in self.health.sensors_of.items()
+        }
+        self._resets: list[HealthReset] = []
+        self._resets_lock = threading.Lock()
+        #: Called with each reset applied (the monitor logs it).
+        self.on_reset: Callable[[HealthReset], None] = lambda req: None
 
     @property
     def sensors_seen(self) -> list[str]:
@@ -299,7 +318,50 @@ class MonitorCore:
         out: list[IndicatorRecord] = []
         for stream in self._streams.values():
             out.extend(self._events(stream.close()))
+        for b, join in self._joins.items():
+            for start_ns, group in join.flush():
+                out.extend(self._with_health(b, start_ns, group))
         return out
+
+    def request_reset(self, req: HealthReset) -> HealthResetReply:
+        """Queue a health reset of a bearing; it applies before the next window (any thread)."""
+        if req.machine != self.machine.machine or req.bearing not in self.health.trackers:
+            return HealthResetReply(
+                monitor=self.monitor_id,
+                machine=req.machine,
+                bearing=req.bearing,
+                applied=False,
+                message=f"monitor {self.monitor_id} has no bearing {req.bearing!r} of machine "
+                f"{req.machine!r}",
+            )
+        with self._resets_lock:
+            self._resets.append(req)
+        return HealthResetReply(
+            monitor=self.monitor_id,
+            machine=req.machine,
+            bearing=req.bearing,
+            applied=True,
+            message="baseline, state and age restart from the next window",
+        )
+
+    def _apply_resets(self) -> None:
+        with self._resets_lock:
+            todo, self._resets = self._resets, []
+        for req in todo:
+            self.health.reset(req.bearing, req.age_at_start_h * 3600.0)
+            log.warning("health of bearing %s reset by %s: %s", req.bearing, req.by, req.reason)
+            self.on_reset(req)
+
+    def _with_health(
+        self, bearing: str, start_ns: int, group: dict[str, tuple[IndicatorRecord, str | None]]
+    ) -> list[IndicatorRecord]:
+        h = self.health.update(
+            bearing,
+            start_ns / 1e9,
+            {s: rec.indicators for s, (rec, _) in group.items()},
+            {s: fault for s, (_, fault) in group.items()},
+        )
+        return [rec.model_copy(update={"health": h}) for rec, _ in group.values()]
 
     def _events(self, events: Iterable[object]) -> list[IndicatorRecord]:
         out: list[IndicatorRecord] = []
@@ -339,7 +401,10 @@ class MonitorCore:
             self.on_problem("analysis_error", f"sensor {w.sensor}: {exc}")
             return []
         rpm = w.rpm if w.rpm is not None else self.machine.reference_speed_rpm
-        recs = [
+        if self._resets:
+            self._apply_resets()
+        fault = signal_fault(w.x)
+        partial = [
             IndicatorRecord(
                 machine=self.machine.machine,
                 sensor=w.sensor,
@@ -354,6 +419,10 @@ class MonitorCore:
             )
             for bearing, ind in result.items()
         ]
+        recs: list[IndicatorRecord] = []
+        for rec in partial:
+            for start_ns, group in self._joins[rec.bearing].add(w.sensor, w.start_ns, (rec, fault)):
+                recs.extend(self._with_health(rec.bearing, start_ns, group))
         with c._lock:
             c.windows_computed += 1
             c.records += len(recs)
