@@ -7,6 +7,11 @@ the dashboard URL and a one-line status while the run plays, and on Ctrl-C stops
 simulator, the API and then the monitor (so the MCAP files are closed), leaving no process
 behind. With ``until_done`` it plays the run to its end, prints the Table 11 comparison and
 returns 0.
+
+With ``secure`` the same pipeline runs as a secured plant in miniature (``docs/deploy.md``):
+credentials, identities and Zenoh configs in a temporary folder (removed at the end), TLS with
+mutual TLS and passwords on the Zenoh link, the monitor's deny-by-default access control for
+the simulator and the API, and the API over HTTPS with a certificate of the demo's CA.
 """
 
 from __future__ import annotations
@@ -17,8 +22,10 @@ import logging
 import os
 import shutil
 import signal
+import ssl
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -48,6 +55,79 @@ class DemoOptions:
     zenoh_port: int | None = None
     status_every_s: float = 2.0
     extra_env: dict[str, str] = field(default_factory=dict)
+    secure: bool = False
+
+
+@dataclass(frozen=True)
+class SecureDemo:
+    """Flags of the three processes of a secured demo, and the CA that signed them."""
+
+    monitor: list[str]
+    api: list[str]
+    simulator: list[str]
+    ca: Path
+
+
+def secure_demo(directory: Path, machine: str, port: int, monitor_id: str) -> SecureDemo:
+    """Credentials and Zenoh configs of the demo as a secured plant, in ``directory``.
+
+    The monitor listens on ``tls/127.0.0.1:port`` and admits the simulator (a sensor of
+    ``machine``) and the API, with the access control of their roles; the API's certificate
+    also serves its HTTPS.
+
+    Parameters
+    ----------
+    directory : Path
+        An empty, private folder (credentials and configs are written there).
+    machine : str
+        The machine's id.
+    port : int
+        The monitor's TLS port on 127.0.0.1.
+    monitor_id : str
+        The monitor's id (its identity).
+
+    Returns
+    -------
+    SecureDemo
+    """
+    from service.security.certs import write_credentials
+    from service.security.identities import make_identity
+    from service.security.zenoh_config import ProcessSpec, write_zenoh_config
+
+    names = {"monitor": monitor_id, "simulator": "demo-simulator", "api": "demo-api"}
+    files = write_credentials(directory, list(names.values()))
+    admitted = (
+        make_identity(names["simulator"], "sensor", machine),
+        make_identity(names["api"], "api"),
+    )
+    ep = f"tls/127.0.0.1:{port}"
+    specs = {
+        "monitor": ProcessSpec(
+            "monitor", monitor_id, directory, machine=machine, listen=(ep,), identities=admitted
+        ),
+        "simulator": ProcessSpec(
+            "sensor", names["simulator"], directory, machine=machine, connect=(ep,)
+        ),
+        "api": ProcessSpec("api", names["api"], directory, connect=(ep,)),
+    }
+    cfg = {}
+    for role, spec in specs.items():
+        cfg[role] = directory / f"{role}.json5"
+        write_zenoh_config(spec, cfg[role])
+    api = files[names["api"]]
+    return SecureDemo(
+        monitor=["--zenoh-config", str(cfg["monitor"])],
+        api=[
+            "--zenoh-config",
+            str(cfg["api"]),
+            "--tls-cert",
+            str(api.certificate),
+            "--tls-key",
+            str(api.key),
+        ],
+        simulator=["--zenoh-config", str(cfg["simulator"])],
+        ca=api.ca,
+    )
 
 
 def ensure_dataset(opts: DemoOptions) -> Path:
@@ -114,28 +194,30 @@ class _Proc:
         return self.p.returncode
 
 
-def _get(url: str, timeout: float = 3.0) -> Any:
-    with urllib.request.urlopen(url, timeout=timeout) as r:
+def _get(url: str, timeout: float = 3.0, ctx: ssl.SSLContext | None = None) -> Any:
+    with urllib.request.urlopen(url, timeout=timeout, context=ctx) as r:
         return json.loads(r.read())
 
 
-def _wait_http(url: str, procs: list[_Proc], timeout: float) -> None:
+def _wait_http(
+    url: str, procs: list[_Proc], timeout: float, ctx: ssl.SSLContext | None = None
+) -> None:
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         for p in procs:
             if not p.alive():
                 raise RuntimeError(f"{p.name} exited early (see {p.log_path})")
         try:
-            _get(url, timeout=1.0)
+            _get(url, timeout=1.0, ctx=ctx)
             return
         except (urllib.error.URLError, OSError, ValueError):
             time.sleep(0.2)
     raise RuntimeError(f"{url} did not answer within {timeout:.0f} s")
 
 
-def _monitor_counts(base: str, machine: str) -> dict[str, Any]:
+def _monitor_counts(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> dict[str, Any]:
     try:
-        for m in _get(f"{base}/api/machines"):
+        for m in _get(f"{base}/api/machines", ctx=ctx):
             if m["machine"] == machine:
                 for mon in m["monitors"]:
                     if mon.get("status"):
@@ -145,11 +227,17 @@ def _monitor_counts(base: str, machine: str) -> dict[str, Any]:
     return {}
 
 
-def table11(base: str, machine: str, truth: dict[str, list[float]] | None = None) -> str:
+def table11(
+    base: str,
+    machine: str,
+    truth: dict[str, list[float]] | None = None,
+    ctx: ssl.SSLContext | None = None,
+) -> str:
     """The Table 11 comparison from the API (sign and rank methods), as text."""
-    sign = _get(f"{base}/api/machines/{machine}/monotonicity?method=sign", timeout=30)
-    rank = _get(f"{base}/api/machines/{machine}/monotonicity?method=rank", timeout=30)
-    smooth = _get(f"{base}/api/machines/{machine}/monotonicity?method=sign&smooth=5", timeout=30)
+    mono = f"{base}/api/machines/{machine}/monotonicity"
+    sign = _get(f"{mono}?method=sign", timeout=30, ctx=ctx)
+    rank = _get(f"{mono}?method=rank", timeout=30, ctx=ctx)
+    smooth = _get(f"{mono}?method=sign&smooth=5", timeout=30, ctx=ctx)
     lines = [f"{'bearing':8} {'indicator':14} {'mon sign':>9} {'sign s5':>9} {'rank':>7} {'n':>5}"]
     lines.append("-" * len(lines[0]))
     by = {r["bearing"]: r["cells"] for r in rank["rows"]}
@@ -182,6 +270,25 @@ def run_demo(opts: DemoOptions) -> int:
     run_dir = data / "run"
     procs: list[_Proc] = []
     code = 0
+    monitor_id = "demo-monitor"
+    transport = {
+        "monitor": ["--listen", zep],
+        "api": ["--connect", zep],
+        "simulator": ["--connect", zep],
+    }
+    ctx: ssl.SSLContext | None = None
+    secure_dir: Path | None = None
+    if opts.secure:
+        secure_dir = Path(tempfile.mkdtemp(prefix="clearmon-demo-secure-"))
+        sec = secure_demo(secure_dir, opts.machine, zport, monitor_id)
+        transport = {"monitor": sec.monitor, "api": sec.api, "simulator": sec.simulator}
+        ctx = ssl.create_default_context(cafile=str(sec.ca))
+        base = f"https://127.0.0.1:{opts.port}"
+        print(
+            f"clearmon demo: secured (TLS, passwords, access control); credentials in "
+            f"{secure_dir}, the dashboard's certificate is signed by {sec.ca}",
+            flush=True,
+        )
 
     def _term(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -197,11 +304,10 @@ def run_demo(opts: DemoOptions) -> int:
                 "--log-dir",
                 str(data / "mcap"),
                 "--monitor-id",
-                "demo-monitor",
+                monitor_id,
                 "--status-interval",
                 "1",
-                "--listen",
-                zep,
+                *transport["monitor"],
             ],
             run_dir / "monitor.log",
             env,
@@ -209,14 +315,14 @@ def run_demo(opts: DemoOptions) -> int:
         procs.append(mon)
         api = _Proc(
             "api",
-            ["api", "--host", "127.0.0.1", "--port", str(opts.port), "--connect", zep],
+            ["api", "--host", "127.0.0.1", "--port", str(opts.port), *transport["api"]],
             run_dir / "api.log",
             env,
         )
         procs.append(api)
-        _wait_http(f"{base}/healthz", procs, 60)
+        _wait_http(f"{base}/healthz", procs, 60, ctx)
         t_ready = time.monotonic() + 60
-        while not _monitor_counts(base, opts.machine):
+        while not _monitor_counts(base, opts.machine, ctx):
             if time.monotonic() > t_ready or not mon.alive():
                 raise RuntimeError(f"the monitor did not come up (see {mon.log_path})")
             time.sleep(0.3)
@@ -232,8 +338,7 @@ def run_demo(opts: DemoOptions) -> int:
                 str(dataset),
                 "--rate",
                 "max" if opts.until_done else opts.rate,
-                "--connect",
-                zep,
+                *transport["simulator"],
             ],
             run_dir / "simulator.log",
             env,
@@ -244,9 +349,9 @@ def run_demo(opts: DemoOptions) -> int:
             f"clearmon demo: logs of the processes in {run_dir}, MCAP in {data / 'mcap'}",
             flush=True,
         )
-        code = _watch(opts, base, procs, sim, mon)
+        code = _watch(opts, base, procs, sim, mon, ctx)
         if opts.until_done and code == 0:
-            print(table11(base, opts.machine), flush=True)
+            print(table11(base, opts.machine, ctx=ctx), flush=True)
     except KeyboardInterrupt:
         print("\nclearmon demo: stopping", flush=True)
     except RuntimeError as exc:
@@ -259,10 +364,19 @@ def run_demo(opts: DemoOptions) -> int:
             if rc not in (0, -signal.SIGTERM, 130, None) and code == 0 and p.name != "simulator":
                 log.warning("%s exited with %s (see %s)", p.name, rc, p.log_path)
         signal.signal(signal.SIGTERM, previous)
+        if secure_dir is not None:
+            shutil.rmtree(secure_dir, ignore_errors=True)
     return code
 
 
-def _watch(opts: DemoOptions, base: str, procs: list[_Proc], sim: _Proc, mon: _Proc) -> int:
+def _watch(
+    opts: DemoOptions,
+    base: str,
+    procs: list[_Proc],
+    sim: _Proc,
+    mon: _Proc,
+    ctx: ssl.SSLContext | None = None,
+) -> int:
     tty = sys.stdout.isatty()
     t0 = time.monotonic()
     last_print = 0.0
@@ -275,7 +389,7 @@ def _watch(opts: DemoOptions, base: str, procs: list[_Proc], sim: _Proc, mon: _P
             if p is not sim and not p.alive():
                 print(f"\nclearmon demo: {p.name} stopped unexpectedly (see {p.log_path})")
                 return 1
-        st = _monitor_counts(base, opts.machine)
+        st = _monitor_counts(base, opts.machine, ctx)
         windows = int(st.get("windows_computed", 0))
         dropped = sum(st.get("frames_dropped", {}).values()) if st else 0
         line = (

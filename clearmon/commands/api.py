@@ -53,10 +53,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="serve a bearing's trend/health answer again for up to S seconds while no new "
         "record of it arrives (default 2; 0: off)",
     )
+    parser.add_argument(
+        "--tls-cert",
+        default=None,
+        metavar="FILE",
+        help="serve HTTPS with this certificate (PEM; e.g. NAME.pem of `clearmon deploy certs`)",
+    )
+    parser.add_argument(
+        "--tls-key", default=None, metavar="FILE", help="private key of --tls-cert (PEM)"
+    )
     add_transport_arguments(parser)
 
 
-def serve(settings: Settings, transport: TransportOptions) -> int:
+def serve(
+    settings: Settings,
+    transport: TransportOptions,
+    tls: tuple[str, str] | None = None,
+) -> int:
     """Run the API until interrupted.
 
     Parameters
@@ -65,6 +78,9 @@ def serve(settings: Settings, transport: TransportOptions) -> int:
         Host, port, token and limits; the bind is checked first.
     transport : service.zenoh_io.TransportOptions
         How to join the Zenoh network.
+    tls : (str, str), optional
+        Certificate and key files: serve HTTPS (uvicorn's ``ssl_certfile``, ``ssl_keyfile``)
+        instead of HTTP, so the bearer token never travels in clear.
 
     Returns
     -------
@@ -104,7 +120,8 @@ def serve(settings: Settings, transport: TransportOptions) -> int:
         app = create_app(settings, client)
         host, port = settings.host, settings.port
         shown = f"[{host}]" if ":" in host else host
-        log.info("dashboard at http://%s:%d/", shown, port)
+        log.info("dashboard at %s://%s:%d/", "https" if tls else "http", shown, port)
+        ssl = {"ssl_certfile": tls[0], "ssl_keyfile": tls[1]} if tls else {}
         # open event streams never end by themselves: give them 3 s at shutdown, then cancel
         uvicorn.run(
             app,
@@ -113,6 +130,7 @@ def serve(settings: Settings, transport: TransportOptions) -> int:
             log_level="warning",
             access_log=False,
             timeout_graceful_shutdown=3,
+            **ssl,
         )
     finally:
         client.close()
@@ -127,6 +145,16 @@ def run(args: argparse.Namespace) -> int:
     from dashboard_api.settings import build_settings
 
     token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
+    if (args.tls_cert is None) != (args.tls_key is None):
+        log.error("--tls-cert and --tls-key go together")
+        return 2
+    tls = None
+    if args.tls_cert is not None:
+        for f in (args.tls_cert, args.tls_key):
+            if not os.access(f, os.R_OK):
+                log.error("cannot read %s", f)
+                return 2
+        tls = (args.tls_cert, args.tls_key)
     try:
         settings = build_settings(
             host=args.host,
@@ -136,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
             query_timeout_s=args.query_timeout,
             cache_s=args.cache_s,
         )
-        return serve(settings, transport_options(args, serve=False))
+        return serve(settings, transport_options(args, serve=False), tls)
     except InsecureBindError as exc:
         log.error("%s", exc)
         return 2

@@ -29,6 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="play the run to its end as fast as possible, print Table 11, exit",
     )
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="a secured plant in miniature: TLS, passwords and access control on Zenoh, the "
+        "dashboard over HTTPS (credentials in a temporary folder)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,5 +61,6 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             rate=args.rate,
             until_done=args.until_done,
+            secure=args.secure,
         )
     )

@@ -86,9 +86,11 @@ class Identity(BaseModel):
 
 def _explain(exc: ValidationError) -> str:
     """One line per failed rule: ``field: message``."""
-    return "; ".join(
-        f"{'.'.join(map(str, e['loc'])) or 'identity'}: {e['msg']}" for e in exc.errors()
-    )
+    parts = []
+    for e in exc.errors():
+        loc, msg = ".".join(map(str, e["loc"])), e["msg"].removeprefix("Value error, ")
+        parts.append(f"{loc}: {msg}" if loc else msg)
+    return "; ".join(parts)
 
 
 def make_identity(
