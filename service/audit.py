@@ -37,6 +37,7 @@ from schemas.frames import FrameError, decode_frame
 from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES, IndicatorRecord
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
+from service.health import health_from_metadata
 from service.mcap_log import read_log_config
 from service.mcap_read import (
     META_SOFTWARE,
@@ -44,6 +45,7 @@ from service.mcap_read import (
     ScanResult,
     decode_frame_message,
     decode_record_message,
+    iter_records,
     log_files,
     read_metadata,
     scan_file,
@@ -159,10 +161,15 @@ class AuditReport:
     signal_s: float = 0.0
     frame_signal_s: float = 0.0
     elapsed_s: float = 0.0
+    #: Logged health answers recomputed from each file's starting state and its records.
+    health_compared: int = 0
+    health_exact: int = 0
+    health_mismatches: int = 0
+    health_examples: list[str] = field(default_factory=list)
 
     def passed(self, strict: bool = False) -> bool:
         """True when no value mismatches (and, if ``strict``, nothing is unverified/missing)."""
-        if self.mismatches:
+        if self.mismatches or self.health_mismatches:
             return False
         return not strict or (self.unverified == 0 and self.missing == 0)
 
@@ -186,6 +193,8 @@ class AuditReport:
             f"mismatches           {self.mismatches} (tolerance {self.tolerance:g} relative)",
             f"unverified (no frames for the window)  {self.unverified}",
             f"missing (recomputed, not logged)       {self.missing}",
+            f"health recomputed     {self.health_compared} "
+            f"({self.health_exact} bit-for-bit equal, {self.health_mismatches} mismatches)",
             "max relative difference per indicator:",
         ]
         for name, st in self.indicators.items():
@@ -201,6 +210,8 @@ class AuditReport:
             lines.append(f"MISMATCH {m}")
         for u in self.unverified_examples:
             lines.append(f"unverified {u}")
+        for h in self.health_examples:
+            lines.append(f"HEALTH MISMATCH {h}")
         return "\n".join(lines)
 
 
@@ -415,6 +426,30 @@ class _Auditor:
         return rep
 
 
+def _audit_health(path: Path, machine: MachineConfig, rep: AuditReport) -> None:
+    """Recompute the file's health answers from its starting state and its records."""
+    try:
+        mh = health_from_metadata(machine, read_metadata(path))
+    except ValueError as exc:
+        rep.health_mismatches += 1
+        rep.health_examples.append(f"{path}: {exc}")
+        return
+    if mh is None:
+        return  # written before health was logged
+    for recs, h in mh.replay(iter_records(path)):
+        for r in recs:
+            rep.health_compared += 1
+            if r.health == h:
+                rep.health_exact += 1
+            else:
+                rep.health_mismatches += 1
+                if len(rep.health_examples) < MAX_REPORTED:
+                    rep.health_examples.append(
+                        f"{r.machine}/{r.sensor}/{r.bearing} @ {r.window_start_ns}: logged "
+                        f"{None if r.health is None else r.health.model_dump()} != {h.model_dump()}"
+                    )
+
+
 def _session_key(meta: dict[str, dict[str, str]], path: Path) -> tuple[str, str]:
     sw = meta.get(META_SOFTWARE, {})
     machine = meta.get("clearmon.machine", {}).get("machine", "")
@@ -480,6 +515,7 @@ def audit(
                         logger.warning("%s: invalid logged record: %s", p, exc)
             if not res.complete:
                 aud.report.truncated_files.append(f"{p} ({res.error})")
+            _audit_health(p, machine, aud.report)
         aud.close_session(sess)
     rep = aud.finish()
     rep.elapsed_s = time.perf_counter() - t0

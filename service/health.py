@@ -15,13 +15,14 @@ sensor has given its window or has moved past it.
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 from schemas.machine import HealthConfig, MachineConfig
-from schemas.records import BearingHealth, BearingIndicators
+from schemas.records import BearingHealth, BearingIndicators, IndicatorRecord
 from service.prognostics.params import (
     DegradationPrior,
     HealthParams,
@@ -32,6 +33,10 @@ from service.prognostics.tracker import BearingTracker, HealthEstimate
 
 #: Version of the health computation written with its state (bump when results change).
 HEALTH_VERSION = "1"
+#: Name of the MCAP metadata record that holds the health state at the start of a file.
+META_HEALTH = "clearmon.health"
+#: Name of the MCAP metadata record of a health reset (who, why, when).
+META_HEALTH_RESET = "clearmon.health_reset"
 HOUR_S = 3600.0
 #: Time from watch to failure that the default degradation-rate prior assumes (h).
 DEFAULT_WATCH_TO_FAILURE_H = 720.0
@@ -140,6 +145,8 @@ class MachineHealth:
             for b, sensors in self.sensors_of.items()
             if sensors
         }
+        #: Time of the last window each bearing took (s), so a replay skips what it has seen.
+        self.last_t: dict[str, float] = {}
 
     def update(
         self,
@@ -162,6 +169,7 @@ class MachineHealth:
             Sensor faults of the window (:func:`service.prognostics.signal_check.signal_fault`).
         """
         values = {s: ind.model_dump() for s, ind in indicators.items()}
+        self.last_t[bearing] = float(t_s)
         return to_record(self.trackers[bearing].update(t_s, values, faults))
 
     def reset(self, bearing: str, age_at_start_s: float = 0.0) -> None:
@@ -175,7 +183,12 @@ class MachineHealth:
             "config": self.machine.health.model_dump(mode="json"),
             "priors": self.priors.to_dict(),
             "state": {b: t.state_dict() for b, t in self.trackers.items()},
+            "last_t": dict(self.last_t),
         }
+
+    def header_metadata(self) -> dict[str, str]:
+        """:meth:`header` as an MCAP metadata map (one JSON string)."""
+        return {"header": json.dumps(self.header(), sort_keys=True)}
 
     def load_header(self, d: Mapping[str, Any]) -> None:
         """Resume from :meth:`header` (priors and states; the config must match).
@@ -194,6 +207,71 @@ class MachineHealth:
             t.priors = self.priors
             if b in d["state"]:
                 t.load_state(d["state"][b])
+        self.last_t = {b: float(v) for b, v in d.get("last_t", {}).items()}
+
+    def replay(
+        self, records: Iterable[IndicatorRecord]
+    ) -> Iterator[tuple[list[IndicatorRecord], BearingHealth]]:
+        """Recompute health over logged records (in their logged order).
+
+        Consecutive records of the same bearing and window are one window of that bearing
+        (the monitor writes them together); windows at or before the bearing's ``last_t``
+        (already in the state) are skipped. Each sensor's fault is read back from the logged
+        health.
+
+        Yields
+        ------
+        (records, health)
+            The window's logged records and the health recomputed for it.
+        """
+        group: list[IndicatorRecord] = []
+
+        def done() -> Iterator[tuple[list[IndicatorRecord], BearingHealth]]:
+            if not group:
+                return
+            r0 = group[0]
+            t = r0.window_start_ns / 1e9
+            if r0.bearing not in self.trackers or t <= self.last_t.get(r0.bearing, -math.inf):
+                return
+            faults = {
+                r.sensor: (r.health.sensor_faults.get(r.sensor) if r.health else None)
+                for r in group
+            }
+            h = self.update(r0.bearing, t, {r.sensor: r.indicators for r in group}, faults)
+            yield list(group), h
+
+        for rec in records:
+            if group and (
+                rec.bearing != group[0].bearing
+                or rec.window_start_ns != group[0].window_start_ns
+                or any(r.sensor == rec.sensor for r in group)
+            ):
+                yield from done()
+                group = []
+            group.append(rec)
+        yield from done()
+
+
+def health_from_metadata(
+    machine: MachineConfig, metadata: Mapping[str, Mapping[str, str]]
+) -> MachineHealth | None:
+    """The health state a log file starts with, or None if the file has none.
+
+    Raises
+    ------
+    ValueError
+        If the state is unreadable or was written with another ``[health]`` or version.
+    """
+    meta = metadata.get(META_HEALTH)
+    if meta is None or "header" not in meta:
+        return None
+    try:
+        d = json.loads(meta["header"])
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{META_HEALTH} metadata is not JSON: {exc}") from None
+    mh = MachineHealth(machine)
+    mh.load_header(d)
+    return mh
 
 
 T = TypeVar("T")

@@ -371,6 +371,9 @@ class McapLogger:
     opener : callable, optional
         ``opener(path) -> binary file`` used instead of ``open(path, "xb")`` (tests inject
         write faults through it).
+    extra_metadata : callable, optional
+        Called at every file start; the metadata records it returns are written after the
+        machine's (the monitor's health state: a file can be audited or resumed alone).
 
     Attributes
     ----------
@@ -404,6 +407,7 @@ class McapLogger:
         compression: str = "zstd",
         recover: bool = True,
         opener: Callable[[Path], IO[bytes]] | None = None,
+        extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
     ) -> None:
         if rotate_bytes <= 0 or rotate_s <= 0 or flush_s < 0 or chunk_size <= 0:
             raise ValueError("rotate_bytes, rotate_s and chunk_size must be > 0, flush_s >= 0")
@@ -424,6 +428,7 @@ class McapLogger:
         self.retry_s = float(retry_s)
         self.fsync = fsync
         self._opener = opener
+        self._extra_metadata = extra_metadata
         self.session_ns = time.time_ns()
         self._machine_toml = machine_to_toml(machine)
         self._frame_schema = frame_descriptor_set()
@@ -685,7 +690,30 @@ class McapLogger:
         self.ok, self.error = True, None
         return True
 
+    def write_event(self, name: str, data: dict[str, str]) -> bool:
+        """Log an event as a metadata record, then start a new file.
+
+        The new file starts with the state after the event (``extra_metadata``), so each
+        file stays self-contained (a health reset: who, why, when).
+        """
+        if not self._ensure_open():
+            self.messages_dropped += 1
+            return False
+        try:
+            self.flush()
+            assert self._writer is not None
+            self._writer.add_metadata(name, data)
+        except Exception as exc:
+            self._fail(exc, self.path)
+            return False
+        self._rotate()
+        return True
+
     def _metadata(self) -> dict[str, dict[str, str]]:
+        extra = self._extra_metadata() if self._extra_metadata is not None else {}
+        return {**self._base_metadata(), **extra}
+
+    def _base_metadata(self) -> dict[str, dict[str, str]]:
         return {
             META_MACHINE: {"machine": self.machine.machine, "toml": self._machine_toml},
             META_SOFTWARE: {

@@ -51,10 +51,16 @@ from schemas.records import (
     MonitorStatus,
 )
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
-from service.health import MachineHealth, WindowJoin
+from service.health import (
+    META_HEALTH,
+    META_HEALTH_RESET,
+    MachineHealth,
+    WindowJoin,
+    health_from_metadata,
+)
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.mcap_log import McapLogger
-from service.mcap_read import load_history
+from service.mcap_read import iter_records, load_history, read_metadata
 from service.prognostics.signal_check import signal_fault
 from service.windows import (
     DEFAULT_HORIZON,
@@ -457,6 +463,7 @@ class Storage(Protocol):
 
     def write_frame(self, raw: bytes, frame: Frame) -> None: ...
     def write_record(self, rec: IndicatorRecord) -> None: ...
+    def write_event(self, name: str, data: dict[str, str]) -> bool: ...
     def maybe_flush(self) -> None: ...
     def close(self) -> None: ...
 
@@ -474,6 +481,10 @@ class NullStorage:
     def write_record(self, rec: IndicatorRecord) -> None:
         """Discard a record."""
 
+    def write_event(self, name: str, data: dict[str, str]) -> bool:
+        """Discard an event."""
+        return False
+
     def maybe_flush(self) -> None:
         """Nothing to flush."""
 
@@ -482,12 +493,20 @@ class NullStorage:
 
 
 def open_storage(
-    log_dir: Path | None, machine: MachineConfig, params: dict[str, Any], settings: MonitorSettings
+    log_dir: Path | None,
+    machine: MachineConfig,
+    params: dict[str, Any],
+    settings: MonitorSettings,
+    extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
 ) -> Storage:
     """Open the MCAP writer, or a :class:`NullStorage` carrying the reason it is unavailable."""
     if log_dir is None:
         return NullStorage()
-    kwargs: dict[str, Any] = {"flush_s": settings.flush_s, "monitor_id": settings.monitor_id}
+    kwargs: dict[str, Any] = {
+        "flush_s": settings.flush_s,
+        "monitor_id": settings.monitor_id,
+        "extra_metadata": extra_metadata,
+    }
     if settings.rotate_bytes is not None:
         kwargs["rotate_bytes"] = settings.rotate_bytes
     if settings.rotate_s is not None:
@@ -497,6 +516,37 @@ def open_storage(
     except Exception as exc:
         log.error("cannot open MCAP logs in %s: %s", log_dir, exc)
         return NullStorage(f"cannot open logs: {exc}")
+
+
+def resume_health(log_dir: Path, machine: MachineConfig) -> MachineHealth | None:
+    """The health state at the end of the machine's latest log file that carries one.
+
+    The file's starting state (its ``clearmon.health`` metadata) advanced over the file's own
+    records: no earlier file is read. None when there is no such file, or when its state was
+    written with another ``[health]`` configuration (logged; the baseline then starts again).
+    """
+    mdir = Path(log_dir) / machine.machine
+    if not mdir.is_dir():
+        return None
+    for path in sorted(mdir.glob("*.mcap"), reverse=True):
+        try:
+            mh = health_from_metadata(machine, read_metadata(path))
+        except ValueError as exc:
+            log.warning("health state of %s not resumed: %s", path, exc)
+            return None
+        except Exception as exc:
+            log.warning("cannot read %s: %s", path, exc)
+            continue
+        if mh is None:
+            continue
+        n = 0
+        try:
+            n = sum(1 for _ in mh.replay(iter_records(path)))
+        except Exception as exc:
+            log.warning("records of %s not replayed into the health state: %s", path, exc)
+        log.info("health state resumed from %s (%d windows after its start)", path.name, n)
+        return mh
+    return None
 
 
 def load_logged_history(log_dir: Path, machine_id: str) -> list[IndicatorRecord]:
@@ -698,7 +748,18 @@ class Monitor:
                 n,
                 time.monotonic() - t0,
             )
-        self._storage = open_storage(s.log_dir, m, self._info_params(), s)
+        if s.log_dir is not None and s.load_history:
+            resumed = resume_health(s.log_dir, m)
+            if resumed is not None:
+                self.core.health = resumed
+        self._storage = open_storage(
+            s.log_dir,
+            m,
+            self._info_params(),
+            s,
+            extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
+        )
+        self.core.on_reset = self._log_reset
         try:
             node = Node(self.transport)
         except BaseException:  # interrupted while waiting for a router, or cannot connect
@@ -711,6 +772,7 @@ class Monitor:
                 node.queryable(keys.trend(m.machine, b.id), self._trend_handler(b.id))
             self._status_pub = node.publisher(keys.status(m.machine, s.monitor_id), block=False)
             node.queryable(keys.monitor_info(m.machine, s.monitor_id), self._info_handler)
+            node.queryable(keys.health_reset(m.machine, s.monitor_id), self._reset_handler)
             node.liveliness_token(keys.alive(m.machine, s.monitor_id))
             self._worker = threading.Thread(target=self._run, name="monitor-worker", daemon=True)
             self._worker.start()
@@ -890,6 +952,27 @@ class Monitor:
             "machine_toml": machine_to_toml(self.machine),
             "params": self._params,
         }
+
+    def _reset_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
+        """A :class:`HealthReset` in the query's parameters (values percent-encoded)."""
+        from urllib.parse import unquote
+
+        try:
+            fields = {k: unquote(v) for k, v in req.as_dict().items()}
+            reset = HealthReset.model_validate(fields)
+        except ValueError as exc:
+            return False, f"bad health reset: {exc}"
+        return True, self.core.request_reset(reset).model_dump_json()
+
+    def _log_reset(self, req: HealthReset) -> None:
+        """Worker thread: write the reset into the log, which then starts a new file."""
+        data = {k: str(v) for k, v in req.model_dump().items()}
+        data["monitor"] = self.settings.monitor_id
+        data["applied_ns"] = str(time.time_ns())
+        try:
+            self._storage.write_event(META_HEALTH_RESET, data)
+        except Exception as exc:
+            log.error("health reset not logged: %s", exc)
 
     def _info_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
         if self._info_bytes is None:  # the info never changes while a monitor runs
