@@ -2,11 +2,11 @@
 
 ================== ===================================================================
 ``app``            :func:`create_app`, the FastAPI factory
-``settings``       typed settings built by :func:`build_settings`; limits and thresholds
+``settings``       typed settings built by :func:`build_settings`: limits and timeouts
 ``deps``           dependencies: settings, the monitor client, auth, validated path ids
 ``zenoh_client``   the only module importing zenoh: queries and a cache of statuses
 ``queries``        what routes ask of monitors (machines, trend pages, whole series)
-``health``         pure health-state logic: baseline, hysteresis, ISO 10816-3 zones
+``health``         ISO 10816-3 zones (the health itself comes from the monitors)
 ``models``         response models (pydantic) with OpenAPI examples
 ``errors``         the exception tree, mapped to 404 / 422 / 503
 ``routes/``        one router per resource (see :mod:`dashboard_api.routes`)

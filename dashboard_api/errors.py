@@ -27,6 +27,12 @@ class Unavailable(ApiError):
     status = 503
 
 
+class NoAnswer(ApiError):
+    """No monitor answered a command (a health reset) within its timeout (504)."""
+
+    status = 504
+
+
 class InsecureBindError(ApiError):
     """Binding a non-loopback address without a token, without ``--allow-insecure``."""
 

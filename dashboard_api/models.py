@@ -12,7 +12,7 @@ from fastapi import Response
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic_core import to_json
 
-from schemas.records import MonitorStatus
+from schemas.records import HealthResetReply, MonitorStatus
 
 
 def finite(x: float | None) -> float | None:
@@ -213,6 +213,12 @@ class TrendPage(BaseModel):
     points: list[PointOut]
     total: int = Field(description="points in the time range, over all pages")
     next: str | None = Field(description="cursor of the next page (pass as ?cursor=), or null")
+    sensor: str | None = Field(
+        default=None, description="the sensor of an indicator's series; null for health series"
+    )
+    sensors: list[str] = Field(
+        default_factory=list, description="sensors with a series of this bearing"
+    )
 
 
 class MonotonicityOut(BaseModel):
@@ -281,18 +287,28 @@ class ComparisonOut(BaseModel):
     rows: list[ComparisonRow]
 
 
+State = Literal["learning", "ok", "watch", "alarm"]
+
+
 class IndicatorHealthOut(BaseModel):
-    """One indicator's change from the bearing's baseline and its state."""
+    """One fused indicator: its latest value, its deviation from the baseline and own state."""
 
     indicator: str
-    latest: float | None
-    baseline: float | None = Field(description="median of the bearing's first windows")
-    ratio: float | None = Field(description="latest / baseline")
-    change_pct: float | None = Field(description="100 * (ratio - 1)")
-    state: Literal["unknown", "ok", "watch", "alarm"]
-    windows: int
-    watch: float = Field(description="ratio that raises 'watch'")
-    alarm: float = Field(description="ratio that raises 'alarm'")
+    latest: float | None = Field(description="latest value (sensor units)")
+    deviation: float | None = Field(description="deviation from the baseline (robust-scale units)")
+    state: str | None = Field(description="the indicator's own state (information only)")
+
+
+class HealthThresholdsOut(BaseModel):
+    """The machine's ``[health]`` levels the monitors apply to the health index."""
+
+    watch: float = Field(description="health index that raises 'watch'")
+    alarm: float = Field(description="health index that raises 'alarm'")
+    failure_health_index: float = Field(description="health index at end of life (RUL target)")
+    confirm: int = Field(description="windows above a level before the state rises")
+    clear: int = Field(description="windows below hysteresis x the level before it falls")
+    hysteresis: float
+    baseline_windows: int = Field(description="windows that make the baseline")
 
 
 class IsoZoneOut(BaseModel):
@@ -306,29 +322,41 @@ class IsoZoneOut(BaseModel):
 
 
 class HealthOut(BaseModel):
-    """A bearing's health: latest values, change from its baseline, state and ISO zone."""
+    """A bearing's health as its monitor computed it after the latest window."""
 
     model_config = _examples(
         {
             "machine": "paper-spur",
             "bearing": "B1",
             "state": "watch",
+            "note": None,
             "time": "2024-05-01T13:00:00Z",
-            "latest": {"msb_se": 0.051, "rms": 1.2, "kurtosis": 3.1},
-            "baseline_windows": 10,
+            "sensor": "acc1",
+            "health_index": 3.1,
+            "thresholds": {
+                "watch": 2.5,
+                "alarm": 5.0,
+                "failure_health_index": 20.0,
+                "confirm": 5,
+                "clear": 30,
+                "hysteresis": 0.7,
+                "baseline_windows": 100,
+            },
             "indicators": [
-                {
-                    "indicator": "msb_se",
-                    "latest": 0.051,
-                    "baseline": 0.012,
-                    "ratio": 4.25,
-                    "change_pct": 325.0,
-                    "state": "watch",
-                    "windows": 360,
-                    "watch": 4.0,
-                    "alarm": 16.0,
-                }
+                {"indicator": "rms", "latest": 1.2, "deviation": 2.9, "state": "watch"},
+                {"indicator": "msb_se", "latest": 0.051, "deviation": 3.4, "state": "watch"},
             ],
+            "latest": {"msb_se": 0.051, "rms": 1.2, "kurtosis": 3.1},
+            "age_s": 36000.0,
+            "onset_s": 33000.0,
+            "onset_time": "2024-05-01T12:10:00Z",
+            "rul_s": 86400.0,
+            "rul_low_s": 30000.0,
+            "rul_high_s": 250000.0,
+            "rul_source": "model",
+            "sensor_faults": {},
+            "missing_sensors": [],
+            "baseline_windows": 100,
             "iso10816": None,
             "iso10816_note": "no velocity RMS for this bearing (its sensor's unit is not an "
             "acceleration, or no window yet)",
@@ -336,13 +364,77 @@ class HealthOut(BaseModel):
     )
     machine: str
     bearing: str
-    state: Literal["unknown", "ok", "watch", "alarm"]
+    state: State = Field(description="learning until the baseline is complete, then ok/watch/alarm")
+    note: str | None = Field(description="why the health is not known, when it is not")
     time: datetime | None = Field(description="start of the latest window")
-    latest: dict[str, float | None]
-    baseline_windows: int
+    sensor: str | None = Field(description="sensor of the latest record")
+    health_index: float | None = Field(description="fused health index (null while learning)")
+    thresholds: HealthThresholdsOut
     indicators: list[IndicatorHealthOut]
+    latest: dict[str, float | None] = Field(description="latest indicator values")
+    age_s: float | None = Field(description="age of the bearing at the latest window (s)")
+    onset_s: float | None = Field(description="age at the onset of degradation (s), or null")
+    onset_time: datetime | None = Field(description="time of the onset (from the age)")
+    rul_s: float | None = Field(description="median remaining useful life (s)")
+    rul_low_s: float | None = Field(description="10 % quantile of the RUL (s)")
+    rul_high_s: float | None = Field(description="90 % quantile of the RUL (s)")
+    rul_source: Literal["prior", "model"] | None = Field(
+        description="prior: the life distribution given the age; model: the degradation model"
+    )
+    sensor_faults: dict[str, str] = Field(description="sensor id to fault (not a bearing fault)")
+    missing_sensors: list[str]
+    baseline_windows: int = Field(description="windows learned into the baseline")
     iso10816: IsoZoneOut | None
     iso10816_note: str | None
+
+
+class HealthResetIn(BaseModel):
+    """Body of a health reset: why, by whom, and the bearing's age now."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [{"reason": "bearing replaced", "by": "j.doe", "age_at_start_h": 0.0}]
+        },
+    )
+    reason: str = Field(min_length=1, max_length=2000, description="why (replaced, serviced...)")
+    by: str | None = Field(
+        default=None, min_length=1, max_length=200, description="who asks (default: api)"
+    )
+    age_at_start_h: float | None = Field(
+        default=None, ge=0, le=1e7, allow_inf_nan=False, description="age of the bearing now (h)"
+    )
+
+
+class HealthResetOut(BaseModel):
+    """What was asked of the monitors and what each answered."""
+
+    model_config = _examples(
+        {
+            "machine": "paper-spur",
+            "bearing": "B1",
+            "by": "j.doe",
+            "reason": "bearing replaced",
+            "age_at_start_h": 0.0,
+            "requested": "2024-05-01T13:00:00Z",
+            "replies": [
+                {
+                    "monitor": "mon-1",
+                    "machine": "paper-spur",
+                    "bearing": "B1",
+                    "applied": True,
+                    "message": "baseline and age restart from the next window",
+                }
+            ],
+        }
+    )
+    machine: str
+    bearing: str
+    by: str
+    reason: str
+    age_at_start_h: float
+    requested: datetime
+    replies: list[HealthResetReply]
 
 
 class Healthz(BaseModel):

@@ -22,7 +22,7 @@ from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorInfo
 from schemas.errors import ConfigError
 from schemas.machine import MachineConfig, machine_from_dict
-from schemas.records import INDICATOR_NAMES, TrendPoint, TrendReply
+from schemas.records import HEALTH_SERIES, INDICATOR_NAMES, TrendPoint, TrendReply
 
 log = logging.getLogger(__name__)
 
@@ -66,13 +66,32 @@ class MachineView:
             )
         return bearing
 
+    @property
+    def series(self) -> list[str]:
+        """Trend series served: the indicators, then the health series (one per bearing)."""
+        return [*self.indicators, *HEALTH_SERIES]
+
     def check_indicator(self, indicator: str) -> str:
-        """``indicator`` if served, else :class:`NotFound` naming the known ones."""
-        if indicator not in self.indicators:
+        """``indicator`` (or a health series) if served, else :class:`NotFound` naming them."""
+        if indicator not in self.series:
             raise NotFound(
-                f"unknown indicator {indicator[:80]!r} (known: {', '.join(self.indicators)})"
+                f"unknown indicator {indicator[:80]!r} (known: {', '.join(self.series)})"
             )
         return indicator
+
+    def sensors_of(self, bearing: str) -> list[str]:
+        """The sensors that watch ``bearing``, in the machine's order."""
+        cfg = self.config
+        return [s.id for s in cfg.sensors if bearing in cfg.sensor_bearings(s.id)]
+
+    def check_sensor(self, bearing: str, sensor: str) -> str:
+        """``sensor`` if it watches ``bearing``, else :class:`NotFound` naming those that do."""
+        known = self.sensors_of(bearing)
+        if sensor not in known:
+            raise NotFound(
+                f"unknown sensor {sensor[:80]!r} of bearing {bearing!r} (known: {', '.join(known)})"
+            )
+        return sensor
 
 
 def machine_view(client: MonitorClient, machine: str) -> MachineView:
@@ -128,6 +147,7 @@ def trend_page(
     end_ns: int | None,
     limit: int,
     offset: int,
+    sensor: str | None = None,
 ) -> TrendReply:
     """One page from the monitor serving the bearing.
 
@@ -136,7 +156,7 @@ def trend_page(
     Unavailable
         If no monitor serves the bearing's trend.
     """
-    rep = client.trend(machine, bearing, indicator, start_ns, end_ns, limit, offset)
+    rep = client.trend(machine, bearing, indicator, start_ns, end_ns, limit, offset, sensor)
     if rep is None:
         raise Unavailable(f"no monitor serves the trend of {machine}/{bearing}")
     return rep

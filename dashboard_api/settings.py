@@ -1,6 +1,8 @@
 """Typed settings of the dashboard API, built by a function so tests can override them.
 
-Every limit the API enforces lives here, with its default documented in ``docs/api.md``.
+Every limit the API enforces lives here, with its default documented in ``docs/api.md``. There
+are no health thresholds: the monitors compute the health with the machine's ``[health]``
+section, and the API serves it.
 """
 
 from __future__ import annotations
@@ -17,38 +19,6 @@ HARD_MAX_PAGE = 5000
 
 #: Indicators compared in the Table 11 view and plotted on the dashboard, in display order.
 COMPARED_INDICATORS: tuple[str, ...] = ("msb_se", "bpfo_envelope", "rms", "kurtosis")
-
-
-class Thresholds(BaseModel):
-    """Change-from-baseline thresholds of one indicator (ratio value / baseline).
-
-    The state rises to ``watch`` (``alarm``) after ``confirm`` consecutive windows at or above
-    ``watch`` (``alarm``) and falls back only after ``clear`` consecutive windows below the
-    threshold times ``1 - hysteresis``.
-    """
-
-    model_config = ConfigDict(frozen=True)
-
-    watch: float = Field(gt=1.0, description="ratio to baseline that raises 'watch'")
-    alarm: float = Field(gt=1.0, description="ratio to baseline that raises 'alarm'")
-
-    @model_validator(mode="after")
-    def _ordered(self) -> Thresholds:
-        if self.alarm <= self.watch:
-            raise ValueError(f"alarm ({self.alarm}) must exceed watch ({self.watch})")
-        return self
-
-
-def _default_thresholds() -> dict[str, Thresholds]:
-    # MSB-SE is a squared magnitude (unit^2): 4x / 16x are 2x / 4x in amplitude, the same
-    # +6 dB / +12 dB steps as the amplitude indicators. Kurtosis is 3 for a healthy
-    # Gaussian-like signal: 1.5x (4.5) is impulsive, 2.5x (7.5) strongly so.
-    return {
-        "msb_se": Thresholds(watch=4.0, alarm=16.0),
-        "bpfo_envelope": Thresholds(watch=2.0, alarm=4.0),
-        "rms": Thresholds(watch=2.0, alarm=4.0),
-        "kurtosis": Thresholds(watch=1.5, alarm=2.5),
-    }
 
 
 class Settings(BaseModel):
@@ -68,16 +38,12 @@ class Settings(BaseModel):
     default_page: int = Field(default=1000, ge=1)
     #: Points asked of a monitor per query when the API reads a whole series.
     monitor_page: int = Field(default=5000, ge=1)
-    #: Most points read for one monotonicity or health evaluation (the latest ones win).
+    #: Most points read for one monotonicity evaluation (the latest ones win).
     max_series: int = Field(default=50_000, ge=10)
     #: Longest time range of one trend query (days) when both ends are given.
     max_range_days: float = Field(default=3660.0, gt=0)
-    #: Windows whose median is a bearing's baseline.
-    baseline_windows: int = Field(default=10, ge=1, le=10_000)
-    thresholds: dict[str, Thresholds] = Field(default_factory=_default_thresholds)
-    hysteresis: float = Field(default=0.2, ge=0, lt=1)
-    confirm: int = Field(default=2, ge=1, le=100)
-    clear: int = Field(default=3, ge=1, le=100)
+    #: Seconds to wait for the monitors' answers to a health reset (504 without one).
+    reset_timeout_s: float = Field(default=5.0, gt=0, le=60)
     #: ISO 10816-3 machine group and foundation for the velocity zone.
     iso_group: Literal[1, 2] = 2
     iso_foundation: Literal["rigid", "flexible"] = "rigid"

@@ -22,7 +22,13 @@ import zenoh
 from pydantic import ValidationError
 
 from schemas import keys
-from schemas.records import IndicatorRecord, MonitorStatus, TrendReply
+from schemas.records import (
+    HealthReset,
+    HealthResetReply,
+    IndicatorRecord,
+    MonitorStatus,
+    TrendReply,
+)
 
 log = logging.getLogger(__name__)
 
@@ -248,13 +254,18 @@ class MonitorClient:
         return self._collect(key, self._ask(key, params, timeout_s))
 
     def _ask(
-        self, key: str, params: Mapping[str, object] | None = None, timeout_s: float | None = None
+        self,
+        key: str,
+        params: Mapping[str, object] | None = None,
+        timeout_s: float | None = None,
+        payload: bytes | None = None,
     ) -> Any:
         """Send one query; its replies arrive on the returned handler (see :meth:`_collect`)."""
         return self._session.get(
             _selector(key, params),
             timeout=self.timeout_s if timeout_s is None else timeout_s,
             consolidation=zenoh.ConsolidationMode.NONE,
+            payload=payload,
         )
 
     def _collect(self, key: str, replies: Any) -> list[tuple[str, bytes | None, str | None]]:
@@ -299,8 +310,10 @@ class MonitorClient:
         end_ns: int | None = None,
         limit: int | None = None,
         offset: int = 0,
+        sensor: str | None = None,
     ) -> TrendReply | None:
-        """One page of a bearing's trend, or None if no monitor serves it.
+        """One page of a bearing's trend (of one sensor's series, for an indicator), or None if
+        no monitor serves it.
 
         When several monitors answer, the reply with the most points in the range wins.
 
@@ -309,7 +322,7 @@ class MonitorClient:
         MonitorReplyError
             If every answer was an error.
         """
-        params = _trend_params(indicator, start_ns, end_ns, limit, offset)
+        params = _trend_params(indicator, start_ns, end_ns, limit, offset, sensor)
         return _best_trend(self._get(keys.trend(machine, bearing), params))
 
     def trends(
@@ -322,7 +335,7 @@ class MonitorClient:
         ----------
         queries : sequence of mapping
             Keyword arguments of :meth:`trend` (``indicator`` and optionally ``start_ns``,
-            ``end_ns``, ``limit``, ``offset``), one mapping per page.
+            ``end_ns``, ``limit``, ``offset``, ``sensor``), one mapping per page.
 
         Returns
         -------
@@ -340,6 +353,35 @@ class MonitorClient:
                 out.append(exc)
         return out
 
+    def reset_health(
+        self, request: HealthReset, timeout_s: float | None = None
+    ) -> list[HealthResetReply]:
+        """Send ``request`` to every monitor of its machine (the JSON as the query's payload)
+        and return their replies, sorted by monitor; an empty list if none answered in time.
+
+        Raises
+        ------
+        MonitorReplyError
+            If monitors answered, but only with errors or malformed replies.
+        """
+        key = keys.health_reset(request.machine)
+        replies = self._collect(
+            key, self._ask(key, None, timeout_s, payload=request.model_dump_json().encode())
+        )
+        out: list[HealthResetReply] = []
+        errors: list[str] = []
+        for rkey, payload, err in replies:
+            if err is not None or payload is None:
+                errors.append(err or "empty reply")
+                continue
+            try:
+                out.append(HealthResetReply.model_validate_json(payload))
+            except (ValidationError, ValueError):
+                errors.append(f"malformed health reset reply on {rkey}")
+        if not out and errors:
+            raise MonitorReplyError("; ".join(errors))
+        return sorted(out, key=lambda r: r.monitor)
+
 
 def _trend_params(
     indicator: str,
@@ -347,8 +389,11 @@ def _trend_params(
     end_ns: int | None = None,
     limit: int | None = None,
     offset: int = 0,
+    sensor: str | None = None,
 ) -> dict[str, object]:
     params: dict[str, object] = {"indicator": indicator, "offset": int(offset)}
+    if sensor is not None:
+        params["sensor"] = sensor
     if start_ns is not None:
         params["start_ns"] = int(start_ns)
     if end_ns is not None:

@@ -24,8 +24,12 @@ import zenoh
 from schemas import keys
 from schemas.machine import MachineConfig, load_machine, machine_to_toml
 from schemas.records import (
+    HEALTH_SERIES,
     INDICATOR_NAMES,
+    BearingHealth,
     BearingIndicators,
+    HealthReset,
+    HealthResetReply,
     IndicatorRecord,
     MonitorStatus,
     TrendPoint,
@@ -37,6 +41,8 @@ T0_NS = 1_714_521_600 * 10**9
 HOP_NS = 10 * 10**9
 #: Windows in the fake run.
 N_WINDOWS = 60
+#: Windows of the fake health's baseline (``learning`` before).
+LEARN_WINDOWS = 10
 
 
 def free_port() -> int:
@@ -103,6 +109,64 @@ def series(bearing: str, indicator: str, k: int) -> float:
     return values[indicator]
 
 
+def _level(hi: float) -> str:
+    # the paper-spur preset's default [health] levels: watch 2.5, alarm 5
+    return "alarm" if hi >= 5.0 else "watch" if hi >= 2.5 else "ok"
+
+
+def fake_health(bearing: str, k: int) -> BearingHealth | None:
+    """The fake monitor's health of ``bearing`` after window ``k`` (age ``10 k`` s).
+
+    - every bearing but B4 is ``learning`` (no index, no RUL) for k < 10;
+    - B1: health index ``0.002 k^2``: watch from k = 36 (onset at age 360 s), alarm from
+      k = 50; RUL from the prior (``1e6 - 10 k`` s) before onset, from the model
+      (``10 (70 - k)`` s, band x0.5 .. x2) after;
+    - B2: index 0.5 +- 0.1, ok; a flatline fault of acc1 from k = 55;
+    - B3: index 1 before k = 40, 3 after: watch (onset at age 400 s);
+    - B4: no health at all (records of a monitor without the prognostics layer).
+    """
+    if bearing == "B4":
+        return None
+    age = 10.0 * k
+    if k < LEARN_WINDOWS:
+        return BearingHealth(state="learning", age_s=age, baseline_windows=k + 1)
+    if bearing == "B1":
+        hi = 0.002 * k * k
+        onset = 360.0 if k >= 36 else None
+    elif bearing == "B3":
+        hi = 1.0 if k < 40 else 3.0
+        onset = 400.0 if k >= 40 else None
+    else:
+        hi = 0.5 + (0.1 if k % 2 == 0 else -0.1)
+        onset = None
+    if onset is None:
+        rul, low, high, source = 1e6 - 10.0 * k, 2e5, 4e6, "prior"
+    else:
+        rul = 10.0 * max(70 - k, 0)
+        low, high, source = 0.5 * rul, 2.0 * rul, "model"
+    return BearingHealth(
+        state=_level(hi),
+        health_index=hi,
+        deviations={"rms": hi / 2, "msb_se": hi},
+        indicator_states={"rms": _level(hi / 2), "msb_se": _level(hi)},
+        onset_s=onset,
+        age_s=age,
+        rul_s=rul,
+        rul_low_s=low,
+        rul_high_s=high,
+        rul_source=source,
+        sensor_faults={"acc1": "flatline"} if bearing == "B2" and k >= 55 else {},
+        baseline_windows=LEARN_WINDOWS,
+    )
+
+
+def health_value(bearing: str, series_name: str, k: int) -> float:
+    """Window ``k``'s point of a health series (NaN where the value is not known)."""
+    h = fake_health(bearing, k)
+    v = getattr(h, series_name) if h else None
+    return math.nan if v is None else float(v)
+
+
 def record(machine: str, bearing: str, k: int, monitor: str = "fake-1") -> IndicatorRecord:
     """The fake run's record of ``bearing`` in window ``k``."""
     vals = {name: series(bearing, name, k) for name in INDICATOR_NAMES}
@@ -117,6 +181,7 @@ def record(machine: str, bearing: str, k: int, monitor: str = "fake-1") -> Indic
         last_seq=10 * k + 9,
         monitor=monitor,
         indicators=BearingIndicators(**vals),
+        health=fake_health(bearing, k),
     )
 
 
@@ -154,6 +219,7 @@ class FakeMonitor:
         self.windows = windows
         self.storage_error = storage_error
         self.queries: list[str] = []
+        self.resets: list[HealthReset] = []
         self.extra_info: dict[str, Any] = {}
         self.session = zenoh.open(loopback_config([self.endpoint], connect or []))
         self._entities: list[Any] = [
@@ -170,8 +236,14 @@ class FakeMonitor:
             return
         p = query.parameters
         indicator = p.get("indicator") or "msb_se"
-        if indicator not in INDICATOR_NAMES + tuple(self.extra_info.get("indicators", ())):
+        known = INDICATOR_NAMES + HEALTH_SERIES + tuple(self.extra_info.get("indicators", ()))
+        if indicator not in known:
             query.reply_err(f"unknown indicator {indicator!r}".encode())
+            return
+        sensor = p.get("sensor") or None
+        is_health = indicator in HEALTH_SERIES
+        if is_health and sensor is not None:
+            query.reply_err(b"health series are one per bearing: give no sensor")
             return
         start = int(p.get("start_ns")) if p.get("start_ns") else None
         end = int(p.get("end_ns")) if p.get("end_ns") else None
@@ -182,19 +254,36 @@ class FakeMonitor:
         absent = indicator == "velocity_rms" and indicator not in self.extra_info.get(
             "indicators", ()
         )
-        pts = [
-            TrendPoint(
-                t_ns=T0_NS + k * HOP_NS,
-                value=math.nan if absent else series(bearing, indicator, k),
-            )
-            for k in range(self.windows)
-        ]
+        if is_health:
+            ks = [k for k in range(self.windows) if fake_health(bearing, k) is not None]
+            pts = [
+                TrendPoint(t_ns=T0_NS + k * HOP_NS, value=health_value(bearing, indicator, k))
+                for k in ks
+            ]
+        elif sensor not in (None, "acc1"):
+            pts = []
+        else:
+            pts = [
+                TrendPoint(
+                    t_ns=T0_NS + k * HOP_NS,
+                    value=math.nan if absent else series(bearing, indicator, k),
+                )
+                for k in range(self.windows)
+            ]
         pts = [
             q for q in pts if (start is None or q.t_ns >= start) and (end is None or q.t_ns < end)
         ]
         page = pts[offset:] if limit is None else pts[offset : offset + limit]
+        latest = record(self.machine, bearing, self.windows - 1, self.monitor)
         rep = TrendReply(
-            machine=self.machine, bearing=bearing, indicator=indicator, points=page, total=len(pts)
+            machine=self.machine,
+            bearing=bearing,
+            indicator=indicator,
+            points=page,
+            total=len(pts),
+            sensor=None if is_health else (sensor or "acc1"),
+            sensors=["acc1"],
+            latest=latest if is_health and self.windows > 0 else None,
         )
         query.reply(keys.trend(self.machine, bearing), rep.model_dump_json().encode())
 
@@ -208,6 +297,33 @@ class FakeMonitor:
             **self.extra_info,
         }
         query.reply(keys.monitor_info(self.machine, self.monitor), json.dumps(info).encode())
+
+    def serve_health_reset(self, applied: bool = True) -> None:
+        """Declare the health-reset queryable: requests are kept in :attr:`resets`, and each is
+        answered with ``applied`` (a bearing the machine does not have: an error reply)."""
+
+        def on_reset(query: zenoh.Query) -> None:
+            try:
+                req = HealthReset.model_validate_json(query.payload.to_bytes())
+            except ValueError as exc:
+                query.reply_err(f"bad health reset: {exc}"[:500].encode())
+                return
+            self.resets.append(req)
+            if req.bearing not in {b.id for b in self.cfg.bearings}:
+                query.reply_err(f"unknown bearing {req.bearing!r}".encode())
+                return
+            rep = HealthResetReply(
+                monitor=self.monitor,
+                machine=req.machine,
+                bearing=req.bearing,
+                applied=applied,
+                message="restarts from the next window" if applied else "not applied",
+            )
+            query.reply(keys.health_reset(self.machine, self.monitor), rep.model_dump_json())
+
+        self._entities.append(
+            self.session.declare_queryable(keys.health_reset(self.machine, self.monitor), on_reset)
+        )
 
     # ---- publications --------------------------------------------------------------------
     def status(self) -> MonitorStatus:

@@ -7,7 +7,6 @@ sign monotonicity |29 - 30| / 59 = 1/59, and so on.
 
 from __future__ import annotations
 
-import statistics
 from collections.abc import Iterator
 
 import pytest
@@ -276,44 +275,61 @@ class TestMonotonicity:
 
 
 class TestHealth:
-    def test_alarm(self, api: TestClient) -> None:
+    """The health answer is the monitor's: the fake's closed-form health of window 59."""
+
+    def test_alarm_with_onset_and_model_rul(self, api: TestClient) -> None:
         r = api.get(f"{BASE}/bearings/B1/health")
         assert r.status_code == 200
         d = r.json()
-        assert d["state"] == "alarm"
+        hi = 0.002 * 59**2
+        assert (d["state"], d["note"], d["sensor"]) == ("alarm", None, "acc1")
         assert d["time"] == "2024-05-01T00:09:50Z"
+        assert d["health_index"] == pytest.approx(hi)
+        assert d["thresholds"] == {
+            "watch": 2.5,
+            "alarm": 5.0,
+            "failure_health_index": 20.0,
+            "confirm": 5,
+            "clear": 30,
+            "hysteresis": 0.7,
+            "baseline_windows": 100,
+        }
         ind = {i["indicator"]: i for i in d["indicators"]}
-        base = statistics.median(1e-3 * (1 + 0.01 * k * k) for k in range(10))
-        latest = 1e-3 * (1 + 0.01 * 59**2)
-        assert ind["msb_se"]["baseline"] == pytest.approx(base)
-        assert ind["msb_se"]["ratio"] == pytest.approx(latest / base)
-        assert ind["msb_se"]["change_pct"] == pytest.approx(100 * (latest / base - 1))
-        assert ind["msb_se"]["state"] == "alarm"
-        assert ind["bpfo_envelope"]["state"] == "ok"  # 1.84x < 2x
+        assert ind["msb_se"] == {
+            "indicator": "msb_se",
+            "latest": pytest.approx(series("B1", "msb_se", 59)),
+            "deviation": pytest.approx(hi),
+            "state": "alarm",
+        }
+        assert ind["rms"]["deviation"] == pytest.approx(hi / 2) and ind["rms"]["state"] == "watch"
+        # the machine's fused indicators are listed even where the monitor gave no deviation
+        assert ind["peak"]["deviation"] is None and ind["peak"]["state"] is None
+        # onset at age 360 s; the latest window is at age 590 s: 230 s before it
+        assert (d["age_s"], d["onset_s"]) == (590.0, 360.0)
+        assert d["onset_time"] == "2024-05-01T00:06:00Z"
+        assert (d["rul_s"], d["rul_low_s"], d["rul_high_s"]) == (110.0, 55.0, 220.0)
+        assert d["rul_source"] == "model"
         assert d["latest"]["msb_coherence"] == pytest.approx(0.559)
-        assert d["iso10816"] is None
-        assert "velocity RMS" in d["iso10816_note"]
+        assert d["baseline_windows"] == 10 and d["sensor_faults"] == {}
 
     def test_watch_and_ok(self, api: TestClient) -> None:
-        assert api.get(f"{BASE}/bearings/B3/health").json()["state"] == "watch"
-        assert api.get(f"{BASE}/bearings/B2/health").json()["state"] == "ok"
+        b3 = api.get(f"{BASE}/bearings/B3/health").json()
+        assert (b3["state"], b3["health_index"], b3["onset_s"]) == ("watch", 3.0, 400.0)
+        b2 = api.get(f"{BASE}/bearings/B2/health").json()
+        assert (b2["state"], b2["onset_s"], b2["onset_time"]) == ("ok", None, None)
+        assert (b2["rul_s"], b2["rul_source"]) == (1e6 - 590.0, "prior")
+        # a sensor fault is reported beside the state, not as a bearing alarm
+        assert b2["sensor_faults"] == {"acc1": "flatline"}
 
-    def test_zero_baseline_unknown(self, api: TestClient) -> None:
+    def test_records_without_health_are_learning_with_a_note(self, api: TestClient) -> None:
         d = api.get(f"{BASE}/bearings/B4/health").json()
-        ind = {i["indicator"]: i for i in d["indicators"]}
-        assert ind["msb_se"]["state"] == "unknown"
-        assert ind["msb_se"]["ratio"] is None
-        assert d["state"] == "ok"
+        assert d["state"] == "learning" and "carry no health" in d["note"]
+        assert d["health_index"] is None and d["rul_s"] is None and d["indicators"] == []
+        assert d["latest"]["bpfo_envelope"] == pytest.approx(0.159)
 
-    def test_iso_zone_with_velocity(self, fake: FakeMonitor, client: MonitorClient) -> None:
-        # a monitor's info changing without a new record shows after cache_s: no cache here
-        api = TestClient(create_app(build_settings(cache_s=0), client))
-        fake.extra_info = {"indicators": ["velocity_rms"]}
-        try:
-            b1 = api.get(f"{BASE}/bearings/B1/health").json()
-            b2 = api.get(f"{BASE}/bearings/B2/health").json()
-        finally:
-            fake.extra_info = {}
+    def test_iso_zone_from_the_latest_record(self, api: TestClient) -> None:
+        b1 = api.get(f"{BASE}/bearings/B1/health").json()
+        b2 = api.get(f"{BASE}/bearings/B2/health").json()
         assert b1["iso10816"] == {
             "velocity_mm_s": pytest.approx(3.95),
             "zone": "C",
@@ -328,6 +344,42 @@ class TestHealth:
     def test_unknown_404(self, api: TestClient) -> None:
         assert api.get(f"{BASE}/bearings/B0/health").status_code == 404
         assert api.get("/api/machines/zzz/bearings/B1/health").status_code == 404
+
+
+class TestHealthTrend:
+    def test_rul_trend(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params={"indicator": "rul_s", "limit": 5000})
+        assert r.status_code == 200
+        d = r.json()
+        assert d["total"] == N_WINDOWS and d["sensor"] is None
+        values = [p["value"] for p in d["points"]]
+        assert values[:10] == [None] * 10  # no RUL while learning
+        assert values[10] == 1e6 - 100.0 and values[35] == 1e6 - 350.0  # prior before onset
+        assert values[36:] == [10.0 * (70 - k) for k in range(36, 60)]  # model after
+        assert d["points"][36]["time"] == "2024-05-01T00:06:00Z"
+
+    @pytest.mark.parametrize(
+        ("series_name", "k", "want"),
+        [("health_index", 59, 0.002 * 59**2), ("rul_low_s", 59, 55.0), ("rul_high_s", 40, 600.0)],
+    )
+    def test_health_series(self, api: TestClient, series_name: str, k: int, want: float) -> None:
+        params = {"indicator": series_name, "cursor": str(k), "limit": 1}
+        d = api.get(f"{BASE}/bearings/B1/trend", params=params).json()
+        assert d["points"][0]["value"] == pytest.approx(want)
+
+    def test_sensor_filter(self, api: TestClient) -> None:
+        params = {"indicator": "rms", "sensor": "acc1"}
+        d = api.get(f"{BASE}/bearings/B1/trend", params=params).json()
+        assert (d["sensor"], d["sensors"], d["total"]) == ("acc1", ["acc1"], N_WINDOWS)
+
+    def test_unknown_sensor_404(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params={"indicator": "rms", "sensor": "acc9"})
+        assert r.status_code == 404
+        assert r.json()["detail"] == "unknown sensor 'acc9' of bearing 'B1' (known: acc1)"
+
+    def test_sensor_with_health_series_422(self, api: TestClient) -> None:
+        r = api.get(f"{BASE}/bearings/B1/trend", params={"indicator": "rul_s", "sensor": "acc1"})
+        assert r.status_code == 422 and "one series per bearing" in r.json()["detail"]
 
 
 class TestOps:
@@ -377,6 +429,7 @@ class TestOps:
             "/api/machines/{machine}/bearings/{bearing}/monotonicity",
             "/api/machines/{machine}/monotonicity",
             "/api/machines/{machine}/bearings/{bearing}/health",
+            "/api/machines/{machine}/bearings/{bearing}/health/reset",
             "/api/machines/{machine}/events",
             "/healthz",
             "/readyz",
@@ -384,7 +437,15 @@ class TestOps:
         ]:
             assert p in paths, p
         schemas = spec["components"]["schemas"]
-        for name in ["TrendPage", "HealthOut", "ComparisonOut", "MachineDetail", "MachineSummary"]:
+        for name in [
+            "TrendPage",
+            "HealthOut",
+            "HealthResetIn",
+            "HealthResetOut",
+            "ComparisonOut",
+            "MachineDetail",
+            "MachineSummary",
+        ]:
             assert schemas[name].get("examples"), name
         limit = next(
             q

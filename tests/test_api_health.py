@@ -1,143 +1,119 @@
-"""Pure health-state logic: baseline, ratio, hysteresis and ISO 10816-3 zones."""
+"""The health answer built from records with health (pure), state changes, ISO 10816-3 zones."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
+from conftest_api import T0_NS, fake_health, record
 
-from dashboard_api.health import (
-    ISO10816_3_LIMITS,
-    Rule,
-    StateTracker,
-    baseline,
-    evaluate,
-    iso10816_zone,
-    ratio,
-    worst,
-)
+from dashboard_api import build_settings
+from dashboard_api.health import ISO10816_3_LIMITS, iso10816_zone
+from dashboard_api.routes.events import StateChanges, state_event_text
+from dashboard_api.routes.health import NO_HEALTH, NO_RECORD, NO_VELOCITY, health_answer
+from schemas.machine import HealthConfig, load_machine
+from schemas.records import BearingHealth
 
-RULE = Rule(watch=2.0, alarm=4.0, hysteresis=0.2, confirm=2, clear=3)
+M = "paper-spur"
+CFG = load_machine(M).health
+SETTINGS = build_settings()
 
 
-class TestBaseline:
-    def test_median_of_first_n(self) -> None:
-        assert baseline([1.0, 3.0, 2.0, 100.0], 3) == 2.0
-
-    def test_skips_non_finite(self) -> None:
-        assert baseline([math.nan, 1.0, math.inf, 3.0], 2) == 2.0
-
-    def test_incomplete_is_none(self) -> None:
-        assert baseline([1.0, 2.0], 3) is None
-
-    def test_bad_n(self) -> None:
-        with pytest.raises(ValueError, match="at least 1"):
-            baseline([1.0], 0)
+def with_health(k: int, bearing: str = "B1", **changes: object):
+    rec = record(M, bearing, k)
+    h = rec.health.model_copy(update=changes) if rec.health else BearingHealth(**changes)
+    return rec.model_copy(update={"health": h})
 
 
-class TestRatio:
-    @pytest.mark.parametrize(
-        ("value", "base", "expected"),
-        [
-            (2.0, 1.0, 2.0),
-            (None, 1.0, None),
-            (1.0, 0.0, None),
-            (1.0, -1.0, None),
-            (math.nan, 1.0, None),
-            (1.0, None, None),
-        ],
-    )
-    def test_values(self, value, base, expected) -> None:
-        assert ratio(value, base) == expected
+class TestHealthAnswer:
+    def test_state_index_and_rul_are_the_records(self) -> None:
+        out = health_answer(M, "B1", record(M, "B1", 50), CFG, SETTINGS)
+        h = fake_health("B1", 50)
+        assert (out.state, out.health_index, out.rul_s, out.rul_source) == (
+            "alarm",
+            h.health_index,
+            200.0,
+            "model",
+        )
+        assert (out.rul_low_s, out.rul_high_s, out.age_s, out.onset_s) == (
+            100.0,
+            400.0,
+            500.0,
+            360.0,
+        )
+        # onset 140 s of age before the window at T0 + 500 s
+        assert out.onset_time.timestamp() == pytest.approx(T0_NS / 1e9 + 360.0)
+
+    def test_thresholds_come_from_the_machine_config(self) -> None:
+        cfg = HealthConfig(watch=3.0, alarm=7.0, failure_health_index=30.0, confirm=2)
+        t = health_answer(M, "B1", record(M, "B1", 50), cfg, SETTINGS).thresholds
+        assert (t.watch, t.alarm, t.failure_health_index, t.confirm) == (3.0, 7.0, 30.0, 2)
+
+    def test_learning_while_the_baseline_is_incomplete(self) -> None:
+        out = health_answer(M, "B1", record(M, "B1", 3), CFG, SETTINGS)
+        assert (out.state, out.health_index, out.rul_s, out.note) == ("learning", None, None, None)
+        assert out.baseline_windows == 4
+
+    def test_no_health_and_no_record(self) -> None:
+        no_health = health_answer(M, "B4", record(M, "B4", 20), CFG, SETTINGS)
+        assert (no_health.state, no_health.note) == ("learning", NO_HEALTH)
+        nothing = health_answer(M, "B1", None, CFG, SETTINGS)
+        assert (nothing.state, nothing.note, nothing.time, nothing.latest) == (
+            "learning",
+            NO_RECORD,
+            None,
+            {},
+        )
+        assert nothing.iso10816 is None and nothing.iso10816_note == NO_VELOCITY
+
+    def test_no_velocity_no_zone(self) -> None:
+        rec = record(M, "B1", 20)
+        rec = rec.model_copy(
+            update={"indicators": rec.indicators.model_copy(update={"velocity_rms": None})}
+        )
+        out = health_answer(M, "B1", rec, CFG, SETTINGS)
+        assert out.iso10816 is None and out.iso10816_note == NO_VELOCITY
+        assert out.latest["velocity_rms"] is None
+
+    def test_sensor_faults_and_missing_sensors(self) -> None:
+        rec = with_health(30, sensor_faults={"acc1": "clipping"}, missing_sensors=["acc2"])
+        out = health_answer(M, "B1", rec, CFG, SETTINGS)
+        assert out.sensor_faults == {"acc1": "clipping"} and out.missing_sensors == ["acc2"]
+        assert out.state == "ok"  # a sensor fault is no bearing alarm
 
 
-class TestStateTracker:
-    def run(self, ratios: list[float]) -> list[str]:
-        t = StateTracker(RULE)
-        return [t.update(r) for r in ratios]
+class TestStateChanges:
+    def test_a_change_gives_the_previous_state(self) -> None:
+        c = StateChanges()
+        got = [c.update(record(M, "B3", k)) for k in (8, 9, 10, 39, 40, 41)]
+        assert got == [None, None, "learning", None, "ok", None]
 
-    def test_single_spike_does_not_raise(self) -> None:
-        assert self.run([1.0, 5.0, 1.0, 1.0]) == ["ok"] * 4
+    def test_starts_from_the_records_seen_before(self) -> None:
+        c = StateChanges({(M, "B3"): record(M, "B3", 39)})
+        assert c.update(record(M, "B3", 40)) == "ok"
 
-    def test_confirmed_rise(self) -> None:
-        assert self.run([2.1, 2.1, 4.5, 4.5]) == ["ok", "watch", "watch", "alarm"]
+    def test_older_records_and_records_without_health_change_nothing(self) -> None:
+        c = StateChanges()
+        assert c.update(record(M, "B3", 45)) is None
+        assert c.update(record(M, "B3", 20)) is None  # older: ignored
+        assert c.update(record(M, "B3", 46)) is None
+        assert c.update(record(M, "B4", 46)) is None  # no health
 
-    def test_straight_to_alarm(self) -> None:
-        assert self.run([5.0, 5.0]) == ["ok", "alarm"]
+    def test_other_sensor_of_the_same_window_changes_nothing(self) -> None:
+        c = StateChanges({(M, "B3"): record(M, "B3", 39)})
+        first = record(M, "B3", 40)
+        assert c.update(first) == "ok"
+        assert c.update(first.model_copy(update={"sensor": "acc2"})) is None
 
-    def test_hysteresis_band_holds_the_state(self) -> None:
-        # alarm clears below 4 * 0.8 = 3.2 only; 3.5 is inside the band
-        states = self.run([5.0, 5.0] + [3.5] * 10)
-        assert states[-1] == "alarm"
-
-    def test_clear_needs_consecutive_windows(self) -> None:
-        states = self.run([5.0, 5.0, 3.0, 3.0, 5.0, 3.0, 3.0, 3.0])
-        assert states == ["ok", "alarm", "alarm", "alarm", "alarm", "alarm", "alarm", "watch"]
-
-    def test_back_to_ok(self) -> None:
-        # watch clears below 2 * 0.8 = 1.6 after 3 windows
-        states = self.run([2.5, 2.5, 1.7, 1.7, 1.7, 1.5, 1.5, 1.5])
-        assert states == ["ok", "watch", "watch", "watch", "watch", "watch", "watch", "ok"]
-
-    def test_alarm_to_ok_in_one_low_stretch(self) -> None:
-        assert self.run([5.0, 5.0, 1.0, 1.0, 1.0])[-1] == "ok"
-
-    def test_missing_ratio_keeps_state(self) -> None:
-        assert self.run([5.0, 5.0, None, math.nan])[-1] == "alarm"
-
-    @given(st.lists(st.floats(0, 10), max_size=60))
-    def test_changes_are_confirmed(self, ratios: list[float]) -> None:
-        """A rise needs `confirm` windows above its threshold, a fall `clear` below."""
-        order = {"ok": 0, "watch": 1, "alarm": 2}
-        t = StateTracker(RULE)
-        prev = "ok"
-        for i, r in enumerate(ratios):
-            s = t.update(r)
-            if order[s] > order[prev]:
-                limit = RULE.alarm if s == "alarm" else RULE.watch
-                window = ratios[i - RULE.confirm + 1 : i + 1]
-                assert i + 1 >= RULE.confirm and all(x >= limit for x in window)
-            elif order[s] < order[prev]:
-                limit = (RULE.alarm if prev == "alarm" else RULE.watch) * (1 - RULE.hysteresis)
-                window = ratios[i - RULE.clear + 1 : i + 1]
-                assert i + 1 >= RULE.clear and all(x < limit for x in window)
-            prev = s
-
-
-class TestEvaluate:
-    def test_unknown_until_baseline(self) -> None:
-        h = evaluate([1.0, 1.0], RULE, 3)
-        assert (h.state, h.baseline, h.latest, h.windows) == ("unknown", None, 1.0, 2)
-
-    def test_alarm(self) -> None:
-        h = evaluate([1.0] * 10 + [5.0] * 3, RULE, 10)
-        assert (h.state, h.baseline, h.ratio) == ("alarm", 1.0, 5.0)
-
-    def test_baseline_windows_not_judged(self) -> None:
-        # a high start is the baseline itself, not a fault
-        assert evaluate([5.0] * 10 + [5.0], RULE, 10).state == "ok"
-
-    def test_given_baseline_judges_every_value(self) -> None:
-        assert evaluate([5.0, 5.0], RULE, 10, base=1.0).state == "alarm"
-
-    def test_zero_baseline_unknown(self) -> None:
-        h = evaluate([0.0] * 12, RULE, 10)
-        assert (h.state, h.baseline, h.ratio) == ("unknown", 0.0, None)
-
-
-def test_worst() -> None:
-    assert worst(["ok", "alarm", "watch"]) == "alarm"
-    assert worst(["unknown", "ok"]) == "ok"
-    assert worst([]) == "unknown"
-
-
-def test_rule_validation() -> None:
-    with pytest.raises(ValueError, match="watch < alarm"):
-        Rule(watch=4.0, alarm=2.0)
-    with pytest.raises(ValueError, match="hysteresis"):
-        Rule(watch=2.0, alarm=4.0, hysteresis=1.0)
+    def test_event_text(self) -> None:
+        text = state_event_text(record(M, "B3", 40), "ok")
+        head, data = text.split("\n", 1)
+        assert head == "event: health_state" and text.endswith("\n\n")
+        body = json.loads(data.removeprefix("data: "))
+        assert (body["bearing"], body["state"], body["previous"]) == ("B3", "watch", "ok")
+        assert (body["health_index"], body["onset_s"], body["rul_source"]) == (3.0, 400.0, "model")
+        assert body["time"] == "2024-05-01T00:06:40Z"
 
 
 class TestIso10816:

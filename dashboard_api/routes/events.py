@@ -1,4 +1,4 @@
-"""Server-Sent Events of a machine's new indicator records."""
+"""Server-Sent Events of a machine's new indicator records and of bearings' state changes."""
 
 from __future__ import annotations
 
@@ -30,6 +30,58 @@ def event_text(rec: IndicatorRecord) -> str:
     return f"id: {rec.window_start_ns}\nevent: indicators\ndata: {body}\n\n"
 
 
+class StateChanges:
+    """The bearings' health states in the records seen, and which record changes one.
+
+    A record older than the latest seen of its bearing, or without health, changes nothing;
+    the several sensors' records of one window carry the same health, so only the first of
+    them can change the state.
+    """
+
+    def __init__(self, records: dict[tuple[str, str], IndicatorRecord] | None = None) -> None:
+        self._last: dict[str, tuple[int, str]] = {}
+        for (_, bearing), rec in (records or {}).items():
+            if rec.health is not None:
+                self._last[bearing] = (rec.window_start_ns, rec.health.state)
+
+    def update(self, rec: IndicatorRecord) -> str | None:
+        """Feed one record; return the previous state if it changes the bearing's state."""
+        if rec.health is None:
+            return None
+        prev = self._last.get(rec.bearing)
+        if prev is not None and rec.window_start_ns < prev[0]:
+            return None
+        self._last[rec.bearing] = (rec.window_start_ns, rec.health.state)
+        if prev is not None and prev[1] != rec.health.state:
+            return prev[1]
+        return None
+
+
+def state_event_text(rec: IndicatorRecord, previous: str) -> str:
+    """One SSE message: ``event: health_state``, the bearing's new and previous state."""
+    h = rec.health
+    if h is None:  # only records with health change a state
+        raise ValueError("a record without health changes no state")
+    data = {
+        "machine": rec.machine,
+        "bearing": rec.bearing,
+        "state": h.state,
+        "previous": previous,
+        "time": ns_to_datetime(rec.window_start_ns).isoformat().replace("+00:00", "Z"),
+        "window_start_ns": rec.window_start_ns,
+        "health_index": h.health_index,
+        "onset_s": h.onset_s,
+        "age_s": h.age_s,
+        "rul_s": h.rul_s,
+        "rul_low_s": h.rul_low_s,
+        "rul_high_s": h.rul_high_s,
+        "rul_source": h.rul_source,
+        "sensor_faults": h.sensor_faults,
+    }
+    body = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    return f"event: health_state\ndata: {body}\n\n"
+
+
 async def _stream(
     client: MonitorClient, settings: Settings, machine: str, bearing: str | None
 ) -> AsyncIterator[str]:
@@ -49,6 +101,7 @@ async def _stream(
                 pass
 
     lid = client.add_listener(machine, on_record)
+    changes = StateChanges({k: r for k, r in client.latest_records().items() if k[0] == machine})
     try:
         yield "retry: 5000\n: connected\n\n"
         while True:
@@ -57,10 +110,14 @@ async def _stream(
             except TimeoutError:
                 yield ": keep-alive\n\n"
                 continue
+            previous = changes.update(rec)
             try:
-                yield event_text(rec)
+                text = event_text(rec)
+                if previous is not None:
+                    text += state_event_text(rec, previous)
             except ValueError:  # a non-finite value: JSON has none
                 continue
+            yield text
     finally:
         client.remove_listener(lid)
 
@@ -71,12 +128,13 @@ async def _stream(
     responses={
         200: {
             "content": {"text/event-stream": {"example": "event: indicators\ndata: {...}\n\n"}},
-            "description": "one `indicators` event per new record; comments as keep-alive",
+            "description": "one `indicators` event per new record, a `health_state` event "
+            "when a bearing's state changes; comments as keep-alive",
         },
         404: {"model": ErrorOut, "description": "unknown machine or bearing"},
         503: {"model": ErrorOut, "description": "too many open streams"},
     },
-    summary="Server-Sent Events of new indicator records",
+    summary="Server-Sent Events of new indicator records and health state changes",
 )
 async def get_events(
     machine: MachineDep,
@@ -86,7 +144,9 @@ async def get_events(
         str | None, Query(pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="only this bearing")
     ] = None,
 ) -> StreamingResponse:
-    """A stream of the machine's new indicator records (``event: indicators``, JSON data).
+    """A stream of the machine's new indicator records (``event: indicators``, JSON data),
+    and ``event: health_state`` (bearing, ``state``, ``previous``, health index, RUL band)
+    after the record that changes a bearing's health state.
 
     Records a slow reader cannot take are dropped oldest first (queue of ``stream_queue``).
     """

@@ -1,89 +1,167 @@
-"""A bearing's health: latest values, change from its own baseline, state and ISO zone."""
+"""A bearing's health as its monitor computed it, the ISO 10816-3 zone, and the health reset.
+
+The state, health index, deviations, onset and remaining life come from the ``health`` of the
+bearing's latest indicator record (every record of a window carries the same health, whichever
+sensor it is of); the thresholds shown beside them are the machine's ``[health]`` section. The
+API applies no health rule of its own.
+"""
 
 from __future__ import annotations
 
+import logging
+import time
+from datetime import timedelta
+
 from fastapi import APIRouter, Request, Response
+from starlette.concurrency import run_in_threadpool
 
 from dashboard_api import health
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
+from dashboard_api.errors import NoAnswer, Unavailable
 from dashboard_api.models import (
     ErrorOut,
     HealthOut,
+    HealthResetIn,
+    HealthResetOut,
+    HealthThresholdsOut,
     IndicatorHealthOut,
     IsoZoneOut,
     finite,
     json_response,
     ns_to_datetime,
 )
-from dashboard_api.queries import (
-    fetch_many_series,
-    first_values,
-    machine_view,
-    trend_page,
-    trend_pages,
-)
+from dashboard_api.queries import machine_view, trend_page
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
-from schemas.records import TrendPoint
+from schemas.machine import HealthConfig
+from schemas.records import HealthReset, IndicatorRecord
+
+log = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/api/machines/{machine}/bearings/{bearing}", tags=["health"])
 
-#: Name of the optional velocity RMS indicator (mm/s, 10-1000 Hz) used for ISO 10816-3.
-VELOCITY_INDICATOR = "velocity_rms"
+NO_RECORD = "no window of this bearing yet"
+NO_HEALTH = "the monitor's records carry no health (a monitor without the prognostics layer)"
+NO_VELOCITY = (
+    "no velocity RMS for this bearing (its sensor's unit is not an acceleration, or no window yet)"
+)
 
 
-def _latest_point(
-    client: MonitorClient, machine: str, bearing: str, indicator: str
-) -> TrendPoint | None:
-    head = trend_page(client, machine, bearing, indicator, None, None, 1, 0)
-    if head.total == 0:
-        return None
-    if head.total == 1:
-        return head.points[0] if head.points else None
-    tail = trend_page(client, machine, bearing, indicator, None, None, 1, head.total - 1)
-    return tail.points[-1] if tail.points else None
+def latest_record(client: MonitorClient, machine: str, bearing: str) -> IndicatorRecord | None:
+    """The bearing's latest record: the newer of the monitor's (served with its health series)
+    and the one the API's subscription saw last.
+
+    Raises
+    ------
+    Unavailable
+        If no monitor serves the bearing and the subscription saw no record of it.
+    MonitorReplyError
+        If the monitors answered only with errors and the subscription saw no record.
+    """
+    seen = client.latest_records().get((machine, bearing))
+    try:
+        served = trend_page(client, machine, bearing, "health_index", None, None, 1, 0).latest
+    except (Unavailable, MonitorReplyError):  # e.g. a monitor without health series
+        if seen is None:
+            raise
+        served = None
+    if served is None or (seen is not None and seen.window_start_ns > served.window_start_ns):
+        return seen
+    return served
 
 
-def _latest_points(
-    client: MonitorClient, machine: str, bearing: str, indicators: list[str], total: int | None
-) -> list[TrendPoint | None]:
-    """:func:`_latest_point` of several indicators. ``total`` is the length of another
-    indicator's series of the bearing (a record carries every indicator): their points at
-    ``total - 1`` are asked at once, and each answer whose total agrees is exact; the others
-    are asked the long way."""
-    if not total or not indicators:
-        return [_latest_point(client, machine, bearing, ind) for ind in indicators]
-    tails = trend_pages(
-        client,
-        machine,
-        bearing,
-        [{"indicator": i, "limit": 1, "offset": total - 1} for i in indicators],
+def thresholds_of(cfg: HealthConfig) -> HealthThresholdsOut:
+    """The levels of a machine's ``[health]`` section."""
+    return HealthThresholdsOut(
+        watch=cfg.watch,
+        alarm=cfg.alarm,
+        failure_health_index=cfg.failure_health_index,
+        confirm=cfg.confirm,
+        clear=cfg.clear,
+        hysteresis=cfg.hysteresis,
+        baseline_windows=cfg.baseline_windows,
     )
-    return [
-        (tail.points[-1] if tail.points else None)
-        if tail.total == total
-        else _latest_point(client, machine, bearing, ind)
-        for ind, tail in zip(indicators, tails, strict=True)
-    ]
 
 
-def _rule(settings: Settings, indicator: str) -> health.Rule:
-    t = settings.thresholds[indicator]
-    return health.Rule(
-        watch=t.watch,
-        alarm=t.alarm,
-        hysteresis=settings.hysteresis,
-        confirm=settings.confirm,
-        clear=settings.clear,
+def health_answer(
+    machine: str,
+    bearing: str,
+    rec: IndicatorRecord | None,
+    cfg: HealthConfig,
+    settings: Settings,
+) -> HealthOut:
+    """The health answer of a bearing from its latest record (None: no window yet).
+
+    Pure: no IO. A record without health (a monitor without the prognostics layer) and no
+    record at all are both ``learning``, with a ``note`` saying which.
+    """
+    h = rec.health if rec is not None else None
+    latest: dict[str, float | None] = {}
+    iso, iso_note = None, NO_VELOCITY
+    if rec is not None:
+        latest = {k: finite(v) for k, v in rec.indicators.model_dump().items()}
+        v = latest.get("velocity_rms")
+        if v is not None and v >= 0:
+            key = (settings.iso_group, settings.iso_foundation)
+            iso = IsoZoneOut(
+                velocity_mm_s=v,
+                zone=health.iso10816_zone(v, *key),
+                group=settings.iso_group,
+                foundation=settings.iso_foundation,
+                limits_mm_s=list(health.ISO10816_3_LIMITS[key]),
+            )
+            iso_note = None
+    indicators: list[IndicatorHealthOut] = []
+    onset_time = None
+    if h is not None:
+        names = list(dict.fromkeys([*cfg.indicators, *h.deviations, *h.indicator_states]))
+        indicators = [
+            IndicatorHealthOut(
+                indicator=name,
+                latest=latest.get(name),
+                deviation=finite(h.deviations.get(name)),
+                state=h.indicator_states.get(name),
+            )
+            for name in names
+        ]
+        if h.onset_s is not None and rec is not None:
+            back = timedelta(seconds=max(h.age_s - h.onset_s, 0.0))
+            onset_time = ns_to_datetime(rec.window_start_ns) - back
+    return HealthOut(
+        machine=machine,
+        bearing=bearing,
+        state=h.state if h is not None else "learning",
+        note=None if h is not None else (NO_HEALTH if rec is not None else NO_RECORD),
+        time=ns_to_datetime(rec.window_start_ns) if rec is not None else None,
+        sensor=rec.sensor if rec is not None else None,
+        health_index=finite(h.health_index) if h else None,
+        thresholds=thresholds_of(cfg),
+        indicators=indicators,
+        latest=latest,
+        age_s=h.age_s if h else None,
+        onset_s=h.onset_s if h else None,
+        onset_time=onset_time,
+        rul_s=h.rul_s if h else None,
+        rul_low_s=h.rul_low_s if h else None,
+        rul_high_s=h.rul_high_s if h else None,
+        rul_source=h.rul_source if h else None,
+        sensor_faults=dict(h.sensor_faults) if h else {},
+        missing_sensors=list(h.missing_sensors) if h else [],
+        baseline_windows=h.baseline_windows if h else 0,
+        iso10816=iso,
+        iso10816_note=iso_note,
     )
 
 
 @router.get(
     "/health",
     response_model=HealthOut,
-    responses={404: {"model": ErrorOut, "description": "unknown machine or bearing"}},
-    summary="A bearing's health state",
+    responses={
+        404: {"model": ErrorOut, "description": "unknown machine or bearing"},
+        503: {"model": ErrorOut, "description": "no monitor serves the bearing"},
+    },
+    summary="A bearing's health: state, health index, onset and remaining useful life",
 )
 async def get_health(
     request: Request,
@@ -92,12 +170,14 @@ async def get_health(
     client: ClientDep,
     settings: SettingsDep,
 ) -> Response:
-    """Latest values, change from the bearing's baseline and an ok / watch / alarm state.
+    """The health the bearing's monitor computed after the latest window.
 
-    The baseline of each indicator is the median of the bearing's first ``baseline_windows``
-    windows (default 10); the state follows the ratio to it with confirmation and hysteresis
-    (thresholds in ``docs/api.md``). The bearing's state is the worst of its indicators'.
-    The ISO 10816-3 zone is given when a monitor serves ``velocity_rms`` (mm/s).
+    ``state`` is ``learning`` until the bearing's baseline is complete, then ``ok``,
+    ``watch`` or ``alarm`` from the fused health index (with the machine's ``[health]``
+    thresholds, given in ``thresholds``); per-indicator deviations and states are
+    information. The RUL is the median with its 10-90 % band, from the life prior before
+    onset and from the degradation model after. The ISO 10816-3 zone is given when the
+    record has ``velocity_rms`` (mm/s).
     """
     return await cached_answer(
         request,
@@ -110,74 +190,62 @@ async def get_health(
 def _health(client: MonitorClient, settings: Settings, machine: str, bearing: str) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
-    n = settings.baseline_windows
-    latest: dict[str, float | None] = {}
-    rows: list[IndicatorHealthOut] = []
-    t_latest: int | None = None
-    known_total: int | None = None
-    judged = [ind for ind in settings.thresholds if ind in view.indicators]
-    series = fetch_many_series(client, settings, machine, bearing, judged)
-    for ind, (points, total) in zip(judged, series, strict=True):
-        known_total = total
-        values = [p.value for p in points]
-        base = None
-        if total > len(points):  # a long series: the baseline comes from its very start
-            base = health.baseline(first_values(client, machine, bearing, ind, n), n)
-        rule = _rule(settings, ind)
-        h = health.evaluate(values, rule, n, base=base)
-        if points:
-            t_latest = max(t_latest or points[-1].t_ns, points[-1].t_ns)
-        latest[ind] = finite(h.latest)
-        r = finite(h.ratio)
-        rows.append(
-            IndicatorHealthOut(
-                indicator=ind,
-                latest=finite(h.latest),
-                baseline=finite(h.baseline),
-                ratio=r,
-                change_pct=finite(100.0 * (r - 1.0)) if r is not None else None,
-                state=h.state,
-                windows=total,
-                watch=rule.watch,
-                alarm=rule.alarm,
-            )
-        )
-    others = [i for i in view.indicators if i not in latest and i != VELOCITY_INDICATOR]
-    tails = _latest_points(client, machine, bearing, others, known_total)
-    for ind, p in zip(others, tails, strict=True):
-        latest[ind] = finite(p.value) if p is not None else None
-    iso, note = None, None
-    try:
-        p = _latest_point(client, machine, bearing, VELOCITY_INDICATOR)
-    except MonitorReplyError:  # a monitor older than the velocity indicator
-        p = None
-    v = finite(p.value) if p is not None else None
-    if v is None or v < 0:
-        note = (
-            "no velocity RMS for this bearing (its sensor's unit is not an acceleration, "
-            "or no window yet)"
-        )
-    else:
-        latest[VELOCITY_INDICATOR] = v
-        iso = IsoZoneOut(
-            velocity_mm_s=v,
-            zone=health.iso10816_zone(v, settings.iso_group, settings.iso_foundation),
-            group=settings.iso_group,
-            foundation=settings.iso_foundation,
-            limits_mm_s=list(
-                health.ISO10816_3_LIMITS[(settings.iso_group, settings.iso_foundation)]
-            ),
-        )
-    return json_response(
-        HealthOut(
-            machine=machine,
-            bearing=bearing,
-            state=health.worst(r.state for r in rows),
-            time=ns_to_datetime(t_latest) if t_latest is not None else None,
-            latest=latest,
-            baseline_windows=n,
-            indicators=rows,
-            iso10816=iso,
-            iso10816_note=note,
-        )
+    rec = latest_record(client, machine, bearing)
+    return json_response(health_answer(machine, bearing, rec, view.config.health, settings))
+
+
+@router.post(
+    "/health/reset",
+    response_model=HealthResetOut,
+    responses={
+        401: {"model": ErrorOut, "description": "missing or wrong token"},
+        404: {"model": ErrorOut, "description": "unknown machine or bearing"},
+        502: {"model": ErrorOut, "description": "the monitors answered only with errors"},
+        504: {"model": ErrorOut, "description": "no monitor answered in time"},
+    },
+    summary="Restart a bearing's health (baseline, state and age), e.g. after a replacement",
+)
+async def post_health_reset(
+    body: HealthResetIn,
+    machine: MachineDep,
+    bearing: BearingDep,
+    client: ClientDep,
+    settings: SettingsDep,
+) -> Response:
+    """Ask the machine's monitors to restart the bearing's baseline, state and age from their
+    next window; they log the reset (who, why) in their MCAP files. The answer lists each
+    monitor's reply (``applied`` false with a message when it did not apply it).
+    """
+    return await run_in_threadpool(_reset, client, settings, machine, bearing, body)
+
+
+def _reset(
+    client: MonitorClient, settings: Settings, machine: str, bearing: str, body: HealthResetIn
+) -> Response:
+    view = machine_view(client, machine)
+    view.check_bearing(bearing)
+    req = HealthReset(
+        machine=machine,
+        bearing=bearing,
+        by=body.by or "api",
+        reason=body.reason,
+        age_at_start_h=body.age_at_start_h or 0.0,
+        requested_ns=time.time_ns(),
     )
+    log.info("health reset of %s/%s by %s: %s", machine, bearing, req.by, req.reason[:200])
+    replies = client.reset_health(req, timeout_s=settings.reset_timeout_s)
+    if not replies:
+        raise NoAnswer(
+            f"no monitor of {machine!r} answered the health reset of {bearing!r} within "
+            f"{settings.reset_timeout_s:g} s"
+        )
+    out = HealthResetOut(
+        machine=machine,
+        bearing=bearing,
+        by=req.by,
+        reason=req.reason,
+        age_at_start_h=req.age_at_start_h,
+        requested=ns_to_datetime(req.requested_ns),
+        replies=replies,
+    )
+    return json_response(out)

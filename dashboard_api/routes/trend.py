@@ -24,6 +24,7 @@ from dashboard_api.models import (
 from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, trend_page
 from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE, Settings
 from dashboard_api.zenoh_client import MonitorClient
+from schemas.records import HEALTH_SERIES
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
 
@@ -35,7 +36,11 @@ _ERRORS: dict[int | str, dict] = {
 }
 
 Indicator = Annotated[
-    str, Query(description="indicator name, e.g. msb_se, bpfo_envelope, rms, kurtosis")
+    str,
+    Query(
+        description="indicator name, e.g. msb_se, bpfo_envelope, rms, kurtosis, or a health "
+        "series: health_index, rul_s, rul_low_s, rul_high_s"
+    ),
 ]
 Method = Annotated[
     Literal["sign", "rank"],
@@ -80,18 +85,31 @@ async def get_trend(
         str | None,
         Query(pattern=r"^[0-9]{1,12}$", description="the `next` of the previous page"),
     ] = None,
+    sensor: Annotated[
+        str | None,
+        Query(
+            pattern=r"^[A-Za-z0-9_.-]{1,64}$",
+            description="the sensor whose series to read (indicators; default: the monitor's "
+            "first sensor of the bearing)",
+        ),
+    ] = None,
 ) -> Response:
     """Points of ``indicator`` with window start in ``[start, end)``, oldest first.
 
-    Pages hold at most ``limit`` points (default 1000, at most 5000); ``next`` is the cursor
-    of the following page, ``null`` on the last one. When both ends are given the range is
-    at most ``max_range_days`` (default 3660 days).
+    Indicators have one series per sensor that watches the bearing (``sensor``); the health
+    series (``health_index``, ``rul_s``, ``rul_low_s``, ``rul_high_s``) one per bearing, with
+    ``null`` while the value is not known (e.g. no RUL while learning). Pages hold at most
+    ``limit`` points (default 1000, at most 5000); ``next`` is the cursor of the following
+    page, ``null`` on the last one. When both ends are given the range is at most
+    ``max_range_days`` (default 3660 days).
     """
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine, bearing),
-        lambda: _trend(client, settings, machine, bearing, indicator, start, end, limit, cursor),
+        lambda: _trend(
+            client, settings, machine, bearing, indicator, start, end, limit, cursor, sensor
+        ),
     )
 
 
@@ -105,10 +123,18 @@ def _trend(
     end: datetime | None,
     limit: int | None,
     cursor: str | None,
+    sensor: str | None = None,
 ) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     view.check_indicator(indicator)
+    if sensor is not None:
+        if indicator in HEALTH_SERIES:
+            raise BadParameter(
+                f"{indicator} is one series per bearing (the same health on every sensor's "
+                "record of a window): give no sensor"
+            )
+        view.check_sensor(bearing, sensor)
     start_ns = to_ns(start, "start") if start is not None else None
     end_ns = to_ns(end, "end") if end is not None else None
     if start_ns is not None and end_ns is not None:
@@ -118,7 +144,7 @@ def _trend(
             raise BadParameter(f"time range longer than {settings.max_range_days:g} days")
     size = min(limit or settings.default_page, settings.max_page)
     offset = int(cursor) if cursor is not None else 0
-    rep = trend_page(client, machine, bearing, indicator, start_ns, end_ns, size, offset)
+    rep = trend_page(client, machine, bearing, indicator, start_ns, end_ns, size, offset, sensor)
     points = rep.points[:size]
     after = offset + len(points)
     # A TrendPage written directly from the validated reply: building and validating one
@@ -134,6 +160,8 @@ def _trend(
             ],
             "total": rep.total,
             "next": str(after) if points and after < rep.total else None,
+            "sensor": rep.sensor if indicator not in HEALTH_SERIES else None,
+            "sensors": rep.sensors,
         }
     )
 
