@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -183,9 +184,193 @@ def fit_signature(
     )
 
 
-def main() -> int:
-    """Regenerate the golden file."""
+#: Density of bearing steel (kg/m^3), for the ball mass of a bearing given by geometry.
+STEEL_DENSITY_KG_M3 = 7850.0
+#: Solid-disc scaling of the paper-spur gear bodies to another tooth number (same module and
+#: face width): mass ~ Z^2, polar inertia ~ Z^4, from the 25-tooth pinion (1.56 kg, 1.37e-3).
+PINION_REF = (25, 1.56, 1.37e-3)
+#: Golden file of the per-bearing signatures of a machine.
+MACHINE_GOLDEN = "signature_{machine}.json"
+#: Clearance of the other shaft's bearings in a per-bearing run (m): a mid-C3 value.
+OTHER_SHAFT_CLEARANCE_M = 18e-6
+
+
+def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[object, float, int]:
+    """The 14-DOF model reduced to one stage of a machine, seen from one bearing.
+
+    The stage's tooth numbers (paper-spur module, face width and tooth form: the Huddersfield
+    rig's module is not given), gear bodies scaled from paper-spur's pinion as solid discs
+    (:data:`PINION_REF`), the bearing's own geometry on both shafts (ball mass from
+    :data:`STEEL_DENSITY_KG_M3`; Hertz constant and contact damping derived), the stage's
+    driver speed at the machine's reference speed, paper-spur's supports and 60 N m.
+
+    Returns
+    -------
+    params : GearboxParams
+    speed_rpm : float
+        Driver (model shaft I) speed (rpm).
+    column : int
+        0 if the bearing sits on the stage's driver shaft (model shaft I), 1 if on the driven.
+    """
+    from dataclasses import replace
+
+    from simulator.physics import GearboxParams
+
+    st = next(s for s in machine.stages if s.id == stage_id)
+    b = machine.bearing(bearing_id)
+    if b.shaft not in (st.driver_shaft, st.driven_shaft):
+        raise ValueError(f"bearing {bearing_id} is not on a shaft of stage {stage_id}")
+    if b.n_balls is None or b.ball_diameter_mm is None or b.pitch_diameter_mm is None:
+        raise ValueError(f"bearing {bearing_id} needs n_balls, ball and pitch diameter")
+    base = GearboxParams()
+    d = b.ball_diameter_mm * 1e-3
+    bearing = replace(
+        base.bearing,
+        n_balls=b.n_balls,
+        ball_diameter_m=d,
+        pitch_diameter_m=b.pitch_diameter_mm * 1e-3,
+        ball_mass_kg=STEEL_DENSITY_KG_M3 * math.pi * d**3 / 6.0,
+    )
+    z0, m0, j0 = PINION_REF
+    g = base.gears
+    zp, zg = st.driver_teeth, st.driven_teeth
+
+    def root(z: int) -> float:
+        return 0.5 * g.module_m * z - g.dedendum_coef * g.module_m
+
+    gears = replace(
+        g,
+        teeth_pinion=zp,
+        teeth_gear=zg,
+        mass_pinion_kg=m0 * (zp / z0) ** 2,
+        mass_gear_kg=m0 * (zg / z0) ** 2,
+        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4,
+        inertia_gear_kg_m2=j0 * (zg / z0) ** 4,
+        bore_radius_pinion_m=min(g.bore_radius_pinion_m, 0.7 * root(zp)),
+        bore_radius_gear_m=min(g.bore_radius_gear_m, 0.7 * root(zg)),
+    )
+    rpm = machine.frequencies().shafts_hz[st.driver_shaft] * 60.0
+    col = 0 if b.shaft == st.driver_shaft else 1
+    return replace(base, bearing=bearing, gears=gears), rpm, col
+
+
+def fit_stage_signature(
+    machine,
+    bearing_id: str,
+    stage_id: str,
+    clearances_um: tuple[float, ...] = DEFAULT_CLEARANCES_UM,
+    cage_phases: tuple[float, ...] = DEFAULT_CAGE_PHASES,
+    duration_s: float = DEFAULT_DURATION_S,
+    fs_hz: float = DEFAULT_FS_HZ,
+) -> ClearanceSignature:
+    """:func:`fit_signature` on :func:`stage_model` of one (bearing, carrier stage)."""
+    from simulator.physics import simulate
+
+    params, rpm, col = stage_model(machine, bearing_id, stage_id)
+    ups, los, cps = [], [], []
+    for c in clearances_um:
+        mags_u, mags_l, coup = [], [], []
+        clear = [OTHER_SHAFT_CLEARANCE_M, OTHER_SHAFT_CLEARANCE_M]
+        clear[col] = c * 1e-6
+        for ph in cage_phases:
+            r = simulate(
+                params,
+                clearance_m=tuple(clear),
+                duration_s=duration_s,
+                fs_hz=fs_hz,
+                speed_rpm=rpm,
+                cage_phase_rad=ph,
+            )
+            f = r.frequencies
+            bpfo = (f.shaft1 if col == 0 else f.shaft2).bpfo_hz
+            U, L = sideband_ratios(r.accel[:, col], fs_hz, f.mesh_hz, bpfo)
+            mags_u.append(np.abs(U))
+            mags_l.append(np.abs(L))
+            coup.append(U * L / np.maximum(np.abs(U * L), 1e-30))
+        ups.append(np.mean(mags_u, axis=0))
+        los.append(np.mean(mags_l, axis=0))
+        cps.append(np.angle(np.mean(coup, axis=0)))
+    meta = {
+        "model": f"simulator.physics reduced to stage {stage_id} of {machine.machine}, "
+        f"bearing {bearing_id} geometry, {rpm:.2f} rpm, 60 N m",
+        "output": f"vertical housing acceleration at model shaft {'I' if col == 0 else 'II'}",
+        "cage_phases_rad": list(cage_phases),
+        "duration_s": duration_s,
+        "fs_hz": fs_hz,
+        "regenerate": f"python -m simulator.signature --machine {machine.machine}",
+    }
+    return ClearanceSignature(
+        np.asarray(clearances_um, dtype=float) * 1e-6,
+        np.asarray(ups),
+        np.asarray(los),
+        np.asarray(cps),
+        meta,
+    )
+
+
+def _geometry_key(machine, bearing_id: str, stage_id: str) -> tuple:
+    b = machine.bearing(bearing_id)
+    st = next(s for s in machine.stages if s.id == stage_id)
+    return (
+        b.n_balls,
+        b.ball_diameter_mm,
+        b.pitch_diameter_mm,
+        stage_id,
+        b.shaft == st.driver_shaft,
+    )
+
+
+def fit_machine_signatures(machine, **kw) -> dict[str, dict[str, ClearanceSignature]]:
+    """Signature of every (bearing, carrier stage) of a machine; equal geometry fitted once."""
+    out: dict[str, dict[str, ClearanceSignature]] = {}
+    done: dict[tuple, ClearanceSignature] = {}
+    for b in machine.bearings:
+        out[b.id] = {}
+        for sid in machine.carrier_stage_ids(b.id):
+            key = _geometry_key(machine, b.id, sid)
+            if key not in done:
+                done[key] = fit_stage_signature(machine, b.id, sid, **kw)
+                u, lo, _ = done[key].at(20e-6)
+                log.info("%s on %s: |U|+|L| (k=h=1) at 20 um %.4g", b.id, sid, u[0, 0] + lo[0, 0])
+            out[b.id][sid] = done[key]
+    return out
+
+
+def machine_signatures_json(sigs: dict[str, dict[str, ClearanceSignature]]) -> str:
+    """Stable JSON text of :func:`fit_machine_signatures` (the golden file)."""
+    d = {b: {s: json.loads(v.to_json()) for s, v in st.items()} for b, st in sigs.items()}
+    return json.dumps(d, indent=1, sort_keys=True) + "\n"
+
+
+def load_machine_signatures(machine_name: str) -> dict[str, dict[str, ClearanceSignature]]:
+    """The golden per-bearing signatures of a machine shipped with the package.
+
+    Raises
+    ------
+    FileNotFoundError
+        If none has been generated for that machine.
+    """
+    name = MACHINE_GOLDEN.format(machine=machine_name)
+    text = resources.files("simulator.data").joinpath(name).read_text(encoding="utf-8")
+    d = json.loads(text)
+    return {
+        b: {s: ClearanceSignature.from_json(json.dumps(v)) for s, v in st.items()}
+        for b, st in d.items()
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Regenerate the golden file (``--machine NAME``: the per-bearing signatures)."""
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--machine"] and len(argv) == 2:
+        from schemas.machine import load_machine
+
+        m = load_machine(argv[1])
+        out = Path(__file__).parent / "data" / MACHINE_GOLDEN.format(machine=m.machine)
+        out.write_text(machine_signatures_json(fit_machine_signatures(m)), encoding="utf-8")
+        log.info("wrote %s", out)
+        return 0
     sig = fit_signature()
     out = Path(__file__).parent / "data" / GOLDEN
     out.write_text(sig.to_json(), encoding="utf-8")

@@ -32,7 +32,7 @@ import numpy as np
 
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
 from schemas.machine import MachineConfig
-from simulator.signature import ClearanceSignature, load_signature
+from simulator.signature import ClearanceSignature, load_machine_signatures, load_signature
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,8 @@ def c3_range_um(designation: str) -> tuple[float, float]:
 
 #: Phase models of the synthesis (see :class:`SynthParams`).
 PHASE_MODELS = ("independent", "shared")
+#: Sources of the clearance signature (see :class:`SynthParams`).
+SIGNATURES = ("paper-spur", "own")
 
 
 @dataclass(frozen=True)
@@ -130,6 +132,12 @@ class SynthParams:
         When (fraction of the run, 0..1) ``replace_bearing`` is replaced.
     clearance_gain : float
         Scale of every clearance sideband (1: the physics; 0: none, to measure the floor).
+    signature : str
+        ``"paper-spur"``: every bearing's sidebands from the paper-spur model (6205, 1500 rpm,
+        625 Hz mesh), by absolute clearance. ``"own"``: each (bearing, carrier stage) from the
+        14-DOF model reduced to that stage and bearing of this machine
+        (:func:`simulator.signature.stage_model`, golden file
+        ``simulator/data/signature_<machine>.json``).
     """
 
     record_s: float = 20.0
@@ -170,6 +178,7 @@ class SynthParams:
     replace_bearing: str | None = None
     replace_at: float = 0.5
     clearance_gain: float = 1.0
+    signature: str = "paper-spur"
 
     def __post_init__(self) -> None:
         if self.phases not in PHASE_MODELS:
@@ -185,6 +194,8 @@ class SynthParams:
             raise ValueError(f"noise_level_m_s2 must be >= 0, got {self.noise_level_m_s2}")
         if not 0.0 < self.replace_at < 1.0:
             raise ValueError(f"replace_at must lie in (0, 1), got {self.replace_at}")
+        if self.signature not in SIGNATURES:
+            raise ValueError(f"signature must be one of {SIGNATURES}, got {self.signature!r}")
         if self.slip > 0 and self.phases != "shared":
             raise ValueError("slip needs phases='shared' (one cage per bearing and record)")
         if not self.wander_time_s > 0:
@@ -207,6 +218,7 @@ class SynthParams:
             "replace_bearing": self.replace_bearing,
             "replace_at": self.replace_at,
             "clearance_gain": self.clearance_gain,
+            "signature": self.signature,
             "wear_um": self.wear_um,
         }
 
@@ -378,10 +390,12 @@ def synth_record(
     p: SynthParams,
     fs_hz: float,
     rng: np.random.Generator,
-    signature: ClearanceSignature,
+    signature: ClearanceSignature | dict[str, dict[str, ClearanceSignature]],
     state: RecordState | None = None,
 ) -> np.ndarray:
     """One record (float64, m/s^2) of the housing accelerometer.
+
+    ``signature`` is one table for every bearing, or one per bearing and carrier stage.
 
     With ``state`` None the phases are independent (the first published model); otherwise
     they follow ``state`` (:func:`record_state`). With ``speed_wander > 0`` the lines are
@@ -429,7 +443,11 @@ def synth_record(
             if p.clearance_gain == 0:
                 continue
             for b in bearings:
-                up, lo, coup = signature.at(clearance_m[b.id])
+                if isinstance(signature, ClearanceSignature):
+                    sig = signature
+                else:
+                    sig = signature[b.id][stage.id]
+                up, lo, coup = sig.at(clearance_m[b.id])
                 g = p.clearance_gain * p.path_gain.get(b.id, 0.5) * a
                 if state is None:
                     fb = freqs.bearings[b.id].bpfo_hz
@@ -511,6 +529,7 @@ def synthesize(
     fs = float(p.fs_hz or machine.sensors[0].sample_rate_hz)
     rng = np.random.default_rng(seed)
     sig = load_signature()
+    tables = load_machine_signatures(machine.machine) if p.signature == "own" else sig
     paths = wear_paths(machine, n_records, p, rng)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -526,7 +545,7 @@ def synthesize(
         rpm = machine.reference_speed_rpm * (1 + p.speed_jitter * rng.standard_normal())
         state = record_state(machine, p, rng, offsets) if offsets is not None else None
         clear = {b: float(v[i]) for b, v in paths.clearance_m.items()}
-        x = synth_record(machine, clear, float(paths.gear_wear[i]), rpm, p, fs, rng, sig, state)
+        x = synth_record(machine, clear, float(paths.gear_wear[i]), rpm, p, fs, rng, tables, state)
         name = f"rec_{i:0{width}d}.npy"
         np.save(out / name, x.astype(np.float32))
         records.append(
@@ -564,7 +583,9 @@ def synthesize(
             "name": "simulator.synth",
             "record_s": p.record_s,
             "interval_s": p.interval_s,
-            "signature": sig.meta.get("model", ""),
+            "signature": sig.meta.get("model", "")
+            if p.signature == "paper-spur"
+            else f"own: simulator/data/signature_{machine.machine}.json",
             "params": p.manifest_fields(),
             "control_bearings": list(p.control_bearings),
             "replacements": replacements,

@@ -26,6 +26,7 @@ _PARAM_FLAGS = {
     "replace_bearing": "replace_bearing",
     "replace_at": "replace_at",
     "clearance_gain": "clearance_gain",
+    "signature": "signature",
 }
 
 
@@ -62,6 +63,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--replace-bearing", metavar="B", help="bearing replaced during the run")
     g.add_argument("--replace-at", type=float, help="when, as a fraction of the run (0.5)")
     g.add_argument("--clearance-gain", type=float, help="scale of clearance sidebands (1)")
+    g.add_argument(
+        "--signature",
+        choices=("paper-spur", "own"),
+        help="clearance signature: paper-spur's model, or each bearing's own stage model",
+    )
     p.add_argument(
         "--evaluate",
         action="store_true",
@@ -86,7 +92,7 @@ def synth_params(args: argparse.Namespace):
             kw[name] = v
     if args.control_bearing:
         kw["control_bearings"] = tuple(args.control_bearing)
-    if args.slip and kw.get("phases", "independent") != "shared":
+    if kw.get("slip") and args.phases is None:
         kw["phases"] = "shared"  # slip moves each bearing's own cage: one cage per bearing
     return SynthParams(record_s=args.record_s, fs_hz=args.fs, **kw)
 
