@@ -1,7 +1,8 @@
 """The web dashboard in a real headless browser (Debian's chromium driven by playwright).
 
 The page is served by the API over a fake monitor on loopback Zenoh; the test checks that the
-page loads, every plot holds the monitor's data, health states and the Table 11 comparison
+page loads, every plot holds the monitor's data, health states, the health index panel (with
+its watch and alarm lines and the onset marker) and the RUL band, and the Table 11 comparison
 show, a live record extends the plots, and the console shows no errors. A screenshot is kept
 in ``tests/artifacts/dashboard.png``. Skips without chromium (``.ci/run`` installs it; under
 ``CI=true`` a missing chromium fails the test).
@@ -110,6 +111,28 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             )
             assert page.get_attribute("#state-B3", "data-state") == "watch"
             assert page.get_attribute("#state-B2", "data-state") == "ok"
+            assert page.get_attribute("#state-B4", "data-state") == "learning"
+            # the health index panel: the monitor's index, the machine's thresholds, the onset
+            page.wait_for_function(
+                "document.querySelectorAll('.hplot[data-points]').length === 8", timeout=30_000
+            )
+            hi = page.evaluate(
+                "(() => { const d = document.getElementById('hi-B1'); return [d.data[0].x.length,"
+                " d.data[0].y.slice(-1)[0], d.data[0].y.slice(0, 10),"
+                " d.layout.shapes.map(s => [s.y0, s.x0]), d.dataset.onset]; })()"
+            )
+            n_hi, last_hi, learning, shapes, onset = hi
+            assert n_hi == N_WINDOWS and last_hi == pytest.approx(0.002 * 59**2)
+            assert learning == [None] * 10  # no index while the baseline is learned
+            assert [y for y, _ in shapes[:2]] == [2.5, 5.0]  # watch, alarm of [health]
+            assert onset == "2024-05-01T00:06:00Z" and shapes[2][1] == onset
+            assert page.evaluate("document.getElementById('hi-B2').layout.shapes.length") == 2
+            rul = page.evaluate("document.getElementById('rul-B1').data.map(t => t.y.slice(-1)[0])")
+            assert rul == pytest.approx([55 / 3600, 220 / 3600, 110 / 3600])  # low, high, median
+            summary = page.inner_text("#hsum-B1")
+            assert "Health index 6.96 (watch 2.5, alarm 5, failure 20)" in summary
+            assert "RUL 110 s (10-90 %: 55 s - 3.7 min, model)" in summary
+            assert "sensor faults: acc1 flatline" in page.inner_text("#hsum-B2")
             # Table 11: B1's MSB-SE trend is strictly growing
             page.wait_for_selector("#comparison tr[data-bearing='B1']", timeout=15_000)
             row = page.inner_text("#comparison tr[data-bearing='B1']").split()
@@ -125,6 +148,13 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
                 f"document.getElementById('plot-B1-kurtosis').data[0].x.length === {N_WINDOWS + 1}",
                 timeout=15_000,
             )
+            page.wait_for_function(
+                f"document.getElementById('hi-B1').data[0].x.length === {N_WINDOWS + 1}",
+                timeout=15_000,
+            )
+            assert page.evaluate(
+                "document.getElementById('rul-B1').data[2].y.slice(-1)[0]"
+            ) == pytest.approx(100 / 3600)
             ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(ARTIFACT), full_page=True)
         finally:
