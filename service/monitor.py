@@ -954,12 +954,11 @@ class Monitor:
         }
 
     def _reset_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
-        """A :class:`HealthReset` in the query's parameters (values percent-encoded)."""
-        from urllib.parse import unquote
-
+        """A :class:`HealthReset` as the query's JSON payload."""
+        if not req.payload or len(req.payload) > 65536:
+            return False, "a health reset needs a HealthReset JSON payload (at most 64 KiB)"
         try:
-            fields = {k: unquote(v) for k, v in req.as_dict().items()}
-            reset = HealthReset.model_validate(fields)
+            reset = HealthReset.model_validate_json(req.payload)
         except ValueError as exc:
             return False, f"bad health reset: {exc}"
         return True, self.core.request_reset(reset).model_dump_json()

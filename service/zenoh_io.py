@@ -170,9 +170,11 @@ class FramePublisher:
 class QueryRequest:
     """What a queryable handler sees of a query: its key and parameters."""
 
-    def __init__(self, key: str, params: list[tuple[str, str]]):
+    def __init__(self, key: str, params: list[tuple[str, str]], payload: bytes | None = None):
         self.key = key
         self.params = params
+        #: The query's payload, if it carried one (a JSON request body).
+        self.payload = payload
 
     def as_dict(self) -> dict[str, str]:
         """Parameters as a dict (last value wins)."""
@@ -322,7 +324,12 @@ class Node:
             # wildcard query are not consolidated into one
             reply_key = key_expr if concrete else key
             try:
-                req = QueryRequest(key, [(str(k), str(v)) for k, v in query.parameters])
+                body = query.payload
+                req = QueryRequest(
+                    key,
+                    [(str(k), str(v)) for k, v in query.parameters],
+                    None if body is None else body.to_bytes(),
+                )
                 ok, payload = handler(req)
             except Exception as exc:
                 log.exception("queryable %s failed", key_expr)
@@ -355,13 +362,14 @@ class Node:
         key_expr: str,
         params: dict[str, Any] | None = None,
         timeout_s: float = 5.0,
+        payload: bytes | None = None,
     ) -> list[QueryReply]:
-        """Query ``key_expr`` with ``params`` and collect the replies (ok or error)."""
+        """Query ``key_expr`` with ``params`` (and a ``payload``) and collect the replies."""
         sel = zenoh.Selector(
             key_expr, zenoh.Parameters({k: str(v) for k, v in (params or {}).items()})
         )
         out: list[QueryReply] = []
-        for reply in self._session.get(sel, timeout=timeout_s):
+        for reply in self._session.get(sel, timeout=timeout_s, payload=payload):
             if reply.ok is not None:
                 out.append(QueryReply(True, str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
             else:

@@ -190,3 +190,32 @@ def test_bad_reset_requests_are_refused():
         HealthReset(machine="femto", bearing="nope", by="x", reason="y", requested_ns=0)
     )
     assert not reply.applied and "nope" in reply.message
+
+
+def test_the_running_monitor_answers_a_reset_query(tmp_path):
+    from _fixtures import MACHINE
+    from _util import free_port
+
+    from schemas import keys
+    from schemas.records import HealthResetReply
+    from service.monitor import Monitor, MonitorSettings
+    from service.zenoh_io import loopback_options, open_node
+
+    port = free_port()
+    settings = MonitorSettings(monitor_id="r1", log_dir=tmp_path)
+    with (
+        Monitor(MACHINE, loopback_options(port, serve=True), settings) as mon,
+        open_node(loopback_options(port, serve=False)) as client,
+    ):
+        req = HealthReset(
+            machine="stream-rig", bearing="B1", by="planner", reason="replaced", requested_ns=1
+        )
+        (ok,) = client.get(keys.health_reset("stream-rig"), payload=req.model_dump_json().encode())
+        assert ok.ok
+        reply = HealthResetReply.model_validate_json(ok.payload)
+        assert reply.applied and reply.monitor == "r1" and reply.bearing == "B1"
+        assert mon.core._resets == [req]
+        (bad,) = client.get(keys.health_reset("stream-rig"), payload=b"{}")
+        assert not bad.ok and b"bad health reset" in bad.payload
+        (none,) = client.get(keys.health_reset("stream-rig"))
+        assert not none.ok and b"needs a HealthReset" in none.payload
