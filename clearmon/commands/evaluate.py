@@ -43,7 +43,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _read(args: tuple[str, MachineConfig, float | None]) -> RunData:
     path, machine, rpm = args
-    return read_run(path, machine, rpm=rpm)
+    try:
+        return read_run(path, machine, rpm=rpm)
+    except ReaderError as exc:
+        # ReaderError does not unpickle (two-argument __init__): from a worker process it would
+        # break the pool; a plain AnalysisError carries the same message across
+        raise AnalysisError(str(exc)) from None
 
 
 def _fmt(v: Any, spec: str = ".1f") -> str:
