@@ -49,7 +49,7 @@ def test_api_over_real_monitor() -> None:
         try:
             wait_for(lambda: client.monitor_infos("stream-rig"))
             wait_for(lambda: client.statuses())
-            api = TestClient(create_app(build_settings(baseline_windows=2), client))
+            api = TestClient(create_app(build_settings(), client))
             (m,) = api.get("/api/machines").json()
             assert m["machine"] == "stream-rig"
             assert m["monitors"][0]["monitor"] == "it1"
@@ -65,17 +65,15 @@ def test_api_over_real_monitor() -> None:
             mono = api.get(f"{base}/monotonicity", params={"indicator": "rms"}).json()
             assert mono["n"] == 4 and 0.0 <= mono["value"] <= 1.0
             h = api.get(f"{base}/health").json()
-            assert h["state"] in ("ok", "watch", "alarm")
-            assert {i["indicator"] for i in h["indicators"]} == {
-                "msb_se",
-                "bpfo_envelope",
-                "rms",
-                "kurtosis",
-            }
+            # 4 windows: the monitor's baseline ([health] baseline_windows) is still learned
+            assert h["state"] == "learning"
+            assert h["health_index"] is None and h["rul_s"] is None
+            assert h["baseline_windows"] < h["thresholds"]["baseline_windows"]
             # the sensor is in g: the monitor computes velocity RMS, the API its ISO zone
             vel = api.get(f"{base}/trend", params={"indicator": "velocity_rms"}).json()
             assert vel["total"] == 4 and all(p["value"] > 0 for p in vel["points"])
             assert h["iso10816"]["velocity_mm_s"] == pytest.approx(vel["points"][-1]["value"])
+            assert h["time"] == vel["points"][-1]["time"]
             assert h["iso10816"]["zone"] in ("A", "B", "C", "D")
             cmp = api.get("/api/machines/stream-rig/monotonicity").json()
             assert cmp["rows"][0]["cells"]["msb_se"]["n"] == 4
