@@ -1,0 +1,215 @@
+"""``clearmon evaluate``: a small synthetic run set whose alarm leads are known in closed form,
+and the six FEMTO/PRONOSTIA learning runs to failure with the figures a little below those
+measured (README "Bearing health").
+
+Regenerate the measured figures with
+``clearmon evaluate ../shared/data/femto/learning/*.npz``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _ci import require
+from conftest import SHARED_DATA
+
+from clearmon.cli import main
+from service.evaluation import CHALLENGE_FRACTIONS, EXTRA_FRACTIONS
+from service.prognostics.metrics import phm2012_score
+
+# ---- synthetic runs: Gaussian noise whose RMS grows exponentially after a known window ------
+FS = 8192
+WINDOW = 2048  # 0.25 s at FS: one window per hop
+CONFIRM = 3
+#: ln RMS grows by G per window after onset; the RMS baseline scale is the 0.05 floor (the
+#: RMS of 2048 Gaussian samples scatters by 1.6 %), so the index grows by G / 0.05 = 3.5 a window:
+#: onset + 1 is watch (3.5 > 2.5), onset + 2 alarm (7 > 5), each ~3 noise sigmas from a level.
+G = 0.175
+RUNS = {"run1": (60, 40), "run2": (80, 50), "run3": (100, 70)}  # windows, onset window
+TINY = """
+machine = "tiny"
+reference_speed_rpm = 1800
+reference_shaft = "shaft"
+
+[[bearings]]
+id = "bearing"
+shaft = "shaft"
+designation = "test"
+n_balls = 13
+ball_diameter_mm = 3.5
+pitch_diameter_mm = 25.6
+carrier_band_hz = [1000.0, 3000.0]
+
+[[sensors]]
+id = "acc"
+sample_rate_hz = 8192
+channel = 0
+unit = "g"
+
+[indicator]
+window_s = 0.25
+hop_s = 0.25
+segment_s = 0.125
+min_segment_s = 0.01
+
+[health]
+indicators = ["rms"]
+baseline_windows = 10
+confirm = 3
+clear = 5
+"""
+
+
+def run_cli(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory) -> tuple[Path, list[str]]:
+    d = tmp_path_factory.mktemp("runs")
+    rng = np.random.default_rng(0)
+    paths = []
+    for name, (n, onset) in RUNS.items():
+        i = np.arange(n * WINDOW) // WINDOW
+        x = rng.standard_normal(n * WINDOW) * np.exp(G * np.maximum(i - onset, 0))
+        np.save(d / f"{name}.npy", x)
+        paths.append(str(d / f"{name}.npy"))
+    (d / "tiny.toml").write_text(TINY)
+    return d / "tiny.toml", paths
+
+
+class TestEvaluateSynthetic:
+    def test_json_leads_are_the_analytic_ones(self, synthetic):
+        machine, paths = synthetic
+        code, out, _ = run_cli(["evaluate", *paths, "--machine", str(machine), "--json"])
+        assert code == 0
+        rep = json.loads(out)
+        s = rep["summary"]
+        assert s["runs"] == 3 and s["alarm_on_every_run"] is True
+        assert s["nuisance_alarm_per_10h"] == 0.0
+        for e in rep["runs"]:
+            n, onset = RUNS[e["run"]]
+            # the first window above a level is onset + 1; the state rises on the confirm-th
+            # consecutive one, to the level of its value (alarm): window onset + confirm
+            lead_windows = (n - 1) - (onset + CONFIRM)
+            assert e["alarm"]["lead_pct"] == pytest.approx(100.0 * lead_windows / (n - 1))
+            assert e["alarm"]["lead_h"] == pytest.approx(lead_windows * 0.25 / 3600.0)
+            assert e["watch"]["lead_pct"] == pytest.approx(e["alarm"]["lead_pct"])
+            assert e["hours"] == pytest.approx((n - 1) * 0.25 / 3600.0)
+            assert e["sensor_fault_windows"] == 0
+        rul = rep["rul"]
+        assert len(rul["estimates"]) == 3 * len(CHALLENGE_FRACTIONS + EXTRA_FRACTIONS)
+        for x in rul["estimates"]:
+            assert x["score"] == pytest.approx(phm2012_score(x["percent_error"]))
+            assert x["rul_low_s"] <= x["rul_s"] <= x["rul_high_s"]
+
+    def test_table_and_fitted_priors(self, synthetic):
+        machine, paths = synthetic
+        code, out, _ = run_cli(
+            ["evaluate", *paths, "--machine", str(machine), "--fit-priors", "--jobs", "1"]
+        )
+        assert code == 0
+        assert out.startswith("bearing bearing: 3 runs")
+        for name in RUNS:
+            assert f"\n{name} " in out
+        assert "alarm on every run: True" in out
+        assert "mean PHM 2012 score at the challenge's fractions" in out
+        assert "[health] priors fitted on all runs:" in out and "life_scale_h = " in out
+
+    @pytest.mark.parametrize("jobs", ["1", "2"])
+    def test_missing_path_exits_2(self, synthetic, jobs):
+        machine, paths = synthetic
+        missing = str(Path(paths[0]).with_name("absent.npy"))
+        code, out, err = run_cli(
+            ["evaluate", paths[0], missing, "--machine", str(machine), "--jobs", jobs]
+        )
+        assert code == 2 and out == ""
+        assert err.strip() == f"clearmon evaluate: {missing}: no such file"
+
+    def test_bad_machine_and_rpm_exit_2(self, synthetic):
+        _, paths = synthetic
+        code, _, err = run_cli(["evaluate", *paths, "--machine", "no-such-machine"])
+        assert code == 2 and "no such file, and not a preset" in err
+        code, _, err = run_cli(["evaluate", *paths, "--rpm", "0"])
+        assert code == 2 and "--rpm must be positive" in err
+
+
+# ---- the six FEMTO learning runs ------------------------------------------------------------
+#: Snapshots per learning run (data README), one every 10 s.
+SNAPSHOTS = {
+    "Bearing1_1": 2803,
+    "Bearing1_2": 871,
+    "Bearing2_1": 911,
+    "Bearing2_2": 797,
+    "Bearing3_1": 515,
+    "Bearing3_2": 1637,
+}
+
+
+@pytest.fixture(scope="module")
+def femto_report() -> dict:
+    learning = SHARED_DATA / "femto" / "learning"
+    require(learning.is_dir(), f"the datasets are not present ({SHARED_DATA})")
+    paths = sorted(str(p) for p in learning.glob("*.npz"))
+    code, out, _ = run_cli(["evaluate", *paths, "--json"])
+    assert code == 0
+    return json.loads(out)
+
+
+@pytest.mark.slow
+@pytest.mark.data
+class TestEvaluateFemto:
+    def test_runs_and_hours(self, femto_report):
+        runs = {e["run"]: e for e in femto_report["runs"]}
+        assert set(runs) == set(SNAPSHOTS)
+        for name, n in SNAPSHOTS.items():
+            # 10 s between snapshots, Bearing1_1's clock glitch included (7.8 h, not 31.8 h)
+            assert runs[name]["hours"] == pytest.approx((n - 1) * 10.0 / 3600.0, rel=1e-6)
+            assert runs[name]["sensor_fault_windows"] == 0
+        assert femto_report["summary"]["hours"] == pytest.approx(20.911, abs=0.01)
+
+    def test_alarm_figures(self, femto_report):
+        # measured: leads 9.5, 4.6, 68.8, 67.3, 3.3, 1.4 % of life, median 7.05 %; one nuisance
+        # episode over 20.9 h (0.478 per 10 h)
+        s = femto_report["summary"]
+        assert s["alarm_on_every_run"] is True
+        for e in femto_report["runs"]:
+            assert e["alarm"]["lead_h"] > 0.0, e["run"]
+        assert s["median_alarm_lead_pct"] >= 6.0
+        assert s["nuisance_alarm_per_10h"] <= 1.0
+        assert s["median_watch_lead_pct"] >= s["median_alarm_lead_pct"]
+
+    def test_rul_scores(self, femto_report):
+        rul = femto_report["rul"]
+        ch = [x for x in rul["estimates"] if x["challenge"]]
+        assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
+        assert 0.0 <= rul["mean_score_challenge_fractions"] <= 1.0
+        assert rul["mean_score_challenge_fractions"] == pytest.approx(
+            np.mean([x["score"] for x in ch])
+        )
+        assert (
+            femto_report["summary"]["mean_phm2012_score"] == rul["mean_score_challenge_fractions"]
+        )
+        assert set(rul["mean_score_by_condition"]) == {"1", "2", "3"}
+        hours = {e["run"]: e["hours"] for e in femto_report["runs"]}
+        for x in rul["estimates"]:
+            assert x["score"] == pytest.approx(phm2012_score(x["percent_error"]))
+            # truncated at fraction f of the life: the actual RUL is (1 - f) life, to a window
+            life_s = hours[x["run"]] * 3600.0
+            assert x["actual_rul_s"] == pytest.approx((1 - x["fraction"]) * life_s, abs=10.0)
+            assert x["rul_source"] in ("prior", "model")
+
+    def test_health_index_trend_is_reported(self, femto_report):
+        across = femto_report["across_runs"]
+        assert "health_index" in across and "rms@horiz" in across
+        for e in femto_report["runs"]:
+            hi = e["indicators"]["health_index"]
+            assert 0.0 <= hi["monotonicity"] <= 1.0 and 0.0 <= hi["monotonicity_15"] <= 1.0
