@@ -8,6 +8,13 @@ simulator, the API and then the monitor (so the MCAP files are closed), leaving 
 behind. With ``until_done`` it plays the run to its end, prints the Table 11 comparison and
 returns 0.
 
+With ``dataset`` it replays that recording instead (anything ``clearmon analyze`` reads, e.g. a
+FEMTO run to failure: an expanded learning folder or its ``.npz``) as a ``machine`` of that
+kind, so the health and remaining useful life evolve on real data; its MCAP logs go to a new
+folder ``<data-dir>/mcap/<run>-<time>`` (the health starts from a fresh baseline, not from an
+earlier demo's logs), the run is done once the simulator has published it and the monitor's
+window count has settled, and ``until_done`` prints each bearing's final health.
+
 With ``secure`` the same pipeline runs as a secured plant in miniature (``docs/deploy.md``):
 credentials, identities and Zenoh configs in a temporary folder (removed at the end), TLS with
 mutual TLS and passwords on the Zenoh link, the monitor's deny-by-default access control for
@@ -48,7 +55,7 @@ class DemoOptions:
     port: int = 8000
     data_dir: Path = Path("clearmon-data")
     machine: str = "huddersfield-2stage"
-    records: int = 100
+    records: int | None = 100
     seed: int = 0
     rate: str = "20"
     until_done: bool = False
@@ -56,6 +63,8 @@ class DemoOptions:
     status_every_s: float = 2.0
     extra_env: dict[str, str] = field(default_factory=dict)
     secure: bool = False
+    dataset: Path | None = None
+    settle_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -257,12 +266,43 @@ def table11(
     return "\n".join(lines)
 
 
+def _hours(v: Any) -> str:
+    return "n/a" if v is None else f"{v / 3600.0:.2f} h"
+
+
+def health_summary(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
+    """Each bearing's health after the last window, from the API, as text."""
+    lines = []
+    for b in _get(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)["bearings"]:
+        h = _get(f"{base}/api/machines/{machine}/bearings/{b['id']}/health", timeout=30, ctx=ctx)
+        hi = h.get("health_index")
+        lines.append(
+            f"{b['id']}: {h.get('state')}  health index {'n/a' if hi is None else f'{hi:.2f}'}  "
+            f"age {_hours(h.get('age_s'))}  onset {_hours(h.get('onset_s'))}  "
+            f"RUL {_hours(h.get('rul_s'))} (10-90 %: {_hours(h.get('rul_low_s'))} to "
+            f"{_hours(h.get('rul_high_s'))}, {h.get('rul_source') or 'n/a'})"
+        )
+    return "\n".join(lines)
+
+
 def run_demo(opts: DemoOptions) -> int:
     """Run the demo; returns the exit code (0: clean, 1: a part failed)."""
+    from schemas.machine import load_machine
+
     data = opts.data_dir.resolve()
+    machine_id = load_machine(opts.machine).machine  # --machine may be a TOML file
     for sub in ("mcap", "run"):
         (data / sub).mkdir(parents=True, exist_ok=True)
-    dataset = ensure_dataset(DemoOptions(**{**opts.__dict__, "data_dir": data}))
+    mcap_dir = data / "mcap"
+    if opts.dataset is not None:
+        from service.readers import run_name
+
+        dataset = opts.dataset.resolve()
+        mcap_dir = mcap_dir / f"{run_name(dataset)}-{time.strftime('%Y%m%dT%H%M%S')}"
+        mcap_dir.mkdir(parents=True)
+    else:
+        dataset = ensure_dataset(DemoOptions(**{**opts.__dict__, "data_dir": data}))
+    limit = [] if opts.dataset is None or opts.records is None else ["--records", str(opts.records)]
     zport = opts.zenoh_port or free_local_port()
     zep = f"tcp/127.0.0.1:{zport}"
     base = f"http://127.0.0.1:{opts.port}"
@@ -280,7 +320,7 @@ def run_demo(opts: DemoOptions) -> int:
     secure_dir: Path | None = None
     if opts.secure:
         secure_dir = Path(tempfile.mkdtemp(prefix="clearmon-demo-secure-"))
-        sec = secure_demo(secure_dir, opts.machine, zport, monitor_id)
+        sec = secure_demo(secure_dir, machine_id, zport, monitor_id)
         transport = {"monitor": sec.monitor, "api": sec.api, "simulator": sec.simulator}
         ctx = ssl.create_default_context(cafile=str(sec.ca))
         base = f"https://127.0.0.1:{opts.port}"
@@ -302,7 +342,7 @@ def run_demo(opts: DemoOptions) -> int:
                 "--machine",
                 opts.machine,
                 "--log-dir",
-                str(data / "mcap"),
+                str(mcap_dir),
                 "--monitor-id",
                 monitor_id,
                 "--status-interval",
@@ -322,7 +362,7 @@ def run_demo(opts: DemoOptions) -> int:
         procs.append(api)
         _wait_http(f"{base}/healthz", procs, 60, ctx)
         t_ready = time.monotonic() + 60
-        while not _monitor_counts(base, opts.machine, ctx):
+        while not _monitor_counts(base, machine_id, ctx):
             if time.monotonic() > t_ready or not mon.alive():
                 raise RuntimeError(f"the monitor did not come up (see {mon.log_path})")
             time.sleep(0.3)
@@ -338,6 +378,7 @@ def run_demo(opts: DemoOptions) -> int:
                 str(dataset),
                 "--rate",
                 "max" if opts.until_done else opts.rate,
+                *limit,
                 *transport["simulator"],
             ],
             run_dir / "simulator.log",
@@ -346,12 +387,15 @@ def run_demo(opts: DemoOptions) -> int:
         procs.append(sim)
         print(f"clearmon demo: dashboard at {base}/  (Ctrl-C to stop)", flush=True)
         print(
-            f"clearmon demo: logs of the processes in {run_dir}, MCAP in {data / 'mcap'}",
+            f"clearmon demo: logs of the processes in {run_dir}, MCAP in {mcap_dir}",
             flush=True,
         )
-        code = _watch(opts, base, procs, sim, mon, ctx)
+        code = _watch(opts, base, procs, sim, mon, ctx, machine_id)
         if opts.until_done and code == 0:
-            print(table11(base, opts.machine, ctx=ctx), flush=True)
+            if opts.dataset is None:
+                print(table11(base, machine_id, ctx=ctx), flush=True)
+            else:
+                print(health_summary(base, machine_id, ctx=ctx), flush=True)
     except KeyboardInterrupt:
         print("\nclearmon demo: stopping", flush=True)
     except RuntimeError as exc:
@@ -376,6 +420,7 @@ def _watch(
     sim: _Proc,
     mon: _Proc,
     ctx: ssl.SSLContext | None = None,
+    machine_id: str | None = None,
 ) -> int:
     tty = sys.stdout.isatty()
     t0 = time.monotonic()
@@ -383,18 +428,22 @@ def _watch(
     done_at: float | None = None
     last_windows = -1
     stall_since = time.monotonic()
+    # a synthesized run has one window per record; a recording's count shows once it settled
+    expected = opts.records if opts.dataset is None else None
+    of = "" if expected is None else f"/{expected}"
+    announced = False  # the end of the run, said once (the dashboard stays up until Ctrl-C)
     while True:
         time.sleep(0.5)
         for p in procs:
             if p is not sim and not p.alive():
                 print(f"\nclearmon demo: {p.name} stopped unexpectedly (see {p.log_path})")
                 return 1
-        st = _monitor_counts(base, opts.machine, ctx)
+        st = _monitor_counts(base, machine_id or opts.machine, ctx)
         windows = int(st.get("windows_computed", 0))
         dropped = sum(st.get("frames_dropped", {}).values()) if st else 0
         line = (
             f"[{time.monotonic() - t0:6.1f} s] records published "
-            f"{'done' if not sim.alive() else 'running'}  windows {windows}/{opts.records}  "
+            f"{'done' if not sim.alive() else 'running'}  windows {windows}{of}  "
             f"frames {st.get('frames_received', 0)}  dropped {dropped}  "
             f"queue {st.get('queue_depth', 0)}  lag {st.get('lag_s', 0.0):.1f} s"
         )
@@ -411,12 +460,19 @@ def _watch(
                 print(f"\nclearmon demo: the simulator failed (see {sim.log_path})")
                 return 1
             done_at = done_at or now
-            if windows >= opts.records:
+            settled = (
+                windows > 0
+                and int(st.get("queue_depth", 0)) == 0
+                and now - max(stall_since, done_at) >= opts.settle_s
+            )
+            done = windows >= expected if expected is not None else settled
+            if done and not announced:
                 if tty:
                     print()
                 print(f"clearmon demo: all {windows} windows computed", flush=True)
-                if opts.until_done:
-                    return 0
-            elif now - stall_since > 60:
-                print(f"\nclearmon demo: stalled at {windows}/{opts.records} windows")
+                announced = True
+            if done and opts.until_done:
+                return 0
+            if not done and now - stall_since > 60:
+                print(f"\nclearmon demo: stalled at {windows}{of} windows")
                 return 1

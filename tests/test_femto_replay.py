@@ -16,11 +16,13 @@ import itertools
 import json
 import subprocess
 import sys
+import time
 import urllib.request
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from _ci import require
 from _util import clearmon, free_port, wait_for
@@ -220,3 +222,54 @@ def _api_ready(base: str) -> bool:
     except OSError:
         return False
     return page.get("total") == SNAPSHOTS
+
+
+def test_demo_plays_a_femto_run_to_its_end(tmp_path: Path, shared_data: Path):
+    """``clearmon demo --machine femto --dataset RUN --until-done``: the first 150 snapshots of
+    Bearing3_1 (the FEMTO .npz layout) through simulator, monitor and API, then exit 0."""
+    src = shared_data / RUN
+    require(src.is_file(), f"{src} is not present")
+    n = 150
+    with np.load(src) as z:
+        run = tmp_path / "Bearing3_1.npz"  # the name gives the run's condition (1500 rpm)
+        np.savez(
+            run,
+            acc_milli_g=z["acc_milli_g"][:n],
+            time_of_day=z["time_of_day"][:n],
+            names=z["names"][:n],
+        )
+    data = tmp_path / "data"
+    port = free_port()
+    t = time.monotonic()
+    p = clearmon(
+        "demo",
+        "--machine",
+        "femto",
+        "--dataset",
+        str(run),
+        "--until-done",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data),
+    )
+    try:
+        out, _ = p.communicate(timeout=120)
+    finally:
+        _stop(p)
+    elapsed = time.monotonic() - t
+    assert p.returncode == 0, out[-3000:]
+    assert elapsed < 60, elapsed
+    assert f"dashboard at http://127.0.0.1:{port}/" in out
+    assert f"all {n * len(SENSORS)} windows computed" in out
+    # the final health, from the API: learned over 100 windows, then ok with the prior's RUL
+    (line,) = [ln for ln in out.splitlines() if ln.startswith(f"{BEARING}: ")]
+    assert line.startswith(f"{BEARING}: ok  health index ")
+    assert "age 0.41 h" in line and line.endswith(", prior)")
+    # a fresh log folder for the run, holding every window of both sensors
+    (logs,) = (data / "mcap").glob("Bearing3_1-*")
+    recs = list(iter_records(logs))
+    assert len({(r.sensor, r.window_start_ns) for r in recs}) == n * len(SENSORS)
+    assert {r.health.state for r in recs} == {"learning", "ok"}
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(data) not in ps  # no process of the demo left
