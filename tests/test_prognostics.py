@@ -371,6 +371,15 @@ class TestSignalFault:
         assert signal_fault(np.clip(x, -0.8, 0.8)) == "clipping"
         assert signal_fault(np.minimum(x, 0.8)) == "clipping"  # one rail only
 
+    @pytest.mark.xfail(
+        strict=True,
+        reason="reported: a clean tone with a whole number of samples per period (800 Hz at "
+        "25.6 kHz: 32) hits its exact peak once a period, 3 % of the samples: read as clipping",
+    )
+    def test_synchronous_sine_is_not_clipping(self):
+        x = np.sin(2 * np.pi * 800.0 * np.arange(2560) / 25_600.0)
+        assert signal_fault(x) is None
+
     def test_isolated_spike(self):
         x = _noise(4096)
         x[2000] = 100.0  # 100 sigma
