@@ -184,7 +184,8 @@ class TestHistory:
         assert h.count("B1") == 6  # (2, b) came twice
         pts = h.query("B1", parse_trend_query({"indicator": "rms"})).points
         got = [(p.t_ns, chr(round(p.value - 10 * p.t_ns))) for p in pts]
-        assert got == [(1, "a"), (1, "b"), (1, "c"), (2, "a"), (2, "b"), (3, "a")]
+        # one series per sensor: without a sensor, the first in sorted order (a)
+        assert got == [(1, "a"), (2, "a"), (3, "a")]
         only_b = h.query("B1", parse_trend_query({"sensor": "b"}))
         assert [p.t_ns for p in only_b.points] == [1, 2] and only_b.total == 2
         assert h.query("B1", parse_trend_query({"sensor": "zz"})).total == 0
