@@ -1,13 +1,18 @@
-"""Helpers shared by the tests: a free loopback port and polling."""
+"""Helpers shared by the tests: a free loopback port, polling, and ``clearmon`` as a process."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 from service.zenoh_io import free_local_port as free_port
 
-__all__ = ["free_port", "wait_for"]
+__all__ = ["clearmon", "free_port", "wait_for"]
 
 
 def wait_for(pred: Callable[[], object], timeout: float = 20.0, step: float = 0.05) -> bool:
@@ -18,3 +23,42 @@ def wait_for(pred: Callable[[], object], timeout: float = 20.0, step: float = 0.
             return True
         time.sleep(step)
     return False
+
+
+def clearmon(
+    *args: str,
+    output: int | Path = subprocess.PIPE,
+    log_level: str | None = None,
+    **popen: Any,
+) -> subprocess.Popen:
+    """Start ``clearmon ARGS`` as a process of this interpreter, its output unbuffered.
+
+    Parameters
+    ----------
+    *args
+        The subcommand and its arguments.
+    output
+        Where stdout and stderr (merged) go: ``subprocess.PIPE`` (text, the default),
+        ``subprocess.DEVNULL``, or a path: a log file (read it on failure), stdin closed.
+    log_level
+        ``--log-level`` before the subcommand; the CLI's default when None.
+    **popen
+        More arguments of :class:`subprocess.Popen` (``env`` is added to this environment).
+    """
+    cmd = [sys.executable, "-m", "clearmon.cli"]
+    if log_level is not None:
+        cmd += ["--log-level", log_level]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", **popen.pop("env", {})}
+    if isinstance(output, Path):
+        with output.open("w") as fh:
+            return subprocess.Popen(
+                [*cmd, *args],
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=env,
+                **popen,
+            )
+    return subprocess.Popen(
+        [*cmd, *args], stdout=output, stderr=subprocess.STDOUT, text=True, env=env, **popen
+    )

@@ -8,6 +8,7 @@ export its counters.
 from __future__ import annotations
 
 import pytest
+from _fixtures import MACHINE, gear_signal
 from conftest_api import free_port, loopback_config, wait_for
 from fastapi.testclient import TestClient
 
@@ -18,18 +19,13 @@ from schemas.frames import encode_frame
 from service import monitor as monitor_mod
 from service import zenoh_io
 
-try:  # tests/ is on sys.path under pytest's default import mode
-    from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover - tests/ as a package
-    from tests.test_windows import MACHINE, _signal
-
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000
 
 
 def test_api_over_real_monitor() -> None:
     port = free_port()
-    x = _signal(int(2.5 * FS), FS)
+    x = gear_signal(int(2.5 * FS), FS)
     frames = [
         encode_frame(
             "stream-rig", "acc1", k, T0 + round(lo / FS * 1e9), FS, x[lo : lo + 512], unit="g"

@@ -7,12 +7,12 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 
 import httpx
 import pytest
+from _util import clearmon
 from conftest_api import FakeMonitor, free_port, wait_for
 
 from clearmon.cli import main
@@ -32,9 +32,7 @@ def fake() -> Iterator[FakeMonitor]:
 @pytest.fixture(scope="module")
 def server(fake: FakeMonitor) -> Iterator[str]:
     port = free_port()
-    cmd = [sys.executable, "-m", "clearmon.cli", "api", "--port", str(port)]
-    cmd += ["--token", TOKEN, "--connect", fake.endpoint]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = clearmon("api", "--port", str(port), "--token", TOKEN, "--connect", fake.endpoint)
     url = f"http://127.0.0.1:{port}"
     try:
 
@@ -214,13 +212,7 @@ class TestBind:
 def test_ctrl_c_with_an_open_stream(fake: FakeMonitor) -> None:
     """An open event stream does not hold the process at Ctrl-C (3 s grace, then cancel)."""
     port = free_port()
-    cmd = [sys.executable, "-m", "clearmon.cli", "api", "--port", str(port)]
-    proc = subprocess.Popen(
-        [*cmd, "--connect", fake.endpoint],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = clearmon("api", "--port", str(port), "--connect", fake.endpoint)
     url = f"http://127.0.0.1:{port}"
     try:
 

@@ -6,7 +6,6 @@ These are the most important tests of the project: a new user's first command mu
 from __future__ import annotations
 
 import json
-import os
 import re
 import signal
 import subprocess
@@ -17,7 +16,7 @@ from datetime import datetime
 from pathlib import Path
 
 import pytest
-from _util import free_port
+from _util import clearmon, free_port
 
 from service.mcap_read import iter_records
 
@@ -83,26 +82,16 @@ def test_make_demo_until_done(tmp_path):
 def test_ctrl_c_stops_everything_cleanly(tmp_path):
     port = free_port()
     data = tmp_path / "data"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "clearmon.cli",
-            "demo",
-            "--records",
-            "40",
-            "--rate",
-            "4",
-            "--port",
-            str(port),
-            "--data-dir",
-            str(data),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
+    p = clearmon(
+        "demo",
+        "--records",
+        "40",
+        "--rate",
+        "4",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data),
     )
     try:
         t_end = time.monotonic() + 180

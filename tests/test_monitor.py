@@ -8,6 +8,7 @@ import struct
 
 import numpy as np
 import pytest
+from _fixtures import MACHINE, gear_signal
 from _util import free_port, wait_for
 
 from schemas import keys
@@ -17,11 +18,6 @@ from service.analysis import analyze_array
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.monitor import Monitor, MonitorCore, MonitorSettings
 from service.zenoh_io import loopback_options, open_node
-
-try:  # tests/ is on sys.path under pytest's default import mode
-    from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover - tests/ as a package
-    from tests.test_windows import MACHINE, _signal
 
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000
@@ -63,7 +59,7 @@ def hostile(good: bytes) -> dict[str, bytes]:
 # ---- core -------------------------------------------------------------------------------------
 class TestCore:
     def test_records_equal_batch(self):
-        x = _signal(int(2.3 * FS), FS)
+        x = gear_signal(int(2.3 * FS), FS)
         core = MonitorCore(MACHINE, "m1")
         recs = []
         for raw in frames_of(x, rpm=1490.0):
@@ -86,12 +82,12 @@ class TestCore:
 
     def test_default_rpm_is_reference(self):
         core = MonitorCore(MACHINE)
-        recs = [r for raw in frames_of(_signal(5120, FS)) for r in core.handle(raw)[1]]
+        recs = [r for raw in frames_of(gear_signal(5120, FS)) for r in core.handle(raw)[1]]
         assert recs and all(r.rpm == MACHINE.reference_speed_rpm for r in recs)
 
     def test_hostile_frames_counted_by_reason(self):
         core = MonitorCore(MACHINE)
-        good = frames_of(_signal(1024, FS))[0]
+        good = frames_of(gear_signal(1024, FS))[0]
         for raw in hostile(good).values():
             frame, recs = core.handle(raw)
             assert frame is None and recs == []
@@ -111,7 +107,7 @@ class TestCore:
 
     def test_gap_skips_and_counts(self):
         core = MonitorCore(MACHINE, horizon=2)
-        frames = frames_of(_signal(int(3 * FS), FS))
+        frames = frames_of(gear_signal(int(3 * FS), FS))
         del frames[12]  # inside window 1 (2560..7680 samples)
         recs = [r for raw in frames for r in core.handle(raw)[1]]
         c = core.counters.snapshot()
@@ -121,7 +117,7 @@ class TestCore:
 
     def test_duplicate_frame_counted(self):
         core = MonitorCore(MACHINE)
-        f = frames_of(_signal(2048, FS))
+        f = frames_of(gear_signal(2048, FS))
         core.handle(f[0])
         core.handle(f[1])
         core.handle(f[1])
@@ -244,7 +240,7 @@ def trend(node, bearing, **params):
 
 class TestMonitorOverZenoh:
     def test_queries_status_liveliness_and_restart(self, port, tmp_path):
-        x = _signal(int(2.5 * FS), FS)
+        x = gear_signal(int(2.5 * FS), FS)
         settings = MonitorSettings(monitor_id="t1", log_dir=tmp_path, status_interval_s=0.3)
         statuses: list[MonitorStatus] = []
         with open_node(loopback_options(port, serve=False)) as client:
@@ -293,7 +289,7 @@ class TestMonitorOverZenoh:
         ):
             pub = client.publisher(keys.frames("stream-rig", "acc1"))
             assert wait_for(lambda: pub.matching)
-            good = frames_of(_signal(int(1.2 * FS), FS))
+            good = frames_of(gear_signal(int(1.2 * FS), FS))
             bad = hostile(good[0])
             for raw in bad.values():
                 pub.put(raw)

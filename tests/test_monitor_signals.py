@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 import time
 
-from _util import free_port
+from _util import clearmon, free_port
 
 from service.mcap_read import iter_records
 
@@ -22,11 +20,9 @@ def sigterm_while_waiting(tmp_path, *args: str) -> tuple[int, str]:
         f'{{ mode: "client", connect: {{ endpoints: ["tcp/127.0.0.1:{port}"], timeout_ms: -1 }},'
         " scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }"
     )
-    p = subprocess.Popen(
-        [sys.executable, "-m", "clearmon.cli", *args, "--zenoh-config", str(cfg),
-         "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+    p = clearmon(
+        *args, "--zenoh-config", str(cfg), "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"
+    )
     try:
         time.sleep(3.0)
         assert p.poll() is None  # still waiting for the router

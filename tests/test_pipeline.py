@@ -4,15 +4,14 @@ hostile frames on the wire; SIGTERM closes the monitor cleanly."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _util import free_port, wait_for
+from _fixtures import MACHINE, gear_signal
+from _util import clearmon, free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -22,26 +21,10 @@ from schemas.records import INDICATOR_NAMES, MonitorStatus, TrendReply
 from service.analysis import analyze_array
 from service.zenoh_io import loopback_options, open_node
 
-try:
-    from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover
-    from tests.test_windows import MACHINE, _signal
-
 FS = 5120.0
 HOUR_NS = 3600 * 10**9
 T0 = 1_600_000_000 * 10**9
 RPMS = [1500.0, 1490.0, 1510.0]
-
-
-def clearmon(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "clearmon.cli", "--log-level", "INFO", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        **kw,
-    )
 
 
 @pytest.fixture
@@ -51,7 +34,7 @@ def dataset(tmp_path: Path) -> tuple[Path, list[np.ndarray]]:
     d.mkdir()
     recs, data = [], []
     for i, rpm in enumerate(RPMS):
-        x = _signal(int(2.2 * FS), FS, seed=10 + i)
+        x = gear_signal(int(2.2 * FS), FS, seed=10 + i)
         np.save(d / f"r{i:03d}.npy", x[:, None])
         data.append(x)
         recs.append(DatasetRecord(file=f"r{i:03d}.npy", start_ns=T0 + i * HOUR_NS, rpm=rpm))
@@ -82,6 +65,7 @@ def test_simulate_monitor_trend_equals_batch(tmp_path, dataset):
         "0.5",
         "--listen",
         ep,
+        log_level="INFO",
     )
     try:
         with open_node(loopback_options(port, serve=False)) as client:
@@ -105,6 +89,7 @@ def test_simulate_monitor_trend_equals_batch(tmp_path, dataset):
                 "0.1",
                 "--connect",
                 ep,
+                log_level="INFO",
             )
             out, _ = sim.communicate(timeout=60)
             assert sim.returncode == 0, out
@@ -196,6 +181,7 @@ def test_simulate_max_without_subscriber_fails(tmp_path, dataset):
         "0.5",
         "--listen",
         f"tcp/127.0.0.1:{port}",
+        log_level="INFO",
     )
     out, _ = sim.communicate(timeout=60)
     assert sim.returncode == 1 and "no subscriber" in out

@@ -13,17 +13,17 @@ from collections import Counter
 from collections.abc import Iterator
 
 import pytest
+from _fixtures import MACHINE, gear_signal
+from _util import free_port, wait_for
 
 from schemas import keys
 from service.monitor import Monitor, MonitorSettings
 from service.zenoh_io import build_config, loopback_options, open_node
 
 try:  # tests/ is on sys.path under pytest's default import mode
-    from test_reliability_hostile import FS, frames, free_port, wait_for
-    from test_windows import MACHINE, _signal
+    from test_reliability_hostile import FS, frames
 except ImportError:  # pragma: no cover - tests/ as a package
-    from tests.test_reliability_hostile import FS, frames, free_port, wait_for
-    from tests.test_windows import MACHINE, _signal
+    from tests.test_reliability_hostile import FS, frames
 
 TOKEN = "reliability-token-123"
 MAX_PAGE = 4
@@ -70,7 +70,7 @@ def stack() -> Iterator[tuple[RawHttp, Monitor]]:
         with open_node(loopback_options(zport, serve=False)) as peer:
             pub = peer.publisher(keys.frames("stream-rig", "acc1"))
             assert wait_for(lambda: pub.matching)
-            for raw in frames(_signal(int(6 * FS), FS, seed=5), "acc1"):
+            for raw in frames(gear_signal(int(6 * FS), FS, seed=5), "acc1"):
                 pub.put(raw)
             assert wait_for(lambda: mon.core.counters.windows_computed == 11)
         app = create_app(

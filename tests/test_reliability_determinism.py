@@ -5,12 +5,11 @@ both logs, and the second monitor's records equal the first's, bit for bit."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 
 import pytest
+from _fixtures import gear_signal
+from _util import clearmon, free_port, wait_for
 
 from schemas import keys
 from schemas.machine import machine_to_toml
@@ -26,10 +25,7 @@ try:  # tests/ is on sys.path under pytest's default import mode
         Acc2Scenario,
         expected_records,
         frames,
-        free_port,
-        wait_for,
     )
-    from test_windows import _signal
 except ImportError:  # pragma: no cover - tests/ as a package
     from tests.test_reliability_hostile import (
         FS,
@@ -37,30 +33,15 @@ except ImportError:  # pragma: no cover - tests/ as a package
         Acc2Scenario,
         expected_records,
         frames,
-        free_port,
-        wait_for,
     )
-    from tests.test_windows import _signal
 
 T0 = 1_700_000_000_000_000_000
-
-
-def clearmon(*args: str, **kw) -> subprocess.Popen:
-    """``clearmon ARGS`` as a process, output captured."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "clearmon.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        **kw,
-    )
 
 
 @pytest.mark.slow
 def test_replay_and_audit_reproduce_every_indicator(tmp_path):
     log_a, log_b = tmp_path / "a", tmp_path / "b"
-    x1 = _signal(int(3.0 * FS), FS, seed=1)
+    x1 = gear_signal(int(3.0 * FS), FS, seed=1)
     scen = Acc2Scenario()
     port = free_port()
     # 1. the original log, from a monitor fed over Zenoh

@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import errno
-import os
 import random
 import signal
 import socket
@@ -29,7 +28,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _ci import tmpfs
-from _util import free_port, wait_for
+from _fixtures import MACHINE, gear_signal
+from _util import clearmon, free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -42,26 +42,11 @@ from service.mcap_read import ScanResult, is_clean, iter_records, load_history, 
 from service.monitor import Monitor, MonitorSettings
 from service.zenoh_io import TransportOptions, build_config, loopback_options, open_node
 
-try:  # tests/ is on sys.path under pytest's default import mode
-    from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover - tests/ as a package
-    from tests.test_windows import MACHINE, _signal
-
 FS = 5120.0
 N = 512
 T0 = 1_700_000_000_000_000_000
 HOUR_NS = 3600 * 10**9
 FLUSH_S = 0.5
-
-
-def clearmon(*args: str) -> subprocess.Popen:
-    """Start ``clearmon ARGS`` with its output discarded."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "clearmon.cli", *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
 
 
 def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.0) -> int:
@@ -107,7 +92,7 @@ class Streamer(threading.Thread):
     def __init__(self, node, speedup: float = 4.0):
         super().__init__(daemon=True)
         self.pub = node.publisher(keys.frames("stream-rig", "acc1"))
-        self.x = _signal(int(10 * FS), FS, seed=4)
+        self.x = gear_signal(int(10 * FS), FS, seed=4)
         self.speedup = speedup
         self.halt = threading.Event()
         self.sent = 0
@@ -156,7 +141,7 @@ def test_sigkill_loop(tmp_path):
                 proc = clearmon(
                     "monitor", "--machine", str(machine_file), "--log-dir", str(log_dir),
                     "--monitor-id", mid, "--status-interval", "0.5",
-                    "--flush-s", str(FLUSH_S), "--connect", ep,
+                    "--flush-s", str(FLUSH_S), "--connect", ep, output=subprocess.DEVNULL,
                 )  # fmt: skip
                 try:
                     assert wait_for(lambda mid=mid: statuses[mid] > 0, 30.0), f"{mid} not up"
@@ -233,8 +218,8 @@ def _dataset(d: Path, x: np.ndarray, start_ns: int) -> Path:
 def test_publisher_killed_and_restarted_gap_detected_not_bridged(tmp_path):
     machine_file = tmp_path / "stream-rig.toml"
     machine_file.write_text(machine_to_toml(MACHINE))
-    x1 = _signal(int(8 * FS), FS, seed=11)
-    x2 = _signal(int(3 * FS), FS, seed=12)
+    x1 = gear_signal(int(8 * FS), FS, seed=11)
+    x2 = gear_signal(int(3 * FS), FS, seed=12)
     ds1 = _dataset(tmp_path / "ds1", x1, T0)
     ds2 = _dataset(tmp_path / "ds2", x2, T0 + HOUR_NS)
     port = free_port()
@@ -243,7 +228,9 @@ def test_publisher_killed_and_restarted_gap_detected_not_bridged(tmp_path):
     common = ["--machine", str(machine_file), "--source", "dataset", "--connect", ep]
     with Monitor(MACHINE, loopback_options(port, serve=True), settings) as mon:
         c = mon.core.counters
-        sim = clearmon("simulate", *common, "--dataset", str(ds1), "--rate", "4")
+        sim = clearmon(
+            "simulate", *common, "--dataset", str(ds1), "--rate", "4", output=subprocess.DEVNULL
+        )
         try:
             assert wait_for(lambda: c.frames_accepted >= 30, 30.0)
         finally:
@@ -253,7 +240,9 @@ def test_publisher_killed_and_restarted_gap_detected_not_bridged(tmp_path):
         time.sleep(0.3)
         n1 = c.frames_accepted
         assert 30 <= n1 < x1.size // N  # killed mid-stream
-        sim = clearmon("simulate", *common, "--dataset", str(ds2), "--rate", "max")
+        sim = clearmon(
+            "simulate", *common, "--dataset", str(ds2), "--rate", "max", output=subprocess.DEVNULL
+        )
         assert sim.wait(timeout=60) == 0
         assert wait_for(lambda: c.frames_accepted == n1 + -(-x2.size // N))
         assert wait_for(mon.idle)
@@ -300,7 +289,7 @@ def test_disk_full_serves_from_memory_reports_and_resumes(tiny_disk):
         monitor_id="disk", log_dir=tiny_disk, status_interval_s=0.3, flush_s=0.2
     )
     n_big = 2560  # 0.5 s frames, ~10 kB: the 1 MiB disk fills after ~100
-    x = _signal(int(100 * FS), FS, seed=7)
+    x = gear_signal(int(100 * FS), FS, seed=7)
     app = create_app(
         build_settings(status_stale_s=5.0),
         zenoh_config=build_config(loopback_options(port, serve=False)),
@@ -394,7 +383,7 @@ def test_router_restart_everyone_reconnects(tmp_path):
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     client = TransportOptions(mode="client", connect=(ep,))
-    x = _signal(int(60 * FS), FS, seed=8)
+    x = gear_signal(int(60 * FS), FS, seed=8)
     router = start_router(ep)
     app = create_app(build_settings(), zenoh_config=build_config(client))
     settings = MonitorSettings(monitor_id="routed", status_interval_s=0.3)
@@ -460,12 +449,12 @@ def test_monitor_peer_restart_publisher_and_api_reconnect(tmp_path):
     ep = f"tcp/127.0.0.1:{port}"
     args = ["monitor", "--machine", str(machine_file), "--log-dir", str(tmp_path / "logs")]
     args += ["--monitor-id", "peer", "--status-interval", "0.3", "--listen", ep]
-    x = _signal(int(60 * FS), FS, seed=9)
+    x = gear_signal(int(60 * FS), FS, seed=9)
     client = loopback_options(port, serve=False)
     app = create_app(build_settings(), zenoh_config=build_config(client))
     url = "/api/machines/stream-rig/bearings/B1/trend"
     reconnect: list[float] = []
-    proc = clearmon(*args)
+    proc = clearmon(*args, output=subprocess.DEVNULL)
     try:
         with open_node(client) as peer, TestClient(app) as api:
             pub = peer.publisher(keys.frames("stream-rig", "acc1"))
@@ -489,7 +478,7 @@ def test_monitor_peer_restart_publisher_and_api_reconnect(tmp_path):
                 assert wait_for(grew, 30.0, step=0.02), attempt
                 proc.kill()
                 proc.wait()
-                proc = clearmon(*args)
+                proc = clearmon(*args, output=subprocess.DEVNULL)
     finally:
         stop(proc)
     print(f"peer restart: publisher matched again {reconnect} s after the listener was up")

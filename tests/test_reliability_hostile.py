@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _fixtures import MACHINE, gear_signal
 from _util import free_port, wait_for
 
 from schemas import keys
@@ -32,11 +33,6 @@ from schemas.records import INDICATOR_NAMES, IndicatorRecord, MonitorStatus, Tre
 from service.analysis import analyze_array
 from service.monitor import Monitor, MonitorCore, MonitorSettings
 from service.zenoh_io import loopback_options, open_node
-
-try:  # tests/ is on sys.path under pytest's default import mode
-    from test_windows import MACHINE, _signal
-except ImportError:  # pragma: no cover - tests/ as a package
-    from tests.test_windows import MACHINE, _signal
 
 FS = 5120.0
 N = 512  # samples per frame (0.1 s)
@@ -138,7 +134,7 @@ class Acc2Scenario:
     sample-rate change and a publisher restart, with the runs they must produce."""
 
     def __init__(self) -> None:
-        rng_x = [_signal(int(2.4 * FS), FS, seed=20 + i) for i in range(5)]
+        rng_x = [gear_signal(int(2.4 * FS), FS, seed=20 + i) for i in range(5)]
         self.sent: list[bytes] = []
         self.runs: list[tuple[np.ndarray, int, float]] = []  # samples, start_ns, fs
         self.drops = Counter()
@@ -162,7 +158,7 @@ class Acc2Scenario:
         # R4: the sample rate doubles mid-stream, seq 56..75 (0.1 s frames of 1024 samples)
         fs4 = 2 * FS
         t4 = t3 + round(x3.size / FS * 1e9)
-        x4 = _signal(int(2.0 * fs4), fs4, seed=30)
+        x4 = gear_signal(int(2.0 * fs4), fs4, seed=30)
         self.sent += frames(x4, "acc2", seq0=56, t0=t4, fs=fs4, n=2 * N)
         self.gaps["rate_change"] += 1
         self.runs.append((x4, t4, fs4))
@@ -195,7 +191,7 @@ class TestCoreRules:
         core = MonitorCore(M3, "core")
         problems: list[str] = []
         core.on_problem = lambda reason, msg: problems.append(reason)
-        x1 = _signal(int(3.0 * FS), FS, seed=1)
+        x1 = gear_signal(int(3.0 * FS), FS, seed=1)
         good = frames(x1, "acc1")
         cases = wire_cases(good[0])
         scen = Acc2Scenario()
@@ -235,7 +231,7 @@ class TestCoreRules:
         Before the fix it was taken for a publisher restart: the run broke a second time and
         the frames after it were counted missing (18 instead of 1)."""
         core = MonitorCore(M3, horizon=8)
-        x = _signal(int(4.0 * FS), FS, seed=3)
+        x = gear_signal(int(4.0 * FS), FS, seed=3)
         f = frames(x, "acc1")
         order = [k for k in range(len(f)) if k != 3]
         order.insert(20, 3)
@@ -260,7 +256,7 @@ class TestCoreRules:
         assert len(core._streams["acc2"].windower._sizes_cache) <= 16
         assert core.counters.snapshot()["gaps"] == {"rate_change": 399}
         # the configured rate still works after the churn
-        x = _signal(int(1.0 * FS), FS)
+        x = gear_signal(int(1.0 * FS), FS)
         recs = [r for raw in frames(x, "acc1") for r in core.handle(raw)[1]]
         assert {(r.sensor, r.window_start_ns, r.bearing): r.indicators for r in recs} == (
             expected_records(x, "acc1", T0)
@@ -307,7 +303,7 @@ def test_running_monitor_survives_hostile_peer(tmp_path, caplog):
         monitor_id="hostile", log_dir=tmp_path, status_interval_s=interval, flush_s=0.5
     )
     rng = np.random.default_rng(6)
-    x1 = _signal(int(3.0 * FS), FS, seed=1)
+    x1 = gear_signal(int(3.0 * FS), FS, seed=1)
     good = frames(x1, "acc1")
     cases = wire_cases(good[0])
     scen = Acc2Scenario()

@@ -21,7 +21,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -29,7 +28,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from _util import free_port, wait_for
+from _util import clearmon, free_port, wait_for
 
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
@@ -151,21 +150,6 @@ def _write_dataset(directory: Path, machine: MachineConfig, seed: int) -> dict[t
     return expected
 
 
-def clearmon(*args: str, log: Path) -> subprocess.Popen:
-    """Start ``clearmon ARGS`` with its output in ``log`` (read it on failure)."""
-    fh = log.open("w")
-    try:
-        return subprocess.Popen(
-            [sys.executable, "-m", "clearmon.cli", "--log-level", "INFO", *args],
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
-    finally:
-        fh.close()
-
-
 def client_flags(endpoint: str) -> list[str]:
     """The transport flags of every plant process (as in docker/compose.yaml), on loopback."""
     return ["--mode", "client", "--connect", endpoint, "--zenoh-config", str(CLIENT_CONFIG)]
@@ -237,7 +221,7 @@ def test_router_monitors_on_two_machines_one_api(tmp_path: Path) -> None:
 
     def start(name: str, *args: str) -> subprocess.Popen:
         logs[name] = tmp_path / f"{name}.log"
-        procs[name] = clearmon(*args, log=logs[name])
+        procs[name] = clearmon(*args, output=logs[name], log_level="INFO")
         return procs[name]
 
     router = None

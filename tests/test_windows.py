@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _fixtures import MACHINE, gear_signal
 
 from schemas.frames import Frame
-from schemas.machine import machine_from_dict
 from service.analysis import WindowAnalyzer, analyze_array
 from service.windows import (
     FrameDropped,
@@ -224,51 +224,6 @@ class TestSensorStream:
 
 
 # ---- streaming == batch -----------------------------------------------------------------------
-MACHINE = machine_from_dict(
-    {
-        "machine": "stream-rig",
-        "reference_speed_rpm": 1500,
-        "reference_shaft": "in",
-        "stages": [
-            {
-                "id": "s1",
-                "driver_shaft": "in",
-                "driven_shaft": "out",
-                "driver_teeth": 25,
-                "driven_teeth": 53,
-            }
-        ],
-        "bearings": [
-            {
-                "id": "B1",
-                "shaft": "in",
-                "n_balls": 9,
-                "ball_diameter_mm": 7.9,
-                "pitch_diameter_mm": 38.5,
-            },
-            {
-                "id": "B3",
-                "shaft": "out",
-                "n_balls": 9,
-                "ball_diameter_mm": 7.9,
-                "pitch_diameter_mm": 38.5,
-            },
-        ],
-        "sensors": [{"id": "acc1", "sample_rate_hz": 5120}],
-        "indicator": {"window_s": 1.0, "hop_s": 0.5, "segment_s": 0.25},
-    }
-)
-
-
-def _signal(n, fs, seed=0):
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / fs
-    fm = 25 * 1500 / 60
-    bpfo = MACHINE.frequencies().bearings["B1"].bpfo_hz
-    x = (1 + 0.3 * np.cos(2 * np.pi * bpfo * t)) * np.sin(2 * np.pi * fm * t)
-    return (x + 0.2 * rng.normal(size=n)).astype(np.float32)
-
-
 def _stream(x, fs, frame_n, *, rpm=None, order=None, end=False):
     an = WindowAnalyzer(MACHINE, "acc1", fs)
     st = SensorStream("acc1", lambda f: WindowSizes(an.window_samples, an.hop_samples, 64))
@@ -296,7 +251,7 @@ class TestStreamingEqualsBatch:
     @pytest.mark.parametrize("frame_n", [512, 1000, 5120])
     def test_sliding_windows(self, frame_n):
         fs = 5120.0
-        x = _signal(int(3.7 * fs), fs)
+        x = gear_signal(int(3.7 * fs), fs)
         an, ws = _stream(x, fs, frame_n, rpm=1480.0)
         batch = analyze_array(x, fs, MACHINE, "acc1", rpm=1480.0, start_ns=T0)
         assert len(ws) == len(batch) == 6
@@ -307,7 +262,7 @@ class TestStreamingEqualsBatch:
 
     def test_reordered_frames_same_result(self):
         fs = 5120.0
-        x = _signal(int(2 * fs), fs, seed=3)
+        x = gear_signal(int(2 * fs), fs, seed=3)
         order = [1, 0, 2, 4, 3, 5, 7, 6, 9, 8, 10, 12, 11, 13, 15, 14, 17, 16, 19, 18]
         an, ws = _stream(x, fs, 512, order=order)
         batch = analyze_array(x, fs, MACHINE, "acc1", start_ns=T0)
@@ -316,7 +271,7 @@ class TestStreamingEqualsBatch:
 
     def test_short_record(self):
         fs = 5120.0
-        x = _signal(3000, fs, seed=4)  # shorter than one window (5120)
+        x = gear_signal(3000, fs, seed=4)  # shorter than one window (5120)
         an, ws = _stream(x, fs, 512, end=True)
         batch = analyze_array(x, fs, MACHINE, "acc1", start_ns=T0)
         assert len(ws) == len(batch) == 1 and ws[0].short
