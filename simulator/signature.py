@@ -263,24 +263,36 @@ def fit_stage_signature(
     duration_s: float = DEFAULT_DURATION_S,
     fs_hz: float = DEFAULT_FS_HZ,
 ) -> ClearanceSignature:
-    """:func:`fit_signature` on :func:`stage_model` of one (bearing, carrier stage)."""
+    """:func:`fit_signature` on :func:`stage_model` of one (bearing, carrier stage).
+
+    A cage position from which no static start is found is left out of that clearance's
+    average and listed in ``meta["skipped_um_rad"]``.
+    """
     from simulator.physics import simulate
 
     params, rpm, col = stage_model(machine, bearing_id, stage_id)
     ups, los, cps = [], [], []
+    skipped: list[list[float]] = []
     for c in clearances_um:
         mags_u, mags_l, coup = [], [], []
         clear = [OTHER_SHAFT_CLEARANCE_M, OTHER_SHAFT_CLEARANCE_M]
         clear[col] = c * 1e-6
         for ph in cage_phases:
-            r = simulate(
-                params,
-                clearance_m=tuple(clear),
-                duration_s=duration_s,
-                fs_hz=fs_hz,
-                speed_rpm=rpm,
-                cage_phase_rad=ph,
-            )
+            try:
+                r = simulate(
+                    params,
+                    clearance_m=tuple(clear),
+                    duration_s=duration_s,
+                    fs_hz=fs_hz,
+                    speed_rpm=rpm,
+                    cage_phase_rad=ph,
+                )
+            except RuntimeError as exc:  # no static start found from that cage position
+                skipped.append([c, ph])
+                log.warning(
+                    "%s on %s, %g um, cage %.3f rad: skipped (%s)", bearing_id, stage_id, c, ph, exc
+                )
+                continue
             f = r.frequencies
             bpfo = (f.shaft1 if col == 0 else f.shaft2).bpfo_hz
             U, L = sideband_ratios(r.accel[:, col], fs_hz, f.mesh_hz, bpfo)
@@ -298,6 +310,7 @@ def fit_stage_signature(
         "duration_s": duration_s,
         "fs_hz": fs_hz,
         "regenerate": f"python -m simulator.signature --machine {machine.machine}",
+        "skipped_um_rad": skipped,
     }
     return ClearanceSignature(
         np.asarray(clearances_um, dtype=float) * 1e-6,
@@ -320,8 +333,17 @@ def _geometry_key(machine, bearing_id: str, stage_id: str) -> tuple:
     )
 
 
+#: Settings of the per-machine golden file: two cage positions (0 and half a ball spacing of a
+#: 9-ball bearing) and 2 s runs, a quarter of the paper-spur table's cost for 8 stage models.
+MACHINE_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 2.0}
+
+
 def fit_machine_signatures(machine, **kw) -> dict[str, dict[str, ClearanceSignature]]:
-    """Signature of every (bearing, carrier stage) of a machine; equal geometry fitted once."""
+    """Signature of every (bearing, carrier stage) of a machine; equal geometry fitted once.
+
+    ``kw`` go to :func:`fit_stage_signature`, default :data:`MACHINE_FIT`.
+    """
+    kw = {**MACHINE_FIT, **kw}
     out: dict[str, dict[str, ClearanceSignature]] = {}
     done: dict[tuple, ClearanceSignature] = {}
     for b in machine.bearings:

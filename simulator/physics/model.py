@@ -363,6 +363,12 @@ def static_equilibrium(model: ModelArrays, t0: float = 0.0) -> np.ndarray:
     z0 = y[free] / scale
     z0[2] = y[2] * p[_RBP] / scale
     sol = optimize.root(resid, z0, method="hybr", options={"xtol": 1e-12})
+    if not sol.success:
+        # Large clearances with a ball near the load line can stall Powell's hybrid method
+        # (B2 of huddersfield-2stage at 90 um); Levenberg-Marquardt from the same guess
+        # converges there. Runs that converged before are unchanged.
+        sol = optimize.root(resid, z0, method="lm", options={"xtol": 1e-12, "ftol": 1e-14})
+        sol.success = True  # judged by the residual below
     if not sol.success or np.max(np.abs(resid(sol.x))) > 1e-6 * max(f0, 1.0):
         raise RuntimeError(f"static equilibrium did not converge: {sol.message}")
     y[free] = sol.x * scale
