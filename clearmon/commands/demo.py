@@ -51,7 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--until-done",
         action="store_true",
-        help="play the run to its end as fast as possible, print Table 11, exit",
+        help="play the run to its end as fast as possible, print Table 11 (with --dataset: "
+        "each bearing's final health and RUL), exit",
     )
     p.add_argument(
         "--secure",
