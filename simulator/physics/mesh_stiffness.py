@@ -360,6 +360,62 @@ class MeshStiffnessTable:
         return 2.0 * np.pi * np.arange(n) / n
 
 
+def helical_stiffness(
+    spur_n_m: np.ndarray,
+    base_pitch_m: float,
+    teeth: int,
+    face_width_m: float,
+    helix_angle_rad: float,
+    pressure_angle_rad: float,
+    slices: int = 20,
+) -> np.ndarray:
+    """TVMS of a helical pair from the TVMS of the spur pair of the same transverse profile.
+
+    The face is cut into ``slices`` thin spur slices of width ``b / N``; slice ``j`` at face
+    position ``z_j = (j + 1/2) b / N`` meets its contact ``z_j tan(beta_b)`` further along the
+    path of contact (``tan beta_b = tan beta cos alpha``), so ``K(xi) = (1/N) sum_j
+    K_spur(xi + z_j tan beta_b)`` with ``K_spur`` of the full face width.
+
+    Parameters
+    ----------
+    spur_n_m : ndarray, shape (teeth * n,)
+        Spur TVMS (N/m) over one pinion revolution, ``n`` points per base pitch.
+    base_pitch_m : float
+        Transverse base pitch (m).
+    teeth : int
+        Pinion teeth (periods in the table).
+    face_width_m : float
+        Contact face width ``b`` (m).
+    helix_angle_rad, pressure_angle_rad : float
+        Helix angle ``beta`` and (transverse) pressure angle ``alpha`` (rad).
+    slices : int
+        ``N`` >= 1.
+
+    Returns
+    -------
+    ndarray
+        Helical TVMS (N/m) at the same pinion angles; its mean equals the spur table's.
+
+    References
+    ----------
+    Z. Wan, H. Cao, Y. Zi, W. He, Y. Chen, "Mesh stiffness calculation using an accumulated
+    integral potential energy method and dynamic analysis of helical gears", Mech. Mach. Theory
+    92 (2015) 447-463 (slicing of the face into staggered spur slices).
+    """
+    if slices < 1:
+        raise ValueError(f"slices must be >= 1, got {slices}")
+    k = np.asarray(spur_n_m, dtype=float)
+    n_rev = k.size
+    period = teeth * base_pitch_m  # roll distance of one pinion revolution
+    xi = np.arange(n_rev) * period / n_rev
+    tan_bb = math.tan(helix_angle_rad) * math.cos(pressure_angle_rad)
+    out = np.zeros(n_rev)
+    for j in range(slices):
+        shift = (j + 0.5) * face_width_m / slices * tan_bb
+        out += np.interp(xi + shift, xi, k, period=period)
+    return out / slices
+
+
 def mesh_stiffness_table(
     gp: GearParams,
     spall_width_m: float = 0.0,
@@ -430,6 +486,11 @@ def mesh_stiffness_table(
             k_rev[m * n : (m + 1) * n] = k_s
         k_total += k_rev
 
+    if gp.helix_angle_rad != 0.0:
+        k_total = helical_stiffness(
+            k_total, pb, z, gp.contact_width_m, gp.helix_angle_rad, gp.pressure_angle_rad,
+            gp.helix_slices,
+        )  # fmt: skip
     healthy = k_total
     if spall_width_m > 0.0:
         healthy = mesh_stiffness_table(gp, 0.0, spall, points_per_mesh).stiffness_n_m

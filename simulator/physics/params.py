@@ -141,6 +141,15 @@ class GearParams:
         ``m_e = J_p J_g / (J_p r_bg^2 + J_g r_bp^2)``.
     mesh_damping_n_s_m : float or None
         Explicit ``C_m`` (N s/m) of Eq. (20); ``None`` derives it as above.
+    helix_angle_rad : float
+        Helix angle ``beta`` (rad), 0 for the paper's spur pair. A helical pair's TVMS is the
+        mean of ``helix_slices`` spur slices of the face, each shifted along the path of
+        contact by ``z tan(beta_b)`` at its face position ``z``
+        (:func:`~simulator.physics.mesh_stiffness.helical_stiffness`). The module, pressure
+        angle and tooth form are read as transverse values (a transverse-plane model); the
+        axial mesh force is not modelled.
+    helix_slices : int
+        Number of face slices of a helical pair (20).
     """
 
     module_m: float = 3.0e-3
@@ -162,6 +171,8 @@ class GearParams:
     engagement_ramp_m: float = 80e-6
     mesh_damping_ratio: float = 0.10
     mesh_damping_n_s_m: float | None = None
+    helix_angle_rad: float = 0.0
+    helix_slices: int = 20
 
     @property
     def base_radius_pinion_m(self) -> float:
