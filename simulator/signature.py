@@ -193,16 +193,21 @@ PINION_REF = (25, 1.56, 1.37e-3)
 MACHINE_GOLDEN = "signature_{machine}.json"
 #: Clearance of the other shaft's bearings in a per-bearing run (m): a mid-C3 value.
 OTHER_SHAFT_CLEARANCE_M = 18e-6
+#: Helix angle (deg) of the stages of a machine whose configuration does not give one. The
+#: paper calls the Sec. 4 gearboxes helical without the angle; 20 deg is assumed, the middle
+#: of the 15-25 deg usual for industrial single-helical gearing. Paper-spur: 0.
+HELIX_ANGLE_DEG = {"huddersfield-2stage": 20.0}
 
 
 def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[object, float, int]:
     """The 14-DOF model reduced to one stage of a machine, seen from one bearing.
 
-    The stage's tooth numbers (paper-spur module, face width and tooth form: the Huddersfield
-    rig's module is not given), gear bodies scaled from paper-spur's pinion as solid discs
-    (:data:`PINION_REF`), the bearing's own geometry on both shafts (ball mass from
-    :data:`STEEL_DENSITY_KG_M3`; Hertz constant and contact damping derived), the stage's
-    driver speed at the machine's reference speed, paper-spur's supports and 60 N m.
+    The stage's tooth numbers and helix angle (:data:`HELIX_ANGLE_DEG`; paper-spur module, face
+    width and tooth form: the Huddersfield rig's module is not given), gear bodies scaled from
+    paper-spur's pinion as solid discs (:data:`PINION_REF`), the bearing's own geometry on both
+    shafts (ball mass from :data:`STEEL_DENSITY_KG_M3`; Hertz constant and contact damping
+    derived), the stage's driver speed at the machine's reference speed, paper-spur's supports
+    and 60 N m.
 
     Returns
     -------
@@ -240,6 +245,7 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[object, float,
 
     gears = replace(
         g,
+        helix_angle_rad=math.radians(HELIX_ANGLE_DEG.get(machine.machine, 0.0)),
         teeth_pinion=zp,
         teeth_gear=zg,
         mass_pinion_kg=m0 * (zp / z0) ** 2,
@@ -304,7 +310,8 @@ def fit_stage_signature(
         cps.append(np.angle(np.mean(coup, axis=0)))
     meta = {
         "model": f"simulator.physics reduced to stage {stage_id} of {machine.machine}, "
-        f"bearing {bearing_id} geometry, {rpm:.2f} rpm, 60 N m",
+        f"bearing {bearing_id} geometry, {rpm:.2f} rpm, 60 N m, "
+        f"helix {math.degrees(params.gears.helix_angle_rad):g} deg",
         "output": f"vertical housing acceleration at model shaft {'I' if col == 0 else 'II'}",
         "cage_phases_rad": list(cage_phases),
         "duration_s": duration_s,

@@ -51,7 +51,14 @@ def test_per_shaft_clearance_and_options(tmp_path, capsys):
 @pytest.mark.parametrize(
     "extra, needle",
     [
-        (["--machine", "huddersfield-2stage", "--json"], "--machine"),
+        (["--machine", "cwru-de", "--json"], "--machine"),
+        (["--machine", "no-such-machine", "--json"], "--machine"),
+        (["--machine", "huddersfield-2stage", "--stage", "g99", "--json"], "--stage"),
+        (
+            ["--machine", "huddersfield-2stage", "--stage", "g56", "--bearing", "B1", "--json"],
+            "--bearing",
+        ),
+        (["--stage", "g12", "--json"], "--stage"),
         (["--clearance-um", "-5", "--json"], "--clearance-um"),
         (["--clearance-um", "abc", "--json"], "--clearance-um"),
         (["--clearance-um", "1,2,3", "--json"], "--clearance-um"),
@@ -69,6 +76,20 @@ def test_bad_values_exit_2_with_one_line(extra, needle, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert err.startswith("clearmon physics: error:") and needle in err
+
+
+def test_stage_model_of_a_geared_machine(capsys):
+    # huddersfield-2stage, stage g34 (13/59 teeth, driven by sh2 at 15.39 Hz) seen from B5
+    # (6207 on sh3, the driven shaft): mesh 13 x 15.3949 = 200.13 Hz; B5's BPFO from its
+    # geometry at the driven speed, 9/2 x 3.392 x (1 - 11.1125/53.5) = 12.09 Hz.
+    args = [*BASE, "--machine", "huddersfield-2stage", "--stage", "g34", "--bearing", "B5"]
+    assert main([*args, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert (doc["stage"], doc["bearing"]) == ("g34", "B5")
+    assert doc["speed_rpm"] == pytest.approx(1036.8 * 49 / 55, rel=1e-9)
+    assert doc["frequencies_hz"]["mesh_hz"] == pytest.approx(200.1338, abs=1e-3)
+    bpfo = 4.5 * (1036.8 / 60 * 49 / 55 * 13 / 59) * (1 - 11.1125 / 53.5)
+    assert doc["frequencies_hz"]["shaft2"]["bpfo_hz"] == pytest.approx(bpfo, rel=1e-9)
 
 
 def test_argparse_type_error_exits_2():

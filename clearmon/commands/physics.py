@@ -1,4 +1,11 @@
-"""``clearmon physics``: one run of the 14-DOF gearbox model written to a ``.npy`` file."""
+"""``clearmon physics``: one run of the 14-DOF gearbox model written to a ``.npy`` file.
+
+``--machine paper-spur`` (default) runs the paper's model. Any other geared machine (a preset
+or a TOML file) runs the model reduced to one of its stages, seen from one bearing
+(:func:`simulator.signature.stage_model`): ``--stage`` and ``--bearing`` choose them (default
+the first stage and the first bearing on one of its shafts); the speed defaults to the
+stage driver's at the machine's reference speed.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ from pathlib import Path
 NAME = "physics"
 HELP = "simulate one run of the 14-DOF gear-shaft-bearing-housing model (housing accelerations)"
 
-#: Machines the physics model has parameters for.
+#: The machine the physics model has its own parameters for (others: a stage reduction).
 MACHINES = ("paper-spur",)
 
 logger = logging.getLogger(__name__)
@@ -20,7 +27,13 @@ logger = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the ``physics`` flags."""
-    parser.add_argument("--machine", default="paper-spur", help="machine (only paper-spur)")
+    parser.add_argument(
+        "--machine",
+        default="paper-spur",
+        help="paper-spur, or a geared machine (preset or TOML): its stage model",
+    )
+    parser.add_argument("--stage", help="with a geared machine: the stage id")
+    parser.add_argument("--bearing", help="with a geared machine: the bearing id (on the stage)")
     parser.add_argument(
         "--clearance-um",
         default="30",
@@ -29,7 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spall-width-mm", type=float, default=0.0, help="pinion spall width")
     parser.add_argument("--duration-s", type=float, default=2.0, help="record length (s)")
     parser.add_argument("--fs", type=float, default=20480.0, help="sample rate (Hz)")
-    parser.add_argument("--rpm", type=float, default=1500.0, help="pinion speed (rev/min)")
+    parser.add_argument(
+        "--rpm", type=float, default=None, help="pinion speed (rev/min; paper-spur 1500)"
+    )
     parser.add_argument("--torque-nm", type=float, default=60.0, help="output torque (N m)")
     parser.add_argument("--seed", type=int, default=None, help="sets the starting cage angles")
     parser.add_argument(
@@ -60,20 +75,47 @@ def _clearances(text: str) -> tuple[float, float]:
     return vals[0] * 1e-6, vals[1] * 1e-6
 
 
+def _stage_model(args: argparse.Namespace):
+    """``(params, rpm, stage, bearing)`` of a geared machine's stage model."""
+    from schemas.errors import ConfigError
+    from schemas.machine import load_machine
+    from simulator.signature import stage_model
+
+    try:
+        m = load_machine(args.machine)
+    except ConfigError as exc:
+        raise _UsageError(f"--machine: {exc}") from None
+    if not m.stages:
+        raise _UsageError(f"--machine {args.machine!r} has no gear stages for the physics model")
+    stage = args.stage or m.stages[0].id
+    st = next((s for s in m.stages if s.id == stage), None)
+    if st is None:
+        raise _UsageError(f"--stage {stage!r} is not a stage of {m.machine}")
+    on = [b.id for b in m.bearings if b.shaft in (st.driver_shaft, st.driven_shaft)]
+    bearing = args.bearing or (on[0] if on else None)
+    if bearing not in on:
+        raise _UsageError(f"--bearing {bearing!r} is not on a shaft of stage {stage}: {on}")
+    try:
+        params, rpm, _ = stage_model(m, bearing, stage)
+    except ValueError as exc:
+        raise _UsageError(f"--bearing: {exc}") from None
+    return params, rpm, stage, bearing
+
+
 def _validate(args: argparse.Namespace) -> tuple[float, float]:
-    if args.machine not in MACHINES:
-        raise _UsageError(
-            f"--machine {args.machine!r} is not supported by the physics model "
-            f"(supported: {', '.join(MACHINES)})"
-        )
+    if args.machine in MACHINES and (args.stage or args.bearing):
+        raise _UsageError("--stage and --bearing are for a geared machine, not paper-spur")
     clear = _clearances(args.clearance_um)
+    if args.rpm is None:
+        args.rpm = 1500.0 if args.machine in MACHINES else None
     checks = (
         ("--spall-width-mm", args.spall_width_mm, 0.0 <= args.spall_width_mm < 50.0, "in [0, 50)"),
         ("--duration-s", args.duration_s, 0.0 < args.duration_s <= 600.0, "in (0, 600]"),
         ("--fs", args.fs, 1000.0 <= args.fs <= 200000.0, "in [1000, 200000] Hz"),
-        ("--rpm", args.rpm, 0.0 < args.rpm <= 6000.0, "in (0, 6000]"),
         ("--torque-nm", args.torque_nm, 0.0 < args.torque_nm <= 1000.0, "in (0, 1000]"),
     )
+    if args.rpm is not None:
+        checks += (("--rpm", args.rpm, 0.0 < args.rpm <= 6000.0, "in (0, 6000]"),)
     for flag, value, ok, rule in checks:
         if not (ok and math.isfinite(value)):
             raise _UsageError(f"{flag} must be {rule}, got {value}")
@@ -88,6 +130,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the simulation, write ``--out``, print ``--json``; 2 on bad input."""
     try:
         clearance = _validate(args)
+        stage = bearing = None
+        if args.machine not in MACHINES:
+            params, rpm, stage, bearing = _stage_model(args)
+            if args.rpm is None:
+                args.rpm = rpm
     except _UsageError as exc:
         print(f"clearmon physics: error: {exc}", file=sys.stderr)
         return 2
@@ -101,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         rng = np.random.default_rng(args.seed)
         phase = tuple(float(v) for v in rng.uniform(0.0, 2.0 * np.pi, size=2))
-    params = GearboxParams()
+    if args.machine in MACHINES:
+        params = GearboxParams()
     try:
         res = simulate(
             params,
@@ -113,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
             torque_nm=args.torque_nm,
             cage_phase_rad=phase,
         )
-    except PhysicsError as exc:
+    except (PhysicsError, RuntimeError) as exc:
         print(f"clearmon physics: error: {exc}", file=sys.stderr)
         return 2
     if args.out is not None:
@@ -129,6 +177,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         doc = {
             "machine": args.machine,
+            "stage": stage,
+            "bearing": bearing,
             "clearance_um": [c * 1e6 for c in res.clearance_m],
             "spall_width_mm": res.spall_width_m * 1e3,
             "duration_s": args.duration_s,
