@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import queue
 import re
 import signal
@@ -201,6 +202,7 @@ class MonitorCore:
         }
         self._resets: list[HealthReset] = []
         self._resets_lock = threading.Lock()
+        self._resumed: set[str] = set()
         #: Called with each reset applied (the monitor logs it).
         self.on_reset: Callable[[HealthReset], None] = lambda req: None
 
@@ -358,9 +360,35 @@ class MonitorCore:
             log.warning("health of bearing %s reset by %s: %s", req.bearing, req.by, req.reason)
             self.on_reset(req)
 
+    def resume(self, health: MachineHealth) -> None:
+        """Continue from a health state read back from the logs."""
+        self.health = health
+        self._resumed = set(health.last_t)
+
     def _with_health(
         self, bearing: str, start_ns: int, group: dict[str, tuple[IndicatorRecord, str | None]]
     ) -> list[IndicatorRecord]:
+        t = start_ns / 1e9
+        if t <= self.health.last_t.get(bearing, -math.inf):
+            if bearing in self._resumed:
+                # data older than the resumed state: another run replayed, not a continuation
+                log.warning(
+                    "bearing %s: window at %.3f s precedes the resumed health state (%.3f s): "
+                    "health restarts from a new baseline",
+                    bearing,
+                    t,
+                    self.health.last_t[bearing],
+                )
+                self.health.reset(bearing)
+                self.health.last_t.pop(bearing, None)
+            else:
+                # a window released after a later one (a lagging sensor): logged without
+                # health rather than feeding the tracker time backwards
+                with self.counters._lock:
+                    self.counters.windows_skipped["health_out_of_order"] += 1
+                self._resumed.discard(bearing)
+                return [rec for rec, _ in group.values()]
+        self._resumed.discard(bearing)
         h = self.health.update(
             bearing,
             start_ns / 1e9,
@@ -751,7 +779,7 @@ class Monitor:
         if s.log_dir is not None and s.load_history:
             resumed = resume_health(s.log_dir, m)
             if resumed is not None:
-                self.core.health = resumed
+                self.core.resume(resumed)
         self._storage = open_storage(
             s.log_dir,
             m,
