@@ -70,13 +70,17 @@ def test_make_demo_until_done(tmp_path):
 
     dataset = next((data / "datasets").iterdir())
     rows = list(analyze_paths([str(dataset)], load_machine("huddersfield-2stage")))
-    logged = {(r.bearing, r.window_start_ns): r.indicators.model_dump() for r in recs}
+    logged = {(r.bearing, r.window_start_ns): r for r in recs}
     assert len(rows) == 12
     for row in rows:
         t = datetime.fromisoformat(row["time"].replace("Z", "+00:00"))
         t_ns = round(t.timestamp() * 1e9)
         for bearing, values in row["bearings"].items():
-            assert logged[(bearing, t_ns)] == values
+            rec = logged[(bearing, t_ns)]
+            health = values.pop("health")
+            assert rec.indicators.model_dump() == values
+            # the same health code path: the same state (the ages differ only in origin)
+            assert rec.health is not None and rec.health.state == health["state"]
 
 
 def test_ctrl_c_stops_everything_cleanly(tmp_path):
