@@ -241,6 +241,8 @@ HONEST = {
     "control_bearings": ("B6",),
     # B5 (6207, BPFO 12.09 Hz, near the sensor) replaced half-way: clearance reset
     "replace_bearing": "B5",
+    # each bearing's sidebands from its own stage model, not from paper-spur's 6205
+    "signature": "own",
 }
 
 
