@@ -7,7 +7,8 @@ Room map:
                 numpy/scipy/numba only, no IO); ``simulate()`` gives housing
                 accelerations for one operating point (``docs/physics.md``)
 ``signature``   clearance signature measured on ``physics`` and reduced to a table
-``data``        golden files (the stored clearance signature)
+                (paper-spur's, and each bearing's of a machine from its stage model)
+``data``        golden files (the stored clearance signatures)
 ``synth``       run-to-failure dataset synthesis built on the signature
 ``evaluate``    Table 11 on a dataset with ground truth
 ``publisher``   replay / live publishers of records (dataset, recording, physics)

@@ -17,6 +17,14 @@ process) from a C3 starting value; the gears wear too. Each hourly record is a s
 Lines are placed on the record's frequency grid (``1 / record_s``, 0.05 Hz for 20 s records,
 well inside the indicators' search tolerance) and summed by one inverse FFT per record.
 Nothing here is tuned to favour an indicator: the choices are listed in ``docs/synth.md``.
+
+The defaults reproduce the first published dataset, whose Table 11 is confounded by its gear
+wear, its record-relative noise and its independent phases. :data:`HONEST` (``clearmon synth
+--honest``) removes them: no gear wear, fixed absolute noise, one cage angle per bearing and
+record shared by its carriers (kinematically locked lines share the record's start, so equal
+lines keep their relative phase), bearing slip, speed wander within a record, a control bearing
+of constant clearance, a bearing replaced half-way, and each bearing's signature from its own
+stage model. The ground truth goes to the manifest and to ``ground_truth.json``.
 """
 
 from __future__ import annotations
