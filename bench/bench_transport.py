@@ -8,7 +8,11 @@ bearings; 20 s windows), over TCP on loopback (shared memory as Zenoh's default 
 1. ``bare``: a Zenoh subscriber whose callback only counts frames and bytes (the ceiling).
 2. ``monitor_ingest``: a :class:`service.monitor.Monitor` with the publisher at ``max`` rate,
    without MCAP, indicators off (decode, validate, reorder, window) and on; and indicators
-   off with every frame logged to MCAP (zstd) in a temporary directory.
+   off with every frame logged to MCAP (zstd) in a temporary directory; and indicators off
+   over a secured link (``link="tls"``): the configs of ``clearmon deploy`` (TLS with mutual
+   TLS, passwords, the monitor's access control for the publisher, shared memory off),
+   against TCP with shared memory off too (``link="tcp-noshm"``, the same payload path
+   without TLS) and the default TCP run.
 3. ``realtime``: ``N`` sensors published at real time into a monitor with indicators on;
    the monitor keeps up when every window is computed, nothing is dropped and the backlog
    left after the publisher's last frame clears within one hop.
@@ -63,9 +67,12 @@ def _free_port() -> int:
 
 
 # ---- the publisher process --------------------------------------------------------------------
-def publisher_main(port: int, n_sensors: int, seconds: float, rate: str) -> dict[str, Any]:
-    """Publish ``seconds`` of frames for ``n_sensors`` sensors to ``tcp/127.0.0.1:port``."""
-    from service.zenoh_io import loopback_options, open_node
+def publisher_main(
+    port: int, n_sensors: int, seconds: float, rate: str, config: str | None = None
+) -> dict[str, Any]:
+    """Publish ``seconds`` of frames for ``n_sensors`` sensors to ``tcp/127.0.0.1:port``
+    (or as the Zenoh ``config`` file says)."""
+    from service.zenoh_io import TransportOptions, loopback_options, open_node
 
     rng = np.random.default_rng(0)
     n = round(FRAME_S * FS)
@@ -73,7 +80,12 @@ def publisher_main(port: int, n_sensors: int, seconds: float, rate: str) -> dict
     n_frames = round(seconds / FRAME_S)
     t_start = 1_700_000_000 * 10**9
     behind = 0.0
-    with open_node(loopback_options(port, serve=False)) as node:
+    opts = (
+        TransportOptions(mode=None, config_file=config)
+        if config
+        else loopback_options(port, serve=False)
+    )
+    with open_node(opts) as node:
         pubs = [node.publisher(keys.frames("bench", f"s{i:03d}")) for i in range(n_sensors)]
         deadline = time.monotonic() + 30
         while not all(p.matching for p in pubs):
@@ -100,7 +112,9 @@ def publisher_main(port: int, n_sensors: int, seconds: float, rate: str) -> dict
     return {"frames": n_frames * n_sensors, "wall_s": wall, "max_behind_s": behind}
 
 
-def _spawn_publisher(port: int, n_sensors: int, seconds: float, rate: str) -> subprocess.Popen:
+def _spawn_publisher(
+    port: int, n_sensors: int, seconds: float, rate: str, config: str | None = None
+) -> subprocess.Popen:
     return subprocess.Popen(
         [
             sys.executable,
@@ -111,6 +125,7 @@ def _spawn_publisher(port: int, n_sensors: int, seconds: float, rate: str) -> su
             str(n_sensors),
             str(seconds),
             rate,
+            *(["--publisher-config", config] if config else []),
         ],
         cwd=REPO,
         stdout=subprocess.PIPE,
@@ -161,11 +176,52 @@ def bare(n_sensors: int, seconds: float) -> dict[str, Any]:
     }
 
 
+def _secured(directory: Path, port: int) -> tuple[Any, str]:
+    """The monitor's transport and the publisher's config file of a secured loopback link."""
+    from service.security.certs import write_credentials
+    from service.security.identities import make_identity
+    from service.security.zenoh_config import ProcessSpec, write_zenoh_config
+    from service.zenoh_io import TransportOptions
+
+    write_credentials(directory, ["bench-monitor", "bench-sim"])
+    ep = f"tls/127.0.0.1:{port}"
+    sim = (make_identity("bench-sim", "sensor", "bench"),)
+    mon_cfg, sim_cfg = directory / "monitor.json5", directory / "sim.json5"
+    write_zenoh_config(
+        ProcessSpec("monitor", "bench-monitor", directory, "bench", listen=(ep,), identities=sim),
+        mon_cfg,
+    )
+    write_zenoh_config(
+        ProcessSpec("sensor", "bench-sim", directory, "bench", connect=(ep,)), sim_cfg
+    )
+    return TransportOptions(mode=None, config_file=str(mon_cfg)), str(sim_cfg)
+
+
+def _tcp_no_shm(directory: Path, port: int) -> tuple[Any, str]:
+    """The monitor's transport and the publisher's config file: TCP, shared memory off."""
+    from service.zenoh_io import TransportOptions
+
+    directory.mkdir(parents=True, exist_ok=True)
+    off = {"transport/shared_memory/enabled": False}
+    ep = f"tcp/127.0.0.1:{port}"
+    cfg = {
+        "mode": "peer",
+        "connect": {"endpoints": [ep]},
+        "listen": {"endpoints": []},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"shared_memory": {"enabled": False}},
+    }
+    (directory / "sim.json5").write_text(json.dumps(cfg))
+    return TransportOptions(listen=(ep,), serve=True, extra=off), str(directory / "sim.json5")
+
+
 def monitor_ingest(
-    n_sensors: int, seconds: float, indicators: bool, log: bool = False
+    n_sensors: int, seconds: float, indicators: bool, log: bool = False, link: str = "tcp"
 ) -> dict[str, Any]:
     """A monitor fed at ``max`` rate: frames/s and MB/s from first frame to last processed
-    (``log``: writing every frame and record to MCAP in a temporary directory)."""
+    (``log``: writing every frame and record to MCAP in a temporary directory; ``link``:
+    ``tcp`` as by default, ``tcp-noshm`` with shared memory off, ``tls`` as ``clearmon
+    deploy`` configures it)."""
     import tempfile
 
     from service.monitor import Monitor, MonitorSettings
@@ -174,16 +230,21 @@ def monitor_ingest(
     port = _free_port()
     machine = bench_machine(n_sensors)
     total = n_sensors * round(seconds / FRAME_S)
-    tmp = tempfile.TemporaryDirectory(prefix="clearmon-bench-") if log else None
+    tmp = tempfile.TemporaryDirectory(prefix="clearmon-bench-") if log or link != "tcp" else None
+    transport, pub_config = loopback_options(port, serve=True), None
+    if link != "tcp":
+        assert tmp is not None
+        setup = {"tls": _secured, "tcp-noshm": _tcp_no_shm}[link]
+        transport, pub_config = setup(Path(tmp.name) / "link", port)
     settings = MonitorSettings(
         monitor_id="bench",
         status_interval_s=3600,
         compute_indicators=indicators,
-        log_dir=Path(tmp.name) if tmp is not None else None,
+        log_dir=Path(tmp.name) / "logs" if log and tmp is not None else None,
         load_history=False,
     )
-    with Monitor(machine, loopback_options(port, serve=True), settings) as mon:
-        proc = _spawn_publisher(port, n_sensors, seconds, "max")
+    with Monitor(machine, transport, settings) as mon:
+        proc = _spawn_publisher(port, n_sensors, seconds, "max", pub_config)
         deadline = time.monotonic() + 600
         while time.monotonic() < deadline:
             c = mon.core.counters.snapshot()
@@ -201,6 +262,7 @@ def monitor_ingest(
     return {
         "indicators": indicators,
         "mcap": log,
+        "link": link,
         "frames": c["frames_received"],
         "dropped": c["frames_dropped"],
         "windows": c["windows_computed"]
@@ -268,12 +330,15 @@ def run(quick: bool = False) -> dict[str, Any]:
     logging.getLogger("service").setLevel(logging.WARNING)
     n_ingest, s_ingest = (20, 20.0) if quick else (40, 40.0)
     repeat = 5
-    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in ("bare", "plain", "logged", "full")}
+    names = ("bare", "plain", "logged", "full", "tcp_noshm", "tls")
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in names}
     for _ in range(repeat):  # interleaved, so a noisy neighbour hits every variant alike
         runs["bare"].append(bare(n_ingest, s_ingest))
         runs["plain"].append(monitor_ingest(n_ingest, s_ingest, indicators=False))
         runs["logged"].append(monitor_ingest(n_ingest, s_ingest, indicators=False, log=True))
         runs["full"].append(monitor_ingest(n_ingest, s_ingest, indicators=True))
+        runs["tcp_noshm"].append(monitor_ingest(n_ingest, s_ingest, False, link="tcp-noshm"))
+        runs["tls"].append(monitor_ingest(n_ingest, s_ingest, False, link="tls"))
 
     def median_run(name: str) -> dict[str, Any]:
         """The run with the median frames/s, with the spread over all runs."""
@@ -284,11 +349,12 @@ def run(quick: bool = False) -> dict[str, Any]:
         out["repeat"] = len(rs)
         return out
 
-    def ratio(name: str) -> dict[str, float]:
-        """Median, min and max over repeats of frames/s against the bare run of that repeat."""
+    def ratio(name: str, against: str = "bare") -> dict[str, float]:
+        """Median, min and max over repeats of frames/s against the ``against`` run of that
+        repeat (default the bare subscriber)."""
         rs = [
             r["frames_per_s"] / max(b["frames_per_s"], 1)
-            for r, b in zip(runs[name], runs["bare"], strict=True)
+            for r, b in zip(runs[name], runs[against], strict=True)
         ]
         return {
             "median": round(statistics.median(rs), 3),
@@ -296,7 +362,7 @@ def run(quick: bool = False) -> dict[str, Any]:
             "max": round(max(rs), 3),
         }
 
-    b, plain, logged, full = (median_run(k) for k in ("bare", "plain", "logged", "full"))
+    b, plain, logged, full, noshm, tls = (median_run(k) for k in names)
     rt_counts = [100] if quick else [100, 150]
     rt = [realtime(n, 21.0 if quick else 41.0) for n in rt_counts]
     out = {
@@ -305,6 +371,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         "monitor_no_indicators": plain,
         "monitor_no_indicators_mcap": logged,
         "monitor": full,
+        "monitor_no_indicators_tcp_noshm": noshm,
+        "monitor_no_indicators_tls": tls,
+        "ratio_tls_over_tcp_noshm": ratio("tls", against="tcp_noshm"),
+        "ratio_tls_over_tcp": ratio("tls", against="plain"),
         "ratio_no_indicators": ratio("plain"),
         "ratio_no_indicators_mcap": ratio("logged"),
         "ratio": ratio("full"),
@@ -323,10 +393,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true")
     p.add_argument("--publisher", nargs=4, metavar=("PORT", "N", "SECONDS", "RATE"))
+    p.add_argument("--publisher-config", default=None, metavar="FILE")
     args = p.parse_args(argv)
     if args.publisher:
         port, n, sec, rate = args.publisher
-        res = publisher_main(int(port), int(n), float(sec), rate)
+        res = publisher_main(int(port), int(n), float(sec), rate, args.publisher_config)
         sys.stdout.write(json.dumps(res) + "\n")
         return 0
     logging.basicConfig(level=logging.WARNING)

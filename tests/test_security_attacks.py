@@ -17,8 +17,9 @@ should fail at the link (no credentials, a certificate but no password, a wrong 
 certificate of another CA, plain TCP to the TLS port) must not even open a session; attacks
 by authenticated identities (a sensor outside its sensors or machine, a sensor forging
 indicators, the API publishing frames) open a session that is connected, and are dropped by
-access control. Then the legitimate sensor streams three windows: every one is computed,
-equal to ``analyze_array`` on the same samples, and the observer gets their records.
+access control. The listener's admin space (``@/**``) answers no identity. Then the
+legitimate sensor streams three windows: every one is computed, equal to ``analyze_array``
+on the same samples, and the observer gets their records.
 """
 
 from __future__ import annotations
@@ -260,6 +261,11 @@ def test_attacks_deliver_nothing_and_the_sensor_every_window(plant, tmp_path: Pa
             ]
 
         assert wait_for(lambda: alive() == [keys.alive(MACHINE_ID, "mon-a")], 15.0), alive()
+        # the listener's admin space (its config, links, peers) answers nobody: only the
+        # observer's own session replies to a query on @/**
+        own = f"@/{observer.zid()}/"
+        admin = [str(r.ok.key_expr) for r in observer.get("@/**", timeout=1.0) if r.ok]
+        assert all(k.startswith(own) for k in admin), admin
 
         x_bad = signal_of(5 * N, seed=99)
         bad_frames = frames_of(x_bad, "acc1", T0 - 3600 * 10**9, seq0=10_000)
