@@ -27,6 +27,7 @@ def tables(tmp_path_factory):
         "default": SynthParams(),
         "gear_wear_0": SynthParams(gear_wear_end=0.0),
         "fair": SynthParams(**FAIR, control_bearings=("B6",), replace_bearing="B5"),
+        "own": SynthParams(**FAIR, signature="own"),
     }
     for name, p in variants.items():
         d = tmp_path_factory.mktemp(name)
@@ -86,3 +87,20 @@ class TestFairSynthesis:
         # clearance (docs/synth.md), and MSB-SE's median changes by 1.01x at the replacement.
         r = tables["fair"]["_meta"]["replacement_ratio"]["B5"]
         assert 0.8 < r["msb_se"] < 1.25
+
+
+class TestOwnSignatures:
+    """Gear wear 0, fixed noise, shared phases, each bearing's signature from its stage model."""
+
+    def test_msb_se_is_not_ahead_of_the_envelope(self, tables):
+        # |rho(c)| MSB-SE against the fair envelope, 120 records: 0.10/0.13, 0.15/0.15,
+        # 0.08/0.26, 0.45/0.45, 0.05/0.07 (838: 0.07/0.10 .. 0.60/0.55, B6 0.78/0.87)
+        t = tables["own"]
+        for b in ("B1", "B2", "B3", "B4", "B5", "B6"):
+            assert abs(rho(t, b)) <= abs(rho(t, b, "bpfo_envelope_fair")) + 0.15
+
+    def test_b5_falls_with_clearance_in_both(self, tables):
+        # B5's stage model on g34 gives |U|+|L| 0.31 at 20 um and 0.10 at 40 um: both
+        # indicators fall as it wears (120 records: -0.45 and -0.45; 838: -0.60 and -0.55)
+        t = tables["own"]
+        assert rho(t, "B5") < -0.3 and rho(t, "B5", "bpfo_envelope") < -0.3
