@@ -289,3 +289,17 @@ class TestCommand:
         assert main([*argv, "--connect", "tcp/127.0.0.1:7447", "--out", out]) == 2
         assert "is not TLS" in capsys.readouterr().err
         assert not Path(out).exists()
+
+
+class TestBench:
+    @pytest.mark.parametrize("link", ["tcp-noshm", "tls"])
+    def test_ingest_over_each_link_delivers_every_frame(self, link: str) -> None:
+        """``bench_transport``'s secured link (and its TCP baseline) carries every frame."""
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the bench/ package
+        from bench.bench_transport import monitor_ingest
+
+        r = monitor_ingest(2, 1.0, indicators=False, link=link)
+        assert r["link"] == link and r["frames"] == 20 and not r["dropped"], r
+        assert r["frames_per_s"] > 0
