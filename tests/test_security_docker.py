@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -233,3 +234,39 @@ def test_docker_compose_accepts_the_override(tmp_path: Path) -> None:
     assert "--tls-cert" in services["api"]["command"]
     targets = {v["target"] for v in services["monitor-gearbox"]["volumes"]}
     assert IN_IMAGE in targets and "/var/lib/clearmon/logs" in targets
+
+
+def test_the_commands_of_docs_deploy_md_run(tmp_path: Path) -> None:
+    """``docs/deploy.md``'s "The commands": steps 1-3 run as written (in a temporary folder);
+    the command lines of step 4 parse, and every file they name was written."""
+    text = (REPO / "docs" / "deploy.md").read_text()
+    block = text.split("### The commands", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
+    setup, run = block.split("# 4.", 1)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "clearmon").write_text(SHIM.format(python=sys.executable))
+    (bin_dir / "clearmon").chmod(0o755)
+    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}"}
+    r = subprocess.run(
+        ["sh", "-eu", "-c", setup], capture_output=True, text=True, env=env, cwd=tmp_path
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = run.replace("\\\n", " ").splitlines()[1:]
+    commands = [shlex.split(ln) for ln in lines if ln.strip()]
+    assert [c[0] for c in commands] == ["zenohd", "clearmon", "clearmon", "clearmon"]
+    assert commands[0] == ["zenohd", "-c", "router.json5"]
+    for words in commands[1:]:
+        args = build_parser().parse_args(words[1:])
+        assert (tmp_path / args.zenoh_config).is_file(), words
+        for f in (getattr(args, "tls_cert", None), getattr(args, "tls_key", None)):
+            assert f is None or (tmp_path / f).is_file(), f
+    router = read_config(tmp_path / "router.json5")
+    assert {s["id"] for s in router["access_control"]["subjects"]} == {
+        "sim-gearbox",
+        "monitor-gearbox",
+        "api",
+    }
+    for name in ("router", "sim-gearbox", "monitor-gearbox", "api"):
+        zenoh.Config.from_file(str(tmp_path / f"{name}.json5"))  # Zenoh accepts each file
+    sim = read_config(tmp_path / "sim-gearbox.json5")
+    assert sim["connect"]["endpoints"] == ["tls/router.plant.local:7447"]
