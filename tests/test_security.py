@@ -9,14 +9,16 @@ listener's access control is checked when a session opens, so one is opened).
 
 from __future__ import annotations
 
+import copy
 import ipaddress
 import json
 import stat
+import time
 from pathlib import Path
 
 import pytest
 import zenoh
-from _util import free_port
+from _util import free_port, wait_for
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
@@ -34,7 +36,12 @@ from service.security.identities import (
     load_identities,
     make_identity,
 )
-from service.security.zenoh_config import ConfigError, ProcessSpec, zenoh_config
+from service.security.zenoh_config import (
+    ConfigError,
+    ProcessSpec,
+    write_zenoh_config,
+    zenoh_config,
+)
 
 PLANT = (
     make_identity("sim-a", "sensor", "rig-a", ["acc1", "acc2"]),
@@ -303,3 +310,37 @@ class TestBench:
         r = monitor_ingest(2, 1.0, indicators=False, link=link)
         assert r["link"] == link and r["frames"] == 20 and not r["dropped"], r
         assert r["frames_per_s"] > 0
+
+
+def test_server_side_tls_only_still_authenticates_and_filters(creds: Path) -> None:
+    """``--no-mtls``: clients show no certificate, but a password is still required and the
+    access control (matching user names only) still drops a sensor's foreign frames."""
+    ep = f"tls/127.0.0.1:{free_port()}"
+    spec = ProcessSpec("router", "router", creds, listen=(ep,), identities=PLANT, mtls=False)
+    write_zenoh_config(spec, creds.parent / "router.json5")
+    lis_cfg = read_config(creds.parent / "router.json5")
+    assert "cert_common_names" not in lis_cfg["access_control"]["subjects"][0]
+    got: list[str] = []
+    listener = zenoh.open(zenoh.Config.from_json5(json.dumps(lis_cfg)))
+    try:
+        listener.declare_subscriber("clearmon/**", lambda s: got.append(str(s.key_expr)))
+        sim = zenoh_config(
+            ProcessSpec("sensor", "sim-a", creds, machine="rig-a", connect=(ep,), mtls=False)
+        )
+        assert "connect_certificate" not in sim["transport"]["link"]["tls"]
+        bad = copy.deepcopy(sim)
+        bad["transport"]["auth"]["usrpwd"]["password"] = "guess"
+        bad["connect"]["timeout_ms"] = 1000
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(zenoh.Config.from_json5(json.dumps(bad)))
+        s = zenoh.open(zenoh.Config.from_json5(json.dumps(sim)))
+        try:
+            for key in ("clearmon/rig-b/acc1/frames", "clearmon/rig-a/acc1/frames"):
+                s.put(key, b"x")
+            assert wait_for(lambda: got, 5.0)
+            time.sleep(0.3)
+        finally:
+            s.close()
+        assert got == ["clearmon/rig-a/acc1/frames"]
+    finally:
+        listener.close()
