@@ -1,6 +1,6 @@
 """``service.security`` and ``clearmon deploy``: certificates, identities, ACL and configs.
 
-Fast tests, no network beyond one loopback listener: the certificates chain to the CA with
+Fast tests, no network beyond loopback listeners: the certificates chain to the CA with
 the names and usages TLS needs; files holding secrets are private; the identities file is
 validated with messages that name the rule; the access control has exactly the grants of
 each role; the configs ``clearmon deploy config`` writes are accepted by Zenoh itself (a
