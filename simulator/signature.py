@@ -260,6 +260,99 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[object, float,
     return replace(base, bearing=bearing, gears=gears), rpm, col
 
 
+def _stage_gears(machine, st, base_gears):
+    """GearParams of a stage: its teeth and helix, bodies scaled as discs (see stage_model)."""
+    from dataclasses import replace
+
+    z0, m0, j0 = PINION_REF
+    g = base_gears
+    zp, zg = st.driver_teeth, st.driven_teeth
+
+    def root(z: int) -> float:
+        return 0.5 * g.module_m * z - g.dedendum_coef * g.module_m
+
+    return replace(
+        g,
+        helix_angle_rad=math.radians(HELIX_ANGLE_DEG.get(machine.machine, 0.0)),
+        teeth_pinion=zp,
+        teeth_gear=zg,
+        mass_pinion_kg=m0 * (zp / z0) ** 2,
+        mass_gear_kg=m0 * (zg / z0) ** 2,
+        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4,
+        inertia_gear_kg_m2=j0 * (zg / z0) ** 4,
+        bore_radius_pinion_m=min(g.bore_radius_pinion_m, 0.7 * root(zp)),
+        bore_radius_gear_m=min(g.bore_radius_gear_m, 0.7 * root(zg)),
+    )
+
+
+def _bearing_params(machine, bearing_id: str, base):
+    from dataclasses import replace
+
+    b = machine.bearing(bearing_id)
+    if b.n_balls is None or b.ball_diameter_mm is None or b.pitch_diameter_mm is None:
+        raise ValueError(f"bearing {bearing_id} needs n_balls, ball and pitch diameter")
+    d = b.ball_diameter_mm * 1e-3
+    return replace(
+        base,
+        n_balls=b.n_balls,
+        ball_diameter_m=d,
+        pitch_diameter_m=b.pitch_diameter_mm * 1e-3,
+        ball_mass_kg=STEEL_DENSITY_KG_M3 * math.pi * d**3 / 6.0,
+    )
+
+
+def train_model(machine) -> tuple[object, float, list[str], list[str]]:
+    """The coupled lumped model of a whole geared machine (:mod:`simulator.physics.geartrain`).
+
+    The stages must form a chain from the reference shaft. Each stage as in
+    :func:`stage_model` (teeth, helix, disc-scaled bodies, paper-spur module and tooth form),
+    the shafts on one horizontal line (every other stage mirrored, so the loads of the two
+    stages on an intermediate shaft add vertically); each configured bearing with its own
+    geometry on its shaft, paper-spur's supports; shafts without a configured bearing on a
+    linear support.
+
+    Returns
+    -------
+    params : TrainParams
+    speed_rpm : float
+        Reference (input) shaft speed (rpm).
+    shafts : list of str
+        Shaft ids in model order (0 = the reference shaft).
+    bearings : list of str
+        Bearing ids in model order (the columns of the result).
+
+    Raises
+    ------
+    ValueError
+        If the stages are not a chain from the reference shaft, or a bearing lacks geometry.
+    """
+    from simulator.physics import GearboxParams
+    from simulator.physics.geartrain import TrainBearing, TrainParams, TrainStage
+
+    base = GearboxParams()
+    shafts = [machine.reference_shaft]
+    stages = []
+    remaining = list(machine.stages)
+    while remaining:
+        nxt = [st for st in remaining if st.driver_shaft == shafts[-1]]
+        if len(nxt) != 1:
+            raise ValueError(f"machine {machine.machine}: stages are not a chain from {shafts[0]}")
+        st = nxt[0]
+        remaining.remove(st)
+        shafts.append(st.driven_shaft)
+        k = len(shafts) - 2
+        # shafts on one horizontal line: each next stage's driver turns the other way
+        stages.append(TrainStage(k, k + 1, _stage_gears(machine, st, base.gears), k % 2 == 1))
+    idx = {s: i for i, s in enumerate(shafts)}
+    bearings = [b for b in machine.bearings if b.shaft in idx]
+    tb = tuple(
+        TrainBearing(idx[b.shaft], _bearing_params(machine, b.id, base.bearing), base.support)
+        for b in bearings
+    )
+    tp = TrainParams(n_shafts=len(shafts), stages=tuple(stages), bearings=tb)
+    return tp, machine.reference_speed_rpm, shafts, [b.id for b in bearings]
+
+
 def fit_stage_signature(
     machine,
     bearing_id: str,

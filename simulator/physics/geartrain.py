@@ -64,11 +64,18 @@ __all__ = [
 
 @dataclass(frozen=True)
 class TrainStage:
-    """One gear stage: ``gears`` gives its teeth (pinion = driver), helix and bodies."""
+    """One gear stage: ``gears`` gives its teeth (pinion = driver), helix and bodies.
+
+    ``mirror``: the stage's line of action is the paper's reflected in the vertical (``x``)
+    direction, as for the next stage of shafts on one horizontal line, whose driver turns the
+    other way (its vertical mesh load then adds to the previous stage's on the shared shaft
+    instead of cancelling it).
+    """
 
     driver: int
     driven: int
     gears: GearParams
+    mirror: bool = False
 
 
 @dataclass(frozen=True)
@@ -208,7 +215,7 @@ def _pack(
         gp = GearboxParams(gears=g)
         st_i[i] = st.driver, st.driven
         st_f[i] = (
-            math.cos(g.pressure_angle_rad),
+            (-1.0 if st.mirror else 1.0) * math.cos(g.pressure_angle_rad),
             math.sin(g.pressure_angle_rad),
             g.base_radius_pinion_m,
             g.base_radius_gear_m,
