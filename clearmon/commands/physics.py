@@ -1,10 +1,12 @@
 """``clearmon physics``: one run of the 14-DOF gearbox model written to a ``.npy`` file.
 
 ``--machine paper-spur`` (default) runs the paper's model. Any other geared machine (a preset
-or a TOML file) runs the model reduced to one of its stages, seen from one bearing
-(:func:`simulator.signature.stage_model`): ``--stage`` and ``--bearing`` choose them (default
-the first stage and the first bearing on one of its shafts); the speed defaults to the
-stage driver's at the machine's reference speed.
+or a TOML file) runs the coupled model of the whole machine
+(:func:`simulator.signature.train_model`, :mod:`simulator.physics.geartrain`): one column per
+bearing, ``--clearance-um`` one value or one per bearing, the speed the reference shaft's.
+With ``--stage`` / ``--bearing`` it runs instead the model reduced to one stage, seen from one
+bearing (:func:`simulator.signature.stage_model`); the speed then defaults to the stage
+driver's.
 """
 
 from __future__ import annotations
@@ -108,6 +110,11 @@ def _validate(args: argparse.Namespace) -> tuple[float, float]:
     clear = _clearances(args.clearance_um)
     if args.rpm is None:
         args.rpm = 1500.0 if args.machine in MACHINES else None
+    _validate_common(args)
+    return clear
+
+
+def _validate_common(args: argparse.Namespace) -> None:
     checks = (
         ("--spall-width-mm", args.spall_width_mm, 0.0 <= args.spall_width_mm < 50.0, "in [0, 50)"),
         ("--duration-s", args.duration_s, 0.0 < args.duration_s <= 600.0, "in (0, 600]"),
@@ -123,11 +130,12 @@ def _validate(args: argparse.Namespace) -> tuple[float, float]:
         raise _UsageError("give --out FILE.npy and/or --json")
     if args.out is not None and not args.out.parent.exists():
         raise _UsageError(f"--out directory does not exist: {args.out.parent}")
-    return clear
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation, write ``--out``, print ``--json``; 2 on bad input."""
+    if args.machine not in MACHINES and not (args.stage or args.bearing):
+        return _run_train(args)
     try:
         clearance = _validate(args)
         stage = bearing = None
@@ -192,6 +200,94 @@ def run(args: argparse.Namespace) -> int:
             "units": "m/s^2",
             "out": str(args.out) if args.out is not None else None,
             "frequencies_hz": res.frequencies.as_dict(),
+        }
+        print(json.dumps(doc, indent=2))
+    return 0
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    """The coupled model of a whole geared machine: one column per bearing."""
+    import numpy as np
+
+    from schemas.errors import ConfigError
+    from schemas.machine import load_machine
+    from simulator.physics import PhysicsError
+    from simulator.physics.geartrain import simulate_train
+    from simulator.signature import train_model
+
+    try:
+        try:
+            m = load_machine(args.machine)
+        except ConfigError as exc:
+            raise _UsageError(f"--machine: {exc}") from None
+        if not m.stages:
+            raise _UsageError(
+                f"--machine {args.machine!r} has no gear stages for the physics model"
+            )
+        try:
+            tp, rpm, shafts, bearings = train_model(m)
+        except ValueError as exc:
+            raise _UsageError(f"--machine: {exc}") from None
+        try:
+            vals = [float(v) * 1e-6 for v in str(args.clearance_um).split(",")]
+        except ValueError:
+            raise _UsageError(
+                f"--clearance-um must be numbers, got {args.clearance_um!r}"
+            ) from None
+        if len(vals) not in (1, len(bearings)) or not all(0 <= v <= 500e-6 for v in vals):
+            raise _UsageError(
+                f"--clearance-um must be one value or {len(bearings)} ({', '.join(bearings)}) "
+                f"in [0, 500] um, got {args.clearance_um}"
+            )
+        args.rpm = rpm if args.rpm is None else args.rpm
+        _validate_common(args)
+    except _UsageError as exc:
+        print(f"clearmon physics: error: {exc}", file=sys.stderr)
+        return 2
+    if args.seed is None:
+        phase = np.zeros(len(bearings))
+    else:
+        phase = np.random.default_rng(args.seed).uniform(0.0, 2.0 * np.pi, size=len(bearings))
+    try:
+        res = simulate_train(
+            tp,
+            np.array(vals) if len(vals) > 1 else vals[0],
+            duration_s=args.duration_s,
+            fs_hz=args.fs,
+            speed_rpm=args.rpm,
+            torque_nm=args.torque_nm,
+            cage_phase_rad=phase,
+        )
+    except (PhysicsError, RuntimeError) as exc:
+        print(f"clearmon physics: error: {exc}", file=sys.stderr)
+        return 2
+    rt = (args.duration_s + tp.integration.settle_s) / max(res.wall_s, 1e-9)
+    if args.out is not None:
+        np.save(args.out, res.accel)
+        logger.info(
+            "wrote %s: %s at %g Hz (%.1fx real time)", args.out, res.accel.shape, args.fs, rt
+        )
+    if args.json:
+        doc = {
+            "machine": m.machine,
+            "model": "coupled",
+            "columns": bearings,
+            "shafts": shafts,
+            "clearance_um": [round(v * 1e6, 9) for v in np.broadcast_to(vals, (len(bearings),))],
+            "duration_s": args.duration_s,
+            "fs_hz": args.fs,
+            "speed_rpm": args.rpm,
+            "torque_nm": args.torque_nm,
+            "seed": args.seed,
+            "cage_phase_rad": [float(v) for v in phase],
+            "units": "m/s^2",
+            "real_time_factor": rt,
+            "out": str(args.out) if args.out is not None else None,
+            "frequencies_hz": {
+                "shafts": dict(zip(shafts, res.shaft_hz.tolist(), strict=True)),
+                "meshes": dict(zip([s.id for s in m.stages], res.mesh_hz.tolist(), strict=True)),
+                "bpfo": dict(zip(bearings, res.bpfo_hz.tolist(), strict=True)),
+            },
         }
         print(json.dumps(doc, indent=2))
     return 0
