@@ -9,9 +9,12 @@ Figures (``run(quick)`` returns them as a dict, ``python bench/bench_physics.py`
   for a few hundred steps (the baseline measured in the same run);
 - ``kernel_vs_python``: ratio of the two;
 - ``batch_loop_x_realtime`` / ``batch_pool_x_realtime``: a small batch of operating points in a
-  loop and over a 2-process pool (simulated seconds of the whole batch per wall second).
+  loop and over a 2-process pool (simulated seconds of the whole batch per wall second);
+- ``two_stage_x_realtime``: the coupled model of ``huddersfield-2stage`` (5 shafts, 4 stages,
+  6 bearings, 39 DOF; :mod:`simulator.physics.geartrain`), one run end to end (median of 5,
+  with min and max).
 
-The goal is >= 5x real time for one gearbox on one core.
+The goals are >= 5x real time for one gearbox on one core, and >= 2x for the two-stage rig.
 """
 
 from __future__ import annotations
@@ -100,6 +103,18 @@ def run(quick: bool = False) -> dict:
         total = sum(pool.starmap(_one, [(c, duration) for c in clearances]))
     pooled = total / (time.perf_counter() - t)
 
+    from schemas.machine import load_machine
+    from simulator.physics.geartrain import simulate_train
+    from simulator.signature import train_model
+
+    tp, rpm, _, _ = train_model(load_machine("huddersfield-2stage"))
+    simulate_train(tp, 20e-6, duration_s=0.05, fs_hz=FS, speed_rpm=rpm)  # compile
+    trains = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        simulate_train(tp, 20e-6, duration_s=duration, fs_hz=FS, speed_rpm=rpm)
+        trains.append((duration + tp.integration.settle_s) / (time.perf_counter() - t))
+
     return {
         "fs_hz": FS,
         "steps_per_sample": 4,
@@ -116,6 +131,9 @@ def run(quick: bool = False) -> dict:
         "batch_size": len(clearances),
         "batch_loop_x_realtime": loop,
         "batch_pool_x_realtime": pooled,
+        "two_stage_x_realtime": statistics.median(trains),
+        "two_stage_x_realtime_min": min(trains),
+        "two_stage_x_realtime_max": max(trains),
     }
 
 
