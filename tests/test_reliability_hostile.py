@@ -236,6 +236,11 @@ class TestCoreRules:
         order = [k for k in range(len(f)) if k != 3]
         order.insert(20, 3)
         recs = [r for k in order for r in core.handle(f[k])[1]]
+        # acc2 and acc3 watch the same bearings but stay silent: the health join holds at most
+        # its last max_pending windows for them; close() releases them (nothing is lost)
+        held = core.close()
+        assert 0 < len(held) <= 2 * 4
+        recs += held
         c = core.counters.snapshot()
         assert c["frames_dropped"] == {"late_or_duplicate": 1}
         assert c["gaps"] == {"missing_seq": 1} and c["frames_missing"] == 1
@@ -257,7 +262,7 @@ class TestCoreRules:
         assert core.counters.snapshot()["gaps"] == {"rate_change": 399}
         # the configured rate still works after the churn
         x = gear_signal(int(1.0 * FS), FS)
-        recs = [r for raw in frames(x, "acc1") for r in core.handle(raw)[1]]
+        recs = [r for raw in frames(x, "acc1") for r in core.handle(raw)[1]] + core.close()
         assert {(r.sensor, r.window_start_ns, r.bearing): r.indicators for r in recs} == (
             expected_records(x, "acc1", T0)
         )
