@@ -189,6 +189,9 @@ STEEL_DENSITY_KG_M3 = 7850.0
 #: Solid-disc scaling of the paper-spur gear bodies to another tooth number (same module and
 #: face width): mass ~ Z^2, polar inertia ~ Z^4, from the 25-tooth pinion (1.56 kg, 1.37e-3).
 PINION_REF = (25, 1.56, 1.37e-3)
+#: Settings of the per-machine golden file: two cage positions (0 and half a ball spacing of a
+#: 9-ball bearing) and 2 s runs: a quarter of the cost of the paper-spur table per model.
+MACHINE_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 2.0}
 #: Golden file of the per-bearing signatures of a machine.
 MACHINE_GOLDEN = "signature_{machine}.json"
 #: Clearance of the other shaft's bearings in a per-bearing run (m): a mid-C3 value.
@@ -421,6 +424,93 @@ def fit_stage_signature(
     )
 
 
+def fit_train_signatures(
+    machine,
+    clearances_um: tuple[float, ...] = DEFAULT_CLEARANCES_UM,
+    cage_phases: tuple[float, ...] = MACHINE_FIT["cage_phases"],
+    duration_s: float = MACHINE_FIT["duration_s"],
+    fs_hz: float = DEFAULT_FS_HZ,
+    bearings: tuple[str, ...] | None = None,
+) -> dict[str, dict[str, ClearanceSignature]]:
+    """Per-bearing signatures from the coupled model of the whole machine (:func:`train_model`).
+
+    For each bearing, the clearance of the bearings of its shaft is swept while every other
+    bearing keeps its configured start clearance (``clearance_um``, else 18 um); every bearing
+    starts at the same cage angle.
+    ``U``, ``L`` are read at the bearing's own housing, at the model's BPFO of that bearing, on
+    the mesh harmonics of each of its carrier stages. A cage position from which no static start
+    is found is left out of that clearance's average (``meta["skipped_um_rad"]``).
+    """
+    from simulator.physics.geartrain import simulate_train
+
+    tp, rpm, _, ids = train_model(machine)
+    start = np.array(
+        [(machine.bearing(b).clearance_um or OTHER_SHAFT_CLEARANCE_M * 1e6) * 1e-6 for b in ids]
+    )
+    mesh = dict(zip([s.id for s in machine.stages], range(len(machine.stages)), strict=True))
+    shaft_of = {b.id: b.shaft for b in machine.bearings}
+    out: dict[str, dict[str, ClearanceSignature]] = {}
+    for k, bid in enumerate(ids):
+        if bearings is not None and bid not in bearings:
+            continue
+        stages = machine.carrier_stage_ids(bid)
+        acc: dict[str, tuple[list, list, list]] = {s: ([], [], []) for s in stages}
+        skipped: list[list[float]] = []
+        for c in clearances_um:
+            per = {s: ([], [], []) for s in stages}
+            clear = start.copy()
+            # the bearings of one shaft share the clearance (the paper's assumption 4): alone,
+            # the looser of two bearings on a rigid shaft body carries no load at all
+            clear[[i for i, b in enumerate(ids) if shaft_of[b] == shaft_of[bid]]] = c * 1e-6
+            for ph in cage_phases:
+                try:
+                    r = simulate_train(
+                        tp, clear, duration_s=duration_s, fs_hz=fs_hz, speed_rpm=rpm,
+                        cage_phase_rad=ph,
+                    )  # fmt: skip
+                except RuntimeError:
+                    skipped.append([c, ph])
+                    continue
+                ratios = {
+                    sid: sideband_ratios(r.accel[:, k], fs_hz, r.mesh_hz[mesh[sid]], r.bpfo_hz[k])
+                    for sid in stages
+                }
+                if not all(np.all(np.isfinite(np.abs(v))) for uv in ratios.values() for v in uv):
+                    skipped.append([c, ph])  # the bearing carried no load: no carrier to read
+                    continue
+                for sid, (U, L) in ratios.items():
+                    per[sid][0].append(np.abs(U))
+                    per[sid][1].append(np.abs(L))
+                    per[sid][2].append(U * L / np.maximum(np.abs(U * L), 1e-30))
+            for sid in stages:
+                acc[sid][0].append(np.mean(per[sid][0], axis=0))
+                acc[sid][1].append(np.mean(per[sid][1], axis=0))
+                acc[sid][2].append(np.angle(np.mean(per[sid][2], axis=0)))
+        out[bid] = {}
+        for sid in stages:
+            meta = {
+                "model": f"simulator.physics.geartrain, coupled model of {machine.machine} "
+                f"(signature.train_model), {rpm:g} rpm, 60 N m",
+                "output": f"vertical housing acceleration at {bid}, carriers of {sid}",
+                "cage_phases_rad": list(cage_phases),
+                "duration_s": duration_s,
+                "fs_hz": fs_hz,
+                "others_clearance_um": [round(v * 1e6, 6) for v in start],
+                "regenerate": f"python -m simulator.signature --machine {machine.machine}",
+                "skipped_um_rad": skipped,
+            }
+            out[bid][sid] = ClearanceSignature(
+                np.asarray(clearances_um, dtype=float) * 1e-6,
+                np.asarray(acc[sid][0]),
+                np.asarray(acc[sid][1]),
+                np.asarray(acc[sid][2]),
+                meta,
+            )
+        u, lo, _ = out[bid][stages[0]].at(20e-6)
+        log.info("%s on %s: |U|+|L| (k=h=1) at 20 um %.4g", bid, stages[0], u[0, 0] + lo[0, 0])
+    return out
+
+
 def _geometry_key(machine, bearing_id: str, stage_id: str) -> tuple:
     b = machine.bearing(bearing_id)
     st = next(s for s in machine.stages if s.id == stage_id)
@@ -431,11 +521,6 @@ def _geometry_key(machine, bearing_id: str, stage_id: str) -> tuple:
         stage_id,
         b.shaft == st.driver_shaft,
     )
-
-
-#: Settings of the per-machine golden file: two cage positions (0 and half a ball spacing of a
-#: 9-ball bearing) and 2 s runs, a quarter of the paper-spur table's cost for 8 stage models.
-MACHINE_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 2.0}
 
 
 def fit_machine_signatures(machine, **kw) -> dict[str, dict[str, ClearanceSignature]]:
@@ -490,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
 
         m = load_machine(argv[1])
         out = Path(__file__).parent / "data" / MACHINE_GOLDEN.format(machine=m.machine)
-        out.write_text(machine_signatures_json(fit_machine_signatures(m)), encoding="utf-8")
+        out.write_text(machine_signatures_json(fit_train_signatures(m)), encoding="utf-8")
         log.info("wrote %s", out)
         return 0
     sig = fit_signature()
