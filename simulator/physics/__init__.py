@@ -13,6 +13,7 @@ Room map:
 ``simulation``         :func:`simulate`: validation, static start, settling, recording
 ``frequencies``        shaft, mesh, BPFO/BPFI/BSF/FTF lines of an operating point
 ``modes``              single-mass values and linearised coupled modes
+``geartrain``          the model generalised to a chain of stages with any bearings
 ``errors``             ``PhysicsError`` and its subclasses
 ====================== ===================================================================
 
