@@ -741,7 +741,10 @@ class Monitor:
         self._storage: Storage = NullStorage()
         self._ind_pubs: dict[str, Any] = {}
         self._status_pub: Any = None
+        #: Problem reasons already logged this interval; the Zenoh callback thread and the
+        #: worker both report problems, so every access holds ``_logged_lock``.
         self._logged: set[str] = set()
+        self._logged_lock = threading.Lock()
         self._lag_s = 0.0
         self._busy = False
         self._params: dict[str, Any] = {}
@@ -911,7 +914,8 @@ class Monitor:
             self._storage_error = str(exc)
 
     def _periodic(self) -> None:
-        self._logged.clear()
+        with self._logged_lock:
+            self._logged.clear()
         log.info("counters: %s", self._counter_line())
         self._publish_status()
 
@@ -926,8 +930,10 @@ class Monitor:
         )
 
     def _problem(self, reason: str, msg: str) -> None:
-        if reason not in self._logged:
+        with self._logged_lock:
+            first = reason not in self._logged
             self._logged.add(reason)
+        if first:
             log.warning("%s (further %s are counted, not logged, this interval)", msg, reason)
 
     # -- status and queries
