@@ -205,6 +205,13 @@ class HealthConfig(_Strict):
     degradation_rate_per_h: float | None = Field(default=None, gt=0)
     degradation_rate_sd_per_h: float | None = Field(default=None, gt=0)
     degradation_rate_ab_corr: float = Field(default=0.0, gt=-1, lt=1)
+    #: Episode priors (optional, learned): Weibull scale (h) and shape of the time from onset
+    #: (watch or worse) to end of life, and from the first alarm of the episode to end of life.
+    #: After onset the RUL is the earliest of the life prior, these and the model.
+    onset_life_scale_h: float | None = Field(default=None, gt=0)
+    onset_life_shape: float = Field(default=1.5, gt=0, le=20)
+    alarm_life_scale_h: float | None = Field(default=None, gt=0)
+    alarm_life_shape: float = Field(default=1.5, gt=0, le=20)
     #: Scatter of ln HI about the model (natural-log units).
     model_noise_sd: float = Field(default=0.3, gt=0)
     #: Where the priors come from (free text, stored with them).

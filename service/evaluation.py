@@ -298,6 +298,22 @@ def priors_toml(priors: Priors) -> str:
         f"degradation_rate_sd_per_h = {sd_b * 3600.0:.6g}",
         f"degradation_rate_ab_corr = {max(min(corr, 0.99), -0.99):.6g}",
         f"model_noise_sd = {d.noise_var**0.5:.6g}",
+        *(
+            [
+                f"onset_life_scale_h = {priors.after_onset.scale_s / 3600.0:.6g}",
+                f"onset_life_shape = {priors.after_onset.shape:.6g}",
+            ]
+            if priors.after_onset is not None
+            else []
+        ),
+        *(
+            [
+                f"alarm_life_scale_h = {priors.after_alarm.scale_s / 3600.0:.6g}",
+                f"alarm_life_shape = {priors.after_alarm.shape:.6g}",
+            ]
+            if priors.after_alarm is not None
+            else []
+        ),
         f'priors_source = "{d.source}"',
     ]
     return "\n".join(lines) + "\n"

@@ -99,7 +99,15 @@ def health_priors(cfg: HealthConfig) -> Priors:
             source=cfg.priors_source,
         ),
         version=HEALTH_VERSION,
+        after_onset=_episode(cfg.onset_life_scale_h, cfg.onset_life_shape, cfg.priors_source),
+        after_alarm=_episode(cfg.alarm_life_scale_h, cfg.alarm_life_shape, cfg.priors_source),
     )
+
+
+def _episode(scale_h: float | None, shape: float, source: str) -> LifeParams | None:
+    if scale_h is None:
+        return None
+    return LifeParams(scale_s=scale_h * HOUR_S, shape=shape, source=source)
 
 
 def to_record(e: HealthEstimate) -> BearingHealth:
@@ -303,6 +311,9 @@ class WindowJoin(Generic[T]):
         self.max_pending = max_pending
         self._pending: list[_Group[T]] = []
         self._last: dict[str, int] = {}
+        self._released_ns: int | None = None
+        #: Groups released after a later one (a sensor lagging beyond ``max_pending``).
+        self.late_releases = 0
 
     def add(self, sensor: str, start_ns: int, item: T) -> list[tuple[int, dict[str, T]]]:
         """Add one sensor's window; return the groups now complete, oldest first."""
@@ -328,6 +339,13 @@ class WindowJoin(Generic[T]):
             ready.append(keep.pop(0))
         self._pending = keep
         ready.sort(key=lambda g: g.start_ns)
+        for g in ready:
+            if self._released_ns is not None and g.start_ns <= self._released_ns:
+                # a window of a sensor that lagged beyond max_pending: released all the same
+                # (never lost); the consumer sees it is older than one already released
+                self.late_releases += 1
+            else:
+                self._released_ns = g.start_ns
         return [(g.start_ns, g.items) for g in ready]
 
     def flush(self) -> list[tuple[int, dict[str, T]]]:

@@ -371,14 +371,15 @@ class TestSignalFault:
         assert signal_fault(np.clip(x, -0.8, 0.8)) == "clipping"
         assert signal_fault(np.minimum(x, 0.8)) == "clipping"  # one rail only
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="reported: a clean tone with a whole number of samples per period (800 Hz at "
-        "25.6 kHz: 32) hits its exact peak once a period, 3 % of the samples: read as clipping",
-    )
     def test_synchronous_sine_is_not_clipping(self):
+        # 32 samples a period: the exact peak once a period (3 % of the samples), never twice
+        # in a row, so not a rail
         x = np.sin(2 * np.pi * 800.0 * np.arange(2560) / 25_600.0)
         assert signal_fault(x) is None
+
+    def test_clipped_noise(self):
+        x = _noise(4096)
+        assert signal_fault(np.clip(x, -2.0, 2.0)) == "clipping"  # ~4.6 % at the rails
 
     def test_isolated_spike(self):
         x = _noise(4096)
@@ -620,8 +621,40 @@ class TestTrackerRul:
         for i in range(10, 40):
             e = tr.update(i * DT, {"s": {"rms": math.exp(3.0 * 0.05)}})
         want = residual_life_quantiles(e.age_s, 5000.0, 1.5, [0.1, 0.5, 0.9])
-        assert e.rul_source == "model"
+        # the model's answer is later than the prior's: the prior's stands, and says so
+        assert e.rul_source == "prior"
         assert e.rul_s == pytest.approx(float(want[1]), rel=1e-12)
+
+    def test_episode_priors_give_the_earliest_answer(self):
+        # after onset and after the alarm, the remaining life is the earliest of the life
+        # prior at this age and the episode priors at the time since onset / since alarm
+        after_onset = LifeParams(scale_s=900.0, shape=1.2)
+        after_alarm = LifeParams(scale_s=300.0, shape=0.8)
+        prior = Priors(
+            life=LifeParams(scale_s=5000.0, shape=1.5),
+            degradation=DegradationPrior(
+                (math.log(2.5), 1e-7), ((1e-4, 0.0), (0.0, 1e-16)), 1e-4, self.D
+            ),
+            after_onset=after_onset,
+            after_alarm=after_alarm,
+        )
+        tr = one_indicator_tracker(baseline_windows=10, priors=prior)
+        for i in range(10):
+            tr.update(i * DT, {"s": {"rms": 1.0}})
+        est = [tr.update(i * DT, {"s": {"rms": math.exp(0.3)}}) for i in range(10, 40)]
+        e = est[-1]
+        assert e.state == "alarm" and e.onset_s is not None
+        alarm_at = next(x.age_s for x in est if x.state == "alarm")
+        q = [0.1, 0.5, 0.9]
+        want = np.minimum.reduce(
+            [
+                residual_life_quantiles(e.age_s, 5000.0, 1.5, q),
+                residual_life_quantiles(e.age_s - e.onset_s, 900.0, 1.2, q),
+                residual_life_quantiles(e.age_s - alarm_at, 300.0, 0.8, q),
+            ]
+        )
+        assert [e.rul_low_s, e.rul_s, e.rul_high_s] == pytest.approx(list(want), rel=1e-12)
+        assert e.rul_source == "prior"
 
 
 # ---- streaming state ------------------------------------------------------------------------

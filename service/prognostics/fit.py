@@ -8,6 +8,8 @@ end of life of a run to failure). The fit:
 - life: maximum-likelihood Weibull of the runs' lives;
 - failure level: the median over runs of ``ln HI`` at end of life (median of the last
   ``END_WINDOWS`` windows of each run);
+- episode priors: Weibulls of the time from the start of the last watch-or-worse stretch
+  (and of the last alarm stretch) to end of life;
 - degradation prior: per run, the least-squares line of ``ln HI`` against the time since the
   onset of the departure that lasts to the end of life; the prior mean and covariance of
   ``(a, b)`` are those of the runs' lines, the noise variance their pooled residual variance.
@@ -59,6 +61,14 @@ class RunHistory:
     def life_s(self) -> float:
         """End of life: the age at the last window (s)."""
         return float(self.age_s[-1])
+
+    def final_episode_s(self, level: int) -> float | None:
+        """Time from the start of the last stretch at ``level`` or above to end of life (s)."""
+        if self.level.size == 0 or self.level[-1] < level:
+            return None
+        below = np.flatnonzero(self.level < level)
+        j = int(below[-1]) + 1 if below.size else 0
+        return float(self.age_s[-1] - self.age_s[j])
 
     def final_onset_s(self) -> float | None:
         """Onset of the departure that lasts to the end of life, if the run ends above ok."""
@@ -135,4 +145,17 @@ def fit_priors(
         source=src,
     )
     life = LifeParams(scale_s=scale, shape=shape, age_at_start_s=0.0, source=src)
-    return Priors(life=life, degradation=deg)
+    return Priors(
+        life=life,
+        degradation=deg,
+        after_onset=_episode_life([r.final_episode_s(1) for r in runs], src),
+        after_alarm=_episode_life([r.final_episode_s(2) for r in runs], src),
+    )
+
+
+def _episode_life(durations: list[float | None], src: str) -> LifeParams | None:
+    d = [x for x in durations if x is not None and x > 0]
+    if len(d) < 2:
+        return None
+    scale, shape = fit_weibull(d)
+    return LifeParams(scale_s=scale, shape=shape, source=src)

@@ -107,6 +107,10 @@ class Priors:
     degradation: DegradationPrior
     version: str = "1"
     extra: dict[str, Any] = field(default_factory=dict)
+    #: Weibull of the time from onset to end of life (``age_at_start_s`` unused), if known.
+    after_onset: LifeParams | None = None
+    #: Weibull of the time from the first alarm of the last episode to end of life, if known.
+    after_alarm: LifeParams | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able form (for MCAP metadata and the audit)."""
@@ -130,4 +134,6 @@ class Priors:
             ),
             version=str(d.get("version", "1")),
             extra=dict(d.get("extra", {})),
+            after_onset=None if d.get("after_onset") is None else LifeParams(**d["after_onset"]),
+            after_alarm=None if d.get("after_alarm") is None else LifeParams(**d["after_alarm"]),
         )

@@ -9,7 +9,7 @@ Rules (each a fraction of the window's samples, so that they hold at any sample 
 - ``lost_signal``: at least ``LOST_FRACTION`` of the samples are exactly 0 in one run (a
   dropout, a disconnected cable read as zeros);
 - ``clipping``: at least ``CLIP_FRACTION`` of the samples sit exactly on the window's
-  extreme value (an amplifier or ADC at its rail);
+  extreme value, some of them consecutive (an amplifier or ADC at its rail);
 - ``spike``: the largest sample exceeds ``SPIKE_SIGMA`` robust standard deviations while at
   most ``SPIKE_MAX_SAMPLES`` samples exceed ``SPIKE_SIGMA / 5`` of them (an isolated glitch;
   bearing impacts repeat, a glitch does not).
@@ -72,9 +72,12 @@ def signal_fault(x: ArrayLike) -> str | None:
     same = np.diff(a) == 0.0
     if same.any() and _longest_run(same) + 1 >= FLAT_RUN_FRACTION * n:
         return "flatline"
-    hi, lo = a.max(), a.min()
-    if max(np.count_nonzero(a == hi), np.count_nonzero(a == lo)) >= max(3, CLIP_FRACTION * n):
-        return "clipping"
+    for rail in (a.max(), a.min()):
+        at = a == rail
+        # on the rail in runs: a tone sampled in step with its period touches its exact peak
+        # once a period, never twice in a row
+        if np.count_nonzero(at) >= max(3, CLIP_FRACTION * n) and _longest_run(at) >= 2:
+            return "clipping"
     med = np.median(a)
     dev = np.abs(a - med)
     sigma = 1.4826 * np.median(dev)

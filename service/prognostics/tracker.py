@@ -120,6 +120,7 @@ class BearingTracker:
         self._pending: deque[tuple[float, float]] = deque(maxlen=max(1, self.params.confirm))
         self._candidate: float | None = None
         self._onset: float | None = None
+        self._alarm_since: float | None = None
         self._model = ExponentialModel()
 
     def state_dict(self) -> dict[str, Any]:
@@ -137,6 +138,7 @@ class BearingTracker:
             "pending": [list(p) for p in self._pending],
             "candidate": self._candidate,
             "onset": self._onset,
+            "alarm_since": self._alarm_since,
             "model": self._model.state_dict(),
         }
 
@@ -158,6 +160,8 @@ class BearingTracker:
         )
         self._candidate = None if d["candidate"] is None else float(d["candidate"])
         self._onset = None if d["onset"] is None else float(d["onset"])
+        a = d.get("alarm_since")
+        self._alarm_since = None if a is None else float(a)
         self._model = ExponentialModel.from_state_dict(d["model"])
 
     # ---- update --------------------------------------------------------------------------
@@ -260,26 +264,47 @@ class BearingTracker:
             self._pending.clear()
         elif new.level == 0:  # cleared back to ok
             self._onset = None
+            self._alarm_since = None
             self._candidate = None
             self._model = ExponentialModel()
             self._pending.clear()
         else:
             assert self._onset is not None
             self._model.add(age - self._onset, log_hi)
+        if new.level == 2 and self._alarm_since is None:
+            self._alarm_since = age
+        elif new.level < 2:
+            self._alarm_since = None
         self._alarm = new
         for i, k in enumerate(p.indicators):
             self._ind_alarm[i] = step(self._ind_alarm[i], max(devs.get(k, 0.0), 0.0), **kw)
 
     def _rul(self, age: float) -> tuple[float, float, float, str]:
-        life = self.priors.life
-        prior_q = residual_life_quantiles(age, life.scale_s, life.shape, RUL_QUANTILES)
+        """RUL quantiles: the earliest of what the life prior gives this age, what the
+        episode priors give the time since onset (and since the alarm), and the degradation
+        model. Each is an estimate of the same remaining life under other evidence; the
+        earliest is kept because a late answer costs a failure in service, an early one a
+        planned repair (the PHM 2012 score weighs them 4:1 the same way)."""
+        pr = self.priors
+        q = residual_life_quantiles(age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
+        source = "prior"
+        if self._onset is not None and pr.after_onset is not None:
+            e = pr.after_onset
+            q = np.minimum(
+                q, residual_life_quantiles(age - self._onset, e.scale_s, e.shape, RUL_QUANTILES)
+            )
+        if self._alarm_since is not None and pr.after_alarm is not None:
+            e = pr.after_alarm
+            q = np.minimum(
+                q,
+                residual_life_quantiles(age - self._alarm_since, e.scale_s, e.shape, RUL_QUANTILES),
+            )
         if self._onset is not None and self._model.n > 0:
-            deg = self.priors.degradation
+            deg = pr.degradation
             mean, cov = self._model.posterior(deg)
             tau = age - self._onset
-            q = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, RUL_QUANTILES)
-            if np.isfinite(q[1]):
-                # degradation evidence can only shorten the life the prior gives this age
-                q = np.minimum(q, prior_q)
-                return float(q[0]), float(q[1]), float(q[2]), "model"
-        return float(prior_q[0]), float(prior_q[1]), float(prior_q[2]), "prior"
+            m = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, RUL_QUANTILES)
+            if np.isfinite(m[1]) and m[1] < q[1]:
+                q = np.minimum(q, m)
+                source = "model"
+        return float(q[0]), float(q[1]), float(q[2]), source
