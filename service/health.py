@@ -32,7 +32,7 @@ from service.prognostics.params import (
 from service.prognostics.tracker import BearingTracker, HealthEstimate
 
 #: Version of the health computation written with its state (bump when results change).
-HEALTH_VERSION = "1"
+HEALTH_VERSION = "2"
 #: Name of the MCAP metadata record that holds the health state at the start of a file.
 META_HEALTH = "clearmon.health"
 #: Name of the MCAP metadata record of a health reset (who, why, when).
