@@ -18,7 +18,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 
 def weibull_from_l10(l10_s: float, shape: float) -> float:
@@ -67,6 +66,8 @@ def residual_life_quantiles(
 
 def fit_weibull(lives_s: ArrayLike) -> tuple[float, float]:
     """Maximum-likelihood Weibull scale (s) and shape from observed lives (s), location 0."""
+    from scipy import stats  # only here: scipy.stats costs ~1 s to import at every start
+
     lives = np.asarray(lives_s, dtype=np.float64)
     if lives.size < 2 or np.any(lives <= 0):
         raise ValueError("need at least two positive lives")
