@@ -2,10 +2,10 @@
 
 Figures (each beside its baseline from the same run):
 
-- ``write``: :class:`service.mcap_log.McapLogger` writing 0.1 s frames of one 25.6 kHz sensor
+- ``write``: :class:`service.storage.logger.McapLogger` writing 0.1 s frames of one 25.6 kHz sensor
   (noisy float32, the wire format of :mod:`schemas.frames`), zstd chunks, against writing the
   same frame bytes to a plain file; both end with flush + fsync. Also without compression.
-- ``read``: :func:`service.mcap_log.iter_frames` over that file (decompress + decode +
+- ``read``: :func:`service.storage.reader.iter_frames` over that file (decompress + decode +
   rebuild the raw frame) in MB/s of frame bytes.
 - ``audit``: :func:`service.audit.audit` of a log written by the monitor core with the
   ``paper-spur`` preset (two 20.48 kHz sensors), in seconds of signal (all sensors) per
@@ -70,7 +70,7 @@ def _plain(path: Path, frames) -> float:
 
 
 def _mcap(log_dir: Path, machine: MachineConfig, frames, compression: str) -> tuple[float, Path]:
-    from service.mcap_log import McapLogger
+    from service.storage.logger import McapLogger
 
     t0 = time.perf_counter()
     lg = McapLogger(log_dir, machine, {}, flush_s=5.0, recover=False, compression=compression)
@@ -82,7 +82,7 @@ def _mcap(log_dir: Path, machine: MachineConfig, frames, compression: str) -> tu
 
 def bench_write_read(quick: bool, work: Path, frame_s: float = FRAME_S) -> dict[str, Any]:
     """MCAP write and read throughput against a plain file, for frames of ``frame_s``."""
-    from service.mcap_log import iter_frames
+    from service.storage.reader import iter_frames
 
     machine = load_machine("paper-spur")
     n_frames = round((50.0 if quick else 300.0) / frame_s)
@@ -122,8 +122,8 @@ def bench_write_read(quick: bool, work: Path, frame_s: float = FRAME_S) -> dict[
 def bench_audit(quick: bool, work: Path) -> dict[str, Any]:
     """Audit speed in x real time over a monitor-core log of the paper-spur preset."""
     from service.audit import audit
-    from service.mcap_log import McapLogger
     from service.monitor import MonitorCore
+    from service.storage.logger import McapLogger
 
     machine = load_machine("paper-spur")
     signal_s = 40.0 if quick else 160.0

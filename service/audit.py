@@ -1,6 +1,6 @@
 """Offline audit of MCAP logs: recompute every indicator from the logged frames and compare.
 
-For each logging session (one :class:`~service.mcap_log.McapLogger`, possibly several rotated
+For each logging session (one :class:`~service.storage.logger.McapLogger`, possibly several rotated
 files) the logged raw frames are decoded with :func:`schemas.frames.decode_frame`, fed in
 logged order (the order the monitor received them) to the same streaming window grid the
 monitor uses (:class:`service.windows.SensorStream`, docs/CONTRACTS.md), with the reorder
@@ -38,18 +38,18 @@ from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES, IndicatorRecord
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
 from service.health import health_from_metadata
-from service.mcap_log import read_log_config
-from service.mcap_read import (
-    META_SOFTWARE,
-    LogReadError,
+from service.storage.errors import LogReadError
+from service.storage.frame_codec import decode_frame_message
+from service.storage.layout import META_MACHINE, META_SOFTWARE, is_frames_topic, is_indicators_topic
+from service.storage.reader import (
     ScanResult,
-    decode_frame_message,
-    decode_record_message,
     iter_records,
     log_files,
+    read_log_config,
     read_metadata,
     scan_file,
 )
+from service.storage.record_codec import decode_record_message
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -452,7 +452,7 @@ def _audit_health(path: Path, machine: MachineConfig, rep: AuditReport) -> None:
 
 def _session_key(meta: dict[str, dict[str, str]], path: Path) -> tuple[str, str]:
     sw = meta.get(META_SOFTWARE, {})
-    machine = meta.get("clearmon.machine", {}).get("machine", "")
+    machine = meta.get(META_MACHINE, {}).get("machine", "")
     return machine, sw.get("session_ns", str(path))
 
 
@@ -506,9 +506,9 @@ def audit(
             res = ScanResult(p)
             aud.report.files += 1
             for ch, msg in scan_file(p, res):  # type: ignore[misc]
-                if ch.topic.endswith("/frames"):
+                if is_frames_topic(ch.topic):
                     aud.frame(sess, msg.data, msg.publish_time)
-                elif ch.topic.endswith("/indicators"):
+                elif is_indicators_topic(ch.topic):
                     try:
                         aud.record(decode_record_message(msg.data))
                     except ValueError as exc:

@@ -12,7 +12,7 @@ Two layers:
   it is full, then dropping as ``queue_full``), one worker thread that runs the core, publishes
   each record on ``clearmon/<machine>/<bearing>/indicators``, stores it in a
   :class:`~service.history.TrendHistory` served by one queryable per bearing, writes frames
-  and records to MCAP (:mod:`service.mcap_log`), and publishes :class:`MonitorStatus` every
+  and records to MCAP (:mod:`service.storage.logger`), and publishes :class:`MonitorStatus` every
   status interval. It also serves an info queryable and holds a liveliness token (keys in
   :mod:`schemas.keys`). At start it rebuilds the trend history from its MCAP logs.
 
@@ -60,9 +60,9 @@ from service.health import (
     health_from_metadata,
 )
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
-from service.mcap_log import McapLogger
-from service.mcap_read import iter_records, load_history, read_metadata
 from service.prognostics.signal_check import signal_fault
+from service.storage.logger import McapLogger
+from service.storage.reader import iter_records, load_history, read_metadata
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -484,7 +484,7 @@ class MonitorCore:
 
 # ---- storage adapter ------------------------------------------------------------------------
 class Storage(Protocol):
-    """What the monitor needs of its log writer (``service.mcap_log.McapLogger``)."""
+    """What the monitor needs of its log writer (``service.storage.logger.McapLogger``)."""
 
     ok: bool
     error: str | None

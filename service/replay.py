@@ -17,7 +17,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from schemas import keys
-from service.mcap_read import LoggedFrame, ScanResult, iter_frames
+from service.storage.frame_codec import LoggedFrame
+from service.storage.reader import ScanResult, iter_frames
 from service.zenoh_io import FramePublisher, Node
 
 logger = logging.getLogger(__name__)
@@ -230,7 +231,7 @@ def replay_log(
     ------
     FileNotFoundError
         If the path does not exist.
-    service.mcap_read.LogReadError
+    service.storage.errors.LogReadError
         If a file is not MCAP.
     """
     st = ReplayStats()

@@ -1,7 +1,7 @@
 """``clearmon audit``: recomputing logged indicators from logged frames, offline.
 
 Logs are produced by the monitor's own core (:class:`service.monitor.MonitorCore`, no network)
-writing through :class:`service.mcap_log.McapLogger`, then audited as they are, tampered, cut
+writing through :class:`service.storage.logger.McapLogger`, then audited as they are, tampered, cut
 or rotated.
 """
 
@@ -18,7 +18,7 @@ from clearmon.cli import main
 from schemas.frames import encode_frame
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
 from service.audit import AuditInputError, audit
-from service.mcap_log import McapLogger
+from service.storage.logger import McapLogger
 
 T0 = 1_700_000_000 * 10**9
 FS = 20480.0

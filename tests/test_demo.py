@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from _util import clearmon, free_port
 
-from service.mcap_read import iter_records
+from service.storage.reader import iter_records
 
 REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow

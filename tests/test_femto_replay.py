@@ -29,7 +29,7 @@ from _util import clearmon, free_port, wait_for
 
 from schemas import keys
 from schemas.records import HEALTH_SERIES, MonitorStatus
-from service.mcap_read import iter_records
+from service.storage.reader import iter_records
 from service.zenoh_io import loopback_options, open_node
 
 pytestmark = [pytest.mark.slow, pytest.mark.data]

@@ -2,7 +2,7 @@
 recomputes every logged health answer from it, and a restarted monitor resumes it.
 
 The monitor's own core (:class:`service.monitor.MonitorCore`, no network) writes through
-:class:`service.mcap_log.McapLogger`, as the running monitor does.
+:class:`service.storage.logger.McapLogger`, as the running monitor does.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from schemas.machine import load_machine, machine_from_dict, machine_to_toml
 from schemas.records import HealthReset
 from service.audit import audit
 from service.health import META_HEALTH, META_HEALTH_RESET
-from service.mcap_log import McapLogger
-from service.mcap_read import iter_records, read_metadata
 from service.monitor import MonitorCore, resume_health
+from service.storage.logger import McapLogger
+from service.storage.reader import iter_records, read_metadata
 
 T0 = 1_700_000_000 * 10**9
 FS = 25600.0

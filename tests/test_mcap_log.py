@@ -1,6 +1,6 @@
 """MCAP logs: round trip, rotation, metadata, crash and disk-full recovery, independent reader.
 
-No mocks of MCAP: every test writes real files with :class:`service.mcap_log.McapLogger` and
+No mocks of MCAP: every test writes real files with :class:`service.storage.logger.McapLogger` and
 reads them back with the ``mcap`` library (and once with the TypeScript ``@mcap/core``).
 """
 
@@ -26,20 +26,24 @@ from mcap.reader import make_reader
 from schemas.frames import decode_frame, encode_frame
 from schemas.machine import load_machine
 from schemas.records import BearingIndicators, IndicatorRecord
-from service.mcap_log import (
-    McapLogger,
+from service.storage.frame_codec import (
+    decode_frame_message,
+    encode_frame_message,
     frame_descriptor_set,
+)
+from service.storage.logger import McapLogger
+from service.storage.reader import (
+    ScanResult,
     is_clean,
     iter_frames,
     iter_records,
     load_history,
     read_log_config,
     read_metadata,
-    record_json_schema,
-    recover_dir,
-    recover_file,
+    scan_file,
 )
-from service.mcap_read import ScanResult, decode_frame_message, scan_file
+from service.storage.record_codec import record_json_schema
+from service.storage.recovery import recover_dir, recover_file
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000 * 10**9
@@ -153,8 +157,6 @@ class TestRoundTrip:
         rng = np.random.default_rng(2)
         raw, fr = make_frame(machine, "acc1", 0, rng)
         odd = raw + b"trailer"  # not the wire format's layout: kept whole
-        from service.mcap_log import encode_frame_message
-
         lf = decode_frame_message(encode_frame_message(odd, fr))
         assert lf.raw == odd
         lf2 = decode_frame_message(encode_frame_message(raw, fr))
@@ -311,7 +313,7 @@ CHILD = textwrap.dedent(
     from schemas.frames import encode_frame, decode_frame
     from schemas.machine import load_machine
     from schemas.records import BearingIndicators, IndicatorRecord
-    from service.mcap_log import McapLogger
+    from service.storage.logger import McapLogger
     m = load_machine("paper-spur")
     lg = McapLogger({log_dir!r}, m, {{}}, flush_s={flush_s})
     rng = np.random.default_rng(0)

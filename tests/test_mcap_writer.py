@@ -1,4 +1,5 @@
-"""service.mcap_writer: files the ``mcap`` library reads back exactly, CRCs and indexes checked.
+"""bench/own_mcap_writer.py, the hand-written writer of the storage benchmark: files the
+``mcap`` library reads back exactly, CRCs and indexes checked.
 
 (The TypeScript ``@mcap/core`` reader reads the logger's files in tests/test_mcap_log.py.)
 """
@@ -7,13 +8,18 @@ from __future__ import annotations
 
 import io
 import struct
+import sys
 import zlib
+from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from service.mcap_writer import MAGIC, McapWriter
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the bench/ package
+
+from bench.own_mcap_writer import McapWriter
+from service.storage.layout import MCAP_MAGIC as MAGIC
 
 
 def _write(compression: str = "zstd", chunk_size: int = 2000, n: int = 300) -> bytes:

@@ -7,7 +7,7 @@ import time
 
 from _util import clearmon, free_port
 
-from service.mcap_read import iter_records
+from service.storage.reader import iter_records
 
 
 def sigterm_while_waiting(tmp_path, *args: str) -> tuple[int, str]:

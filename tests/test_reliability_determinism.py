@@ -14,8 +14,8 @@ from _util import clearmon, free_port, wait_for
 from schemas import keys
 from schemas.machine import machine_to_toml
 from schemas.records import MonitorStatus
-from service.mcap_read import iter_frames, iter_records
 from service.monitor import Monitor, MonitorSettings
+from service.storage.reader import iter_frames, iter_records
 from service.zenoh_io import TransportOptions, loopback_options, open_node
 
 try:  # tests/ is on sys.path under pytest's default import mode

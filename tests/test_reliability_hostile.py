@@ -273,7 +273,8 @@ def _read_mcap_back(log_dir: Path) -> tuple[Counter, list[bytes], list[Indicator
     """Every message of the monitor's files, with the ``mcap`` library's own reader."""
     from mcap.reader import make_reader
 
-    from service.mcap_read import decode_frame_message, is_clean
+    from service.storage.frame_codec import decode_frame_message
+    from service.storage.reader import is_clean
 
     topics: Counter = Counter()
     acc1_raw: list[bytes] = []

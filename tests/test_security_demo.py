@@ -22,8 +22,8 @@ import pytest
 from _util import free_port, wait_for
 
 from clearmon.cli import main
-from service.mcap_read import iter_records
 from service.security.certs import write_credentials
+from service.storage.reader import iter_records
 
 pytestmark = pytest.mark.slow
 

@@ -54,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
     """Replay; exit 2 on unreadable input or bad flags, 130 when interrupted."""
     import time
 
-    from service.mcap_read import LogReadError
     from service.replay import parse_rate, replay_log
+    from service.storage.errors import LogReadError
     from service.zenoh_io import open_node
 
     try:

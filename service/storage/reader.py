@@ -1,260 +1,55 @@
 """Reading clearmon MCAP logs, including files cut short by a crash or a full disk.
 
-The writer is :mod:`service.mcap_log`; the layout is described in ``docs/storage.md``. Every
-reader here scans the file from its start with the sequential record reader of the ``mcap``
-package, so that a file without summary, index or footer (the writer was killed) reads up to
-its last complete chunk; the truncated tail is reported, never raised.
+Every reader scans a file from its start with the sequential record reader of the ``mcap``
+package, with the record-size limit :data:`~service.storage.layout.MAX_RECORD_BYTES`, so that
+a file without summary, index or footer (the writer was killed) reads up to its last complete
+chunk; the truncated tail is reported, never raised.
 
 ============================  ==================================================================
 :func:`scan_file`             one pass over a file: metadata, schemas, channels and messages
-:func:`iter_frames`           the raw frames of a file or directory, as :class:`LoggedFrame`
+:func:`iter_frames`           the raw frames of a file or directory, as ``LoggedFrame``
 :func:`iter_records`          the indicator records of a file or directory
 :func:`read_metadata`         the metadata records of a file (machine TOML, version, parameters)
+:func:`read_log_config`       the machine and parameters a file was written with
 :func:`load_history`          every indicator record of a machine, deduplicated and sorted
 :func:`is_clean`              whether a file ends with a valid footer (else: recover it)
+:func:`log_files`             the ``.mcap`` files of a path
 ============================  ==================================================================
 """
 
 from __future__ import annotations
 
+import json
 import logging
-import math
 import os
 import struct
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from pydantic import ValidationError
 
+from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
+from service.storage.errors import LogReadError
+from service.storage.frame_codec import LoggedFrame, decode_frame_message
+from service.storage.layout import (
+    FOOTER_BODY_BYTES,
+    MAX_RECORD_BYTES,
+    MCAP_MAGIC,
+    META_MACHINE,
+    META_PARAMETERS,
+    is_frames_topic,
+    is_indicators_topic,
+)
+from service.storage.record_codec import decode_record_message
 
 logger = logging.getLogger(__name__)
-
-#: MCAP magic bytes (start and end of a complete file).
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-#: Largest MCAP record read from disk (bytes): a chunk is ~1 MiB, a frame at most 16 MiB.
-MAX_RECORD_BYTES = 256 * 1024 * 1024
-#: Topic suffixes of the two kinds of channel.
-FRAMES_SUFFIX = "/frames"
-INDICATORS_SUFFIX = "/indicators"
-#: Names of the metadata records written at the start of every file.
-META_MACHINE = "clearmon.machine"
-META_SOFTWARE = "clearmon.software"
-META_PARAMETERS = "clearmon.parameters"
-META_RECOVERY = "clearmon.recovery"
-#: Fully qualified protobuf name of the frame message (schema name of frame channels).
-FRAME_MESSAGE_NAME = "clearmon.Frame"
-#: Schema name of indicator channels.
-RECORD_SCHEMA_NAME = "clearmon.IndicatorRecord"
-
-# Field numbers of ``clearmon.Frame`` (see ``service.mcap_log.frame_descriptor_set``).
-F_MACHINE = 1
-F_SENSOR = 2
-F_SEQ = 3
-F_START_NS = 4
-F_SAMPLE_RATE = 5
-F_N_SAMPLES = 6
-F_N_CHANNELS = 7
-F_RPM = 8
-F_END_OF_RECORD = 9
-F_RECORD_INDEX = 10
-F_UNIT = 11
-F_SAMPLES = 12
-F_FRAME_HEAD = 13
-F_FRAME_TAIL = 14
-F_FRAME_RAW = 15
-
-_FOOTER_OPCODE = 0x02
-_FOOTER_LEN = 20  # summary_start u64, summary_offset_start u64, crc u32
-
-
-class LogReadError(McapError):
-    """A log file cannot be read at all (not MCAP, no header, unreadable)."""
-
-
-# ---- frame messages -------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class LoggedFrame:
-    """One raw frame as stored in a log.
-
-    Attributes
-    ----------
-    machine, sensor : str
-        Machine and sensor ids.
-    seq : int
-        Sequence number of the frame.
-    start_ns : int
-        Time of the first sample (ns since the epoch); also the MCAP log time.
-    sample_rate_hz : float
-        Sample rate (Hz).
-    samples : numpy.ndarray
-        ``(n, channels)`` float32, read-only.
-    rpm : float or None
-        Shaft speed measured over the frame (rpm).
-    end_of_record : bool
-        Last frame of a record.
-    record_index : int or None
-        Dataset record index, when the frame carried one.
-    unit : str
-        Unit of the samples.
-    raw : bytes
-        The frame exactly as received (the wire format of :mod:`schemas.frames`).
-    publish_time_ns : int
-        When the monitor received it (ns since the epoch).
-    """
-
-    machine: str
-    sensor: str
-    seq: int
-    start_ns: int
-    sample_rate_hz: float
-    samples: np.ndarray
-    rpm: float | None
-    end_of_record: bool
-    record_index: int | None
-    unit: str
-    raw: bytes
-    publish_time_ns: int = 0
-
-
-def _read_varint(buf: bytes, pos: int) -> tuple[int, int]:
-    result = 0
-    shift = 0
-    while True:
-        if pos >= len(buf):
-            raise ValueError("truncated varint")
-        b = buf[pos]
-        pos += 1
-        result |= (b & 0x7F) << shift
-        if not b & 0x80:
-            return result, pos
-        shift += 7
-        if shift > 63:
-            raise ValueError("varint longer than 10 bytes")
-
-
-def _signed64(v: int) -> int:
-    return v - (1 << 64) if v >= 1 << 63 else v
-
-
-def decode_frame_message(data: bytes, publish_time_ns: int = 0) -> LoggedFrame:
-    """Decode a ``clearmon.Frame`` protobuf message written by :mod:`service.mcap_log`.
-
-    Parameters
-    ----------
-    data : bytes
-        The MCAP message data.
-    publish_time_ns : int
-        The message's publish time, copied into the result.
-
-    Returns
-    -------
-    LoggedFrame
-
-    Raises
-    ------
-    ValueError
-        If the message is malformed or its sample count disagrees with its shape.
-    """
-    fields: dict[int, object] = {}
-    pos = 0
-    n = len(data)
-    while pos < n:
-        key, pos = _read_varint(data, pos)
-        num, wt = key >> 3, key & 7
-        if wt == 0:
-            val, pos = _read_varint(data, pos)
-            fields[num] = val
-        elif wt == 1:
-            if pos + 8 > n:
-                raise ValueError("truncated fixed64 field")
-            fields[num] = data[pos : pos + 8]
-            pos += 8
-        elif wt == 2:
-            ln, pos = _read_varint(data, pos)
-            if pos + ln > n:
-                raise ValueError(f"field {num}: length {ln} runs past the message")
-            fields[num] = data[pos : pos + ln]
-            pos += ln
-        elif wt == 5:
-            if pos + 4 > n:
-                raise ValueError("truncated fixed32 field")
-            fields[num] = data[pos : pos + 4]
-            pos += 4
-        else:
-            raise ValueError(f"field {num}: unsupported wire type {wt}")
-
-    def num(field_no: int, fmt: str, default: Any) -> Any:
-        v = fields.get(field_no)
-        if v is None:
-            return default
-        if isinstance(v, int):  # a varint encoding of the same field
-            return _signed64(v) if fmt in ("<q", "<i") else v
-        if len(v) != struct.calcsize(fmt):
-            raise ValueError(f"field {field_no}: {len(v)} bytes for {fmt}")
-        return struct.unpack(fmt, v)[0]
-
-    n_samples = int(num(F_N_SAMPLES, "<I", 0))
-    n_channels = int(num(F_N_CHANNELS, "<I", 1))
-    sample_bytes = bytes(fields.get(F_SAMPLES, b""))  # type: ignore[call-overload]
-    if len(sample_bytes) != 4 * n_samples * n_channels:
-        raise ValueError(
-            f"{len(sample_bytes)} sample bytes, expected {n_samples} x {n_channels} x 4"
-        )
-    samples = np.frombuffer(sample_bytes, dtype="<f4").reshape(n_samples, n_channels)
-    if F_FRAME_RAW in fields:
-        raw = bytes(fields[F_FRAME_RAW])  # type: ignore[call-overload]
-    else:
-        raw = b"".join(
-            (
-                bytes(fields.get(F_FRAME_HEAD, b"")),  # type: ignore[call-overload]
-                sample_bytes,
-                bytes(fields.get(F_FRAME_TAIL, b"")),  # type: ignore[call-overload]
-            )
-        )
-    rpm = float(num(F_RPM, "<d", math.nan))
-    ridx = int(num(F_RECORD_INDEX, "<i", -1))
-    return LoggedFrame(
-        machine=bytes(fields.get(F_MACHINE, b"")).decode("ascii"),  # type: ignore[call-overload]
-        sensor=bytes(fields.get(F_SENSOR, b"")).decode("ascii"),  # type: ignore[call-overload]
-        seq=int(num(F_SEQ, "<Q", 0)),
-        start_ns=int(num(F_START_NS, "<q", 0)),
-        sample_rate_hz=float(num(F_SAMPLE_RATE, "<d", 0.0)),
-        samples=samples,
-        rpm=None if math.isnan(rpm) else rpm,
-        end_of_record=bool(fields.get(F_END_OF_RECORD, 0)),  # a varint
-        record_index=None if ridx < 0 else ridx,
-        unit=bytes(fields.get(F_UNIT, b"")).decode("ascii"),  # type: ignore[call-overload]
-        raw=raw,
-        publish_time_ns=publish_time_ns,
-    )
-
-
-def decode_record_message(data: bytes) -> IndicatorRecord:
-    """Decode an indicator record message (JSON; indicators are always finite numbers).
-
-    Parameters
-    ----------
-    data : bytes
-        The MCAP message data.
-
-    Returns
-    -------
-    IndicatorRecord
-
-    Raises
-    ------
-    pydantic.ValidationError
-        If the message is not a valid record.
-    """
-    return IndicatorRecord.model_validate_json(data)
 
 
 # ---- scanning -------------------------------------------------------------------------------
@@ -383,7 +178,7 @@ def is_clean(path: str | os.PathLike[str]) -> bool:
     bool
         False for a file cut short (crash, full disk) or unreadable.
     """
-    tail = len(MCAP_MAGIC) + 1 + 8 + _FOOTER_LEN
+    tail = len(MCAP_MAGIC) + 1 + 8 + FOOTER_BODY_BYTES
     try:
         with open(path, "rb") as fh:
             head = fh.read(len(MCAP_MAGIC))
@@ -396,7 +191,11 @@ def is_clean(path: str | os.PathLike[str]) -> bool:
     except OSError:
         return False
     opcode, length = struct.unpack_from("<BQ", buf, 0)
-    return opcode == _FOOTER_OPCODE and length == _FOOTER_LEN and buf[-8:] == MCAP_MAGIC
+    return (
+        opcode == Opcode.FOOTER
+        and length == FOOTER_BODY_BYTES
+        and buf[-len(MCAP_MAGIC) :] == MCAP_MAGIC
+    )
 
 
 def log_files(path_or_dir: str | os.PathLike[str]) -> list[Path]:
@@ -426,14 +225,6 @@ def log_files(path_or_dir: str | os.PathLike[str]) -> list[Path]:
 
 
 # ---- public helpers -------------------------------------------------------------------------
-def _is_frames(topic: str) -> bool:
-    return topic.endswith(FRAMES_SUFFIX)
-
-
-def _is_indicators(topic: str) -> bool:
-    return topic.endswith(INDICATORS_SUFFIX)
-
-
 def _iter_decoded(
     path_or_dir: str | os.PathLike[str],
     results: list[ScanResult] | None,
@@ -474,7 +265,7 @@ def iter_frames(
     return _iter_decoded(
         path_or_dir,
         results,
-        _is_frames,
+        is_frames_topic,
         lambda msg: decode_frame_message(msg.data, msg.publish_time),
         "frame message",
     )
@@ -500,7 +291,7 @@ def iter_records(
     return _iter_decoded(
         path_or_dir,
         results,
-        _is_indicators,
+        is_indicators_topic,
         lambda msg: decode_record_message(msg.data),
         "indicator record",
     )
@@ -540,11 +331,13 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
         if is_clean(p):  # complete file: seek to the records through the metadata index
             try:
                 fh.seek(0)
-                for rec in SeekingReader(fh).iter_metadata():
+                for rec in SeekingReader(fh, record_size_limit=MAX_RECORD_BYTES).iter_metadata():
                     out[rec.name] = dict(rec.metadata)
                 return out
             except Exception as exc:
-                logger.debug("%s: metadata index unusable (%s): scanning", p, exc)
+                logger.debug(
+                    "%s: metadata index unusable (%s: %s): scanning", p, type(exc).__name__, exc
+                )
                 out.clear()
         fh.seek(0)
         reader = StreamReader(fh, emit_chunks=True, record_size_limit=MAX_RECORD_BYTES)
@@ -599,21 +392,42 @@ def load_history(
     return sorted(seen.values(), key=lambda r: (r.window_start_ns, r.bearing, r.sensor))
 
 
-def count_messages(paths: Iterable[str | os.PathLike[str]]) -> dict[str, int]:
-    """Messages per topic over some files (a quick integrity summary).
+def read_log_config(
+    path: str | os.PathLike[str], metadata: dict[str, dict[str, str]] | None = None
+) -> tuple[MachineConfig, dict[str, Any]]:
+    """The machine configuration and algorithm parameters a file was written with.
 
     Parameters
     ----------
-    paths : iterable of path-like
-        MCAP files.
+    path : path-like
+        An MCAP file written by :class:`~service.storage.logger.McapLogger`.
+    metadata : dict, optional
+        Its metadata if already read (:func:`read_metadata`).
 
     Returns
     -------
-    dict
-        ``{topic: count}``.
+    (MachineConfig, dict)
+        The machine (from the ``clearmon.machine`` TOML) and the parameters (JSON-decoded).
+
+    Raises
+    ------
+    LogReadError
+        If the file has no machine metadata.
+    schemas.errors.ConfigError
+        If the stored TOML is not a valid machine.
     """
-    counts: dict[str, int] = {}
-    for path in paths:
-        for ch, _msg in scan_file(path):  # type: ignore[misc]
-            counts[ch.topic] = counts.get(ch.topic, 0) + 1
-    return counts
+    import tomllib
+
+    from schemas.machine import machine_from_dict
+
+    meta = read_metadata(path) if metadata is None else metadata
+    if META_MACHINE not in meta or "toml" not in meta[META_MACHINE]:
+        raise LogReadError(f"{path}: no {META_MACHINE} metadata")
+    cfg = machine_from_dict(tomllib.loads(meta[META_MACHINE]["toml"]), source=f"{path} metadata")
+    params: dict[str, Any] = {}
+    for k, v in meta.get(META_PARAMETERS, {}).items():
+        try:
+            params[k] = json.loads(v)
+        except json.JSONDecodeError:
+            params[k] = v
+    return cfg, params

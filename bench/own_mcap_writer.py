@@ -1,17 +1,15 @@
-"""A small MCAP writer for the logging hot path: chunked, compressed, fully indexed files.
+"""The hand-written MCAP writer clearmon's logger used until the head-to-head benchmark.
+
+Kept as the contender of ``bench_storage``'s writer benchmark and as the second writer of the
+differential test (``tests/test_mcap_writer.py``); the logger writes with the ``mcap``
+library's writer (``service.storage.writer``), which this one was not 1.5x faster than on the
+monitor's logging pattern (``docs/storage.md``).
 
 It writes the records of the MCAP format (version 0: header, schemas, channels, messages in
 chunks with their message indexes, metadata, and a summary section with schemas, channels,
-statistics, chunk and metadata indexes, summary offsets and the footer) and nothing else.
-Files are read by the ``mcap`` library, the TypeScript ``@mcap/core`` reader and any other
-MCAP reader (tests in ``tests/test_mcap_writer.py`` check the first two, CRCs included).
-
-Why not ``mcap.writer.Writer``: per message it builds record objects and index entries in
-Python, about 30 us, which made a monitor's raw-frame log the largest cost per frame after the
-decode. Here a message is one packed 31-byte header and its payload appended to the open chunk
-(a few microseconds), and chunks are compressed by a reused zstd compressor at level 1: on
-vibration frames it compresses as well as the default level 3 (ratio 0.914 on the storage
-benchmark's frames at both levels) and 1.4x faster.
+statistics, chunk and metadata indexes, summary offsets and the footer) and nothing else: a
+message is one packed 31-byte header and its payload appended to the open chunk, and chunks
+are compressed by a reused zstd compressor (level 1 by default, 3 as the library).
 
 The interface is the subset of ``mcap.writer.Writer`` the logger needs: :meth:`start`,
 :meth:`add_metadata`, :meth:`register_schema`, :meth:`register_channel`,
@@ -29,26 +27,14 @@ import zlib
 from typing import IO
 
 import zstandard
+from mcap.opcode import Opcode
 
-MAGIC = b"\x89MCAP0\r\n"
-
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_CHUNK_INDEX = 0x08
-OP_STATISTICS = 0x0B
-OP_METADATA = 0x0C
-OP_METADATA_INDEX = 0x0D
-OP_SUMMARY_OFFSET = 0x0E
-OP_DATA_END = 0x0F
+from service.storage.layout import FOOTER_BODY_BYTES, MCAP_MAGIC
 
 #: Compressions this writer knows (MCAP names; "" is uncompressed).
 COMPRESSIONS = ("zstd", "")
 
+_OP_MESSAGE = int(Opcode.MESSAGE)  # the hot path: a plain int, not an enum lookup
 _MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
 _MSG_FIXED = 2 + 4 + 8 + 8
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
@@ -145,13 +131,13 @@ class McapWriter:
         if self._started:
             raise RuntimeError("start() was already called")
         self._started = True
-        self._write(MAGIC + _record(OP_HEADER, _string(profile) + _string(library)))
+        self._write(MCAP_MAGIC + _record(Opcode.HEADER, _string(profile) + _string(library)))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write a metadata record (outside chunks) and index it."""
-        rec = _record(OP_METADATA, _string(name) + _string_map(data))
+        rec = _record(Opcode.METADATA, _string(name) + _string_map(data))
         self._metadata_index.append(
-            _record(OP_METADATA_INDEX, struct.pack("<QQ", self._pos, len(rec)) + _string(name))
+            _record(Opcode.METADATA_INDEX, struct.pack("<QQ", self._pos, len(rec)) + _string(name))
         )
         self._metadata_count += 1
         self._write(rec)
@@ -160,7 +146,7 @@ class McapWriter:
         """Add a schema; returns its id (1, 2, ...)."""
         sid = len(self._schemas) + 1
         body = _U16.pack(sid) + _string(name) + _string(encoding) + _U32.pack(len(data)) + data
-        rec = _record(OP_SCHEMA, body)
+        rec = _record(Opcode.SCHEMA, body)
         self._schemas[sid] = rec
         self._append(rec)
         return sid
@@ -180,7 +166,7 @@ class McapWriter:
             + _string(message_encoding)
             + _string_map(metadata or {})
         )
-        rec = _record(OP_CHANNEL, body)
+        rec = _record(Opcode.CHANNEL, body)
         self._channels[cid] = rec
         self._append(rec)
         return cid
@@ -208,7 +194,7 @@ class McapWriter:
         off = self._chunk_len
         self._parts.append(
             _MSG_HEAD.pack(
-                OP_MESSAGE, _MSG_FIXED + len(data), channel_id, sequence, log_time, publish_time
+                _OP_MESSAGE, _MSG_FIXED + len(data), channel_id, sequence, log_time, publish_time
             )
         )
         self._parts.append(data)
@@ -241,7 +227,7 @@ class McapWriter:
             + _U64.pack(len(payload))
         )
         chunk_start = self._pos
-        head = _RECORD.pack(OP_CHUNK, len(body) + len(payload))
+        head = _RECORD.pack(Opcode.CHUNK, len(body) + len(payload))
         self._write(head + body)
         self._write(payload)
         chunk_length = self._pos - chunk_start
@@ -251,14 +237,14 @@ class McapWriter:
         pos = self._pos
         for cid, entries in self._chunk_index_entries.items():
             pairs = struct.pack(f"<{len(entries)}Q", *entries)
-            rec = _record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(pairs)) + pairs)
+            rec = _record(Opcode.MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(pairs)) + pairs)
             offsets[cid] = pos
             pos += len(rec)
             out.append(rec)
         self._write(b"".join(out))
         self._chunk_index.append(
             _record(
-                OP_CHUNK_INDEX,
+                Opcode.CHUNK_INDEX,
                 struct.pack("<QQQQ", self._c_min, self._c_max, chunk_start, chunk_length)
                 + _u16_u64_map(offsets)
                 + _U64.pack(self._pos - index_start)
@@ -292,30 +278,30 @@ class McapWriter:
             return
         self._finished = True
         self._end_chunk()
-        self._write(_record(OP_DATA_END, _U32.pack(0)))
+        self._write(_record(Opcode.DATA_END, _U32.pack(0)))
         summary_start = self._pos
         groups: list[tuple[int, bytes]] = [
-            (OP_SCHEMA, b"".join(self._schemas.values())),
-            (OP_CHANNEL, b"".join(self._channels.values())),
-            (OP_STATISTICS, self._statistics()),
-            (OP_CHUNK_INDEX, b"".join(self._chunk_index)),
-            (OP_METADATA_INDEX, b"".join(self._metadata_index)),
+            (Opcode.SCHEMA, b"".join(self._schemas.values())),
+            (Opcode.CHANNEL, b"".join(self._channels.values())),
+            (Opcode.STATISTICS, self._statistics()),
+            (Opcode.CHUNK_INDEX, b"".join(self._chunk_index)),
+            (Opcode.METADATA_INDEX, b"".join(self._metadata_index)),
         ]
         summary = b""
         offsets = b""
         for opcode, data in groups:
             if data:
                 offsets += _record(
-                    OP_SUMMARY_OFFSET,
+                    Opcode.SUMMARY_OFFSET,
                     struct.pack("<BQQ", opcode, summary_start + len(summary), len(data)),
                 )
                 summary += data
         offset_start = summary_start + len(summary)
-        footer_head = _RECORD.pack(OP_FOOTER, 8 + 8 + 4) + struct.pack(
+        footer_head = _RECORD.pack(Opcode.FOOTER, FOOTER_BODY_BYTES) + struct.pack(
             "<QQ", summary_start, offset_start
         )
         crc = zlib.crc32(summary + offsets + footer_head)
-        self._write(summary + offsets + footer_head + _U32.pack(crc) + MAGIC)
+        self._write(summary + offsets + footer_head + _U32.pack(crc) + MCAP_MAGIC)
         self._stream.flush()
 
     def _statistics(self) -> bytes:
@@ -330,4 +316,4 @@ class McapWriter:
             self._t_min,
             self._t_max,
         ) + _u16_u64_map(self._channel_counts)
-        return _record(OP_STATISTICS, body)
+        return _record(Opcode.STATISTICS, body)
