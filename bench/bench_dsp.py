@@ -73,11 +73,47 @@ def run(quick: bool = False) -> dict:
         "speedup_vs_full_matrix": full["median_s"] / ours["median_s"],
         "goals": {"x_real_time": 1000.0, "ratio_to_fft_only": 2.0},
     }
+    res.update(_health(machine, an.analyze(x), repeat))
     try:
         res.update(_pybispectra(X, kc, kx, quick))
     except ImportError:
         res["pybispectra"] = None
     return res
+
+
+def _health(machine, indicators: dict, repeat: int) -> dict:
+    """One health update per bearing (baseline learned, state and RUL per window), beside the
+    DSP of the same window: goal at most 1 ms per bearing."""
+    from service.health import MachineHealth
+
+    n = 200
+    rng = np.random.default_rng(1)
+    scales = np.exp(0.05 * rng.standard_normal((machine.health.baseline_windows + n, 1)))
+
+    def series(mh: MachineHealth, rows: np.ndarray, t0: int) -> None:
+        for i, f in enumerate(rows):
+            for b, ind in indicators.items():
+                vals = ind.model_copy(update={"rms": ind.rms * float(f[0])})
+                mh.update(b, float(t0 + i) * 10.0, {"acc1": vals})
+
+    def setup() -> MachineHealth:
+        mh = MachineHealth(machine)
+        series(mh, scales[: machine.health.baseline_windows], 0)
+        return mh
+
+    learned = [setup() for _ in range(repeat + 1)]
+    it = iter(learned)
+    per = measure(lambda: series(next(it), scales[machine.health.baseline_windows :], 10**6),
+                  repeat=repeat)  # fmt: skip
+    each = per["median_s"] / (n * len(indicators))
+    return {
+        "health_update_per_bearing_s": each,
+        "health_update_per_bearing_spread_s": [
+            per["min_s"] / (n * len(indicators)),
+            per["max_s"] / (n * len(indicators)),
+        ],
+        "health_goal_s": 1e-3,
+    }
 
 
 def _pybispectra(X: np.ndarray, kc: np.ndarray, kx: np.ndarray, quick: bool) -> dict:
