@@ -436,10 +436,13 @@ def fit_train_signatures(
 
     For each bearing, the clearance of the bearings of its shaft is swept while every other
     bearing keeps its configured start clearance (``clearance_um``, else 18 um); every bearing
-    starts at the same cage angle.
-    ``U``, ``L`` are read at the bearing's own housing, at the model's BPFO of that bearing, on
-    the mesh harmonics of each of its carrier stages. A cage position from which no static start
-    is found is left out of that clearance's average (``meta["skipped_um_rad"]``).
+    starts at the same cage angle. ``U``, ``L`` are read at the bearing's own housing, at the
+    model's BPFO of that bearing, on the mesh harmonics of each of its carrier stages; their
+    magnitudes are taken against the RMS over all the bearings' housings of the carrier (a
+    housing near a node of a mesh harmonic would otherwise give ratios far above 1), their
+    phases against the local carrier. A cage position from which no static start is found, or
+    a reading without load, is left out of that clearance's average
+    (``meta["skipped_um_rad"]``).
     """
     from simulator.physics.geartrain import simulate_train
 
@@ -471,10 +474,26 @@ def fit_train_signatures(
                 except RuntimeError:
                     skipped.append([c, ph])
                     continue
-                ratios = {
-                    sid: sideband_ratios(r.accel[:, k], fs_hz, r.mesh_hz[mesh[sid]], r.bpfo_hz[k])
-                    for sid in stages
-                }
+                ratios = {}
+                for sid in stages:
+                    fm = r.mesh_hz[mesh[sid]]
+                    U, L = sideband_ratios(r.accel[:, k], fs_hz, fm, r.bpfo_hz[k])
+                    # magnitudes against the carrier as the whole housing carries it (RMS
+                    # over the bearings' housings), not against this housing's alone, which
+                    # can sit near a node of a mesh harmonic; phases against the local one
+                    fc = fm * np.arange(1, HARMONICS + 1)
+                    here = np.abs(_dft_at(r.accel[:, k], fs_hz, fc))
+                    every = np.sqrt(
+                        np.mean(
+                            [
+                                np.abs(_dft_at(r.accel[:, j], fs_hz, fc)) ** 2
+                                for j in range(len(ids))
+                            ],
+                            axis=0,
+                        )
+                    )
+                    g = (here / np.maximum(every, 1e-30))[:, None]
+                    ratios[sid] = (U * g, L * g)
                 if not all(np.all(np.isfinite(np.abs(v))) for uv in ratios.values() for v in uv):
                     skipped.append([c, ph])  # the bearing carried no load: no carrier to read
                     continue
