@@ -17,9 +17,6 @@ Modules here:
 - ``progress``: a dependency-free progress bar for long work (synthesis, replay).
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from schemas.version import software_version
 
-try:
-    __version__ = version("clearmon")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
+__version__ = software_version()

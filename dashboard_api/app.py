@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from importlib import metadata
 from typing import Any
 
 from fastapi import Depends, FastAPI, Request
@@ -19,6 +18,7 @@ from dashboard_api.errors import ApiError
 from dashboard_api.routes import dashboard, events, health, machines, ops, trend
 from dashboard_api.settings import Settings, build_settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
+from schemas.version import software_version
 
 log = logging.getLogger(__name__)
 
@@ -103,13 +103,9 @@ def create_app(
                 c.close()
             owned.clear()
 
-    try:
-        version = metadata.version("clearmon")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a bare checkout
-        version = "0"
     app = FastAPI(
         title="clearmon API",
-        version=version,
+        version=software_version(),
         description=DESCRIPTION,
         lifespan=lifespan,
         openapi_url=None,  # served below, behind the token like everything but /healthz

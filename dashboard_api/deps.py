@@ -7,7 +7,6 @@ thread pool (one thread hop per dependency per request).
 from __future__ import annotations
 
 import hmac
-import re
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Path, Request
@@ -15,12 +14,10 @@ from fastapi import Depends, HTTPException, Path, Request
 from dashboard_api.errors import NotFound
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient
+from schemas.ids import is_machine_id, is_part_id
 
 #: Name of the cookie the dashboard's login form sets (HttpOnly, SameSite=Strict).
 TOKEN_COOKIE = "clearmon_token"
-
-_MACHINE_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
-_PART_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
 async def get_settings(request: Request) -> Settings:
@@ -72,14 +69,14 @@ async def machine_id(
 
     Validating here also keeps Zenoh wildcards (``*``, ``**``) out of key expressions.
     """
-    if not _MACHINE_RE.match(machine):
+    if not is_machine_id(machine):
         raise NotFound(f"unknown machine {machine[:80]!r}")
     return machine
 
 
 async def bearing_id(bearing: Annotated[str, Path(description="bearing id, e.g. B1")]) -> str:
     """The ``bearing`` path segment; ids outside ``[A-Za-z0-9_.-]{1,64}`` are unknown (404)."""
-    if not _PART_RE.match(bearing):
+    if not is_part_id(bearing):
         raise NotFound(f"unknown bearing {bearing[:80]!r}")
     return bearing
 

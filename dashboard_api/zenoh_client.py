@@ -11,7 +11,6 @@ from __future__ import annotations
 import itertools
 import json
 import logging
-import re
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -22,6 +21,7 @@ import zenoh
 from pydantic import ValidationError
 
 from schemas import keys
+from schemas.ids import is_machine_id, is_part_id
 from schemas.records import (
     HealthReset,
     HealthResetReply,
@@ -39,9 +39,6 @@ MAX_CACHE = 10_000
 
 Listener = Callable[[IndicatorRecord], None]
 
-_MACHINE_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
-_PART_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
-
 
 def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
     """``(machine, monitor)`` of a concrete ``clearmon/<machine>/@x/<monitor>[/info]`` key.
@@ -52,7 +49,7 @@ def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
     parts = keys.split(key)
     if len(parts) != n_parts or parts[0] != keys.ROOT or parts[2] != marker:
         return None
-    if not _MACHINE_RE.match(parts[1]) or not _PART_RE.match(parts[3]):
+    if not is_machine_id(parts[1]) or not is_part_id(parts[3]):
         return None
     return parts[1], parts[3]
 
@@ -188,7 +185,7 @@ class MonitorClient:
             return
         ident = (rec.machine, rec.bearing)
         parts = keys.split(str(sample.key_expr))
-        if parts[1:3] != [rec.machine, rec.bearing] or not _MACHINE_RE.match(rec.machine):
+        if parts[1:3] != [rec.machine, rec.bearing] or not is_machine_id(rec.machine):
             log.warning("ignoring a record whose ids do not match its key %s", sample.key_expr)
             return
         with self._lock:

@@ -8,9 +8,11 @@ This package imports nothing else of the project (a test walks the imports).
 ``machine``    the machine configuration (TOML, pydantic) and presets
 ``presets/``   ``paper-spur``, ``huddersfield-2stage``, ``cwru-de``, ``femto``, ``ims``
 ``records``    indicator records, trend replies and monitor status (JSON)
+``ids``        the id grammar of machines and parts (sensors, bearings, monitors)
 ``keys``       the Zenoh key expressions
 ``frames``     the binary accelerometer frame format
 ``dataset``    the manifest of a run-to-failure dataset directory
+``version``    clearmon's installed version, as every process reports it
 ============== ================================================================
 """
 

@@ -64,6 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas.errors import SchemaError
+from schemas.ids import MACHINE_ID_RULE, PART_ID_RULE, is_machine_id, is_part_id
 
 MAGIC = b"CMFR"
 VERSION = 1
@@ -95,8 +96,6 @@ _ID_CACHE_MAX = 4096
 FIXED_HEADER_BYTES = _HEADER.size
 assert FIXED_HEADER_BYTES == 56
 
-_MACHINE_RE = re.compile(r"[a-z0-9_-]{1,64}")
-_SENSOR_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 _UNIT_RE = re.compile(r"[!-~]{0,32}")  # printable ASCII without space
 
 
@@ -299,10 +298,10 @@ class Frame:
 
 # ---- encode / decode ----------------------------------------------------------------------
 def _check_ids(machine: str, sensor: str, unit: str) -> None:
-    if not _MACHINE_RE.fullmatch(machine):
-        raise BadIdentifier(f"machine id {machine[:80]!r} must match [a-z0-9_-]{{1,64}}")
-    if not _SENSOR_RE.fullmatch(sensor):
-        raise BadIdentifier(f"sensor id {sensor[:80]!r} must match [A-Za-z0-9_.-]{{1,64}}")
+    if not is_machine_id(machine):
+        raise BadIdentifier(f"machine id {machine[:80]!r} must match {MACHINE_ID_RULE}")
+    if not is_part_id(sensor):
+        raise BadIdentifier(f"sensor id {sensor[:80]!r} must match {PART_ID_RULE}")
     if not _UNIT_RE.fullmatch(unit):
         raise BadUnit(f"unit {unit[:80]!r} must be at most 32 printable ASCII characters")
 

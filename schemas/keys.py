@@ -19,7 +19,7 @@ whose query payload is a :class:`~schemas.records.HealthReset` JSON; each monito
 :class:`~schemas.records.HealthResetReply` JSON.
 
 Segments starting with ``@`` cannot collide with sensor or bearing ids, which are
-``[A-Za-z0-9_.-]+``.
+``[A-Za-z0-9_.-]+`` (:mod:`schemas.ids`).
 """
 
 from __future__ import annotations

@@ -27,10 +27,11 @@ from pydantic import (
 )
 
 from schemas.errors import ConfigError
+from schemas.ids import MACHINE_ID_PATTERN, MAX_ID_LENGTH, PART_ID_PATTERN
 from schemas.kinematics import BearingFrequencies, BearingOrders, bearing_orders, mesh_frequency
 
-Ident = Annotated[str, Field(pattern=r"^[a-z0-9_-]+$", min_length=1, max_length=64)]
-PartId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$", min_length=1, max_length=64)]
+Ident = Annotated[str, Field(pattern=MACHINE_ID_PATTERN, min_length=1, max_length=MAX_ID_LENGTH)]
+PartId = Annotated[str, Field(pattern=PART_ID_PATTERN, min_length=1, max_length=MAX_ID_LENGTH)]
 
 #: Names of the presets shipped in ``schemas/presets``.
 PRESETS: tuple[str, ...] = (

@@ -43,6 +43,7 @@ from typing import Any, Protocol
 
 from schemas import keys
 from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
+from schemas.ids import MAX_ID_LENGTH, PART_ID_CHARS
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import (
     BearingIndicators,
@@ -51,6 +52,7 @@ from schemas.records import (
     IndicatorRecord,
     MonitorStatus,
 )
+from schemas.version import software_version
 from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
 from service.health import (
     META_HEALTH,
@@ -81,25 +83,15 @@ log = logging.getLogger(__name__)
 #: one sensor at a 10 s hop.
 DEFAULT_HISTORY_POINTS = 1_000_000
 
-_ID_RE = re.compile(r"[^A-Za-z0-9_.-]+")
+_NOT_ID_RE = re.compile(f"[^{PART_ID_CHARS}]+")
 #: Analyzers (one per sample rate) cached per sensor; least recently used ones are rebuilt.
 MAX_ANALYZERS_PER_SENSOR = 4
 
 
-def software_version() -> str:
-    """The installed clearmon version."""
-    try:
-        from importlib.metadata import version
-
-        return version("clearmon")
-    except Exception:
-        return "0.0.0+unknown"
-
-
 def default_monitor_id() -> str:
     """A monitor id from the host name (``[A-Za-z0-9_.-]``, at most 64 characters)."""
-    host = _ID_RE.sub("-", socket.gethostname()).strip("-.") or "monitor"
-    return host[:64]
+    host = _NOT_ID_RE.sub("-", socket.gethostname()).strip("-.") or "monitor"
+    return host[:MAX_ID_LENGTH]
 
 
 # ---- the core ---------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from dashboard_api.models import ErrorOut, ns_to_datetime
 from dashboard_api.queries import machine_view
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient
+from schemas.ids import PART_ID_PATTERN
 from schemas.records import IndicatorRecord
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["events"])
@@ -141,7 +142,7 @@ async def get_events(
     client: ClientDep,
     settings: SettingsDep,
     bearing: Annotated[
-        str | None, Query(pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="only this bearing")
+        str | None, Query(pattern=PART_ID_PATTERN, description="only this bearing")
     ] = None,
 ) -> StreamingResponse:
     """A stream of the machine's new indicator records (``event: indicators``, JSON data),

@@ -24,6 +24,7 @@ from dashboard_api.models import (
 from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, trend_page
 from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE, Settings
 from dashboard_api.zenoh_client import MonitorClient
+from schemas.ids import PART_ID_PATTERN
 from schemas.records import HEALTH_SERIES
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
@@ -88,7 +89,7 @@ async def get_trend(
     sensor: Annotated[
         str | None,
         Query(
-            pattern=r"^[A-Za-z0-9_.-]{1,64}$",
+            pattern=PART_ID_PATTERN,
             description="the sensor whose series to read (indicators; default: the monitor's "
             "first sensor of the bearing)",
         ),

@@ -35,10 +35,13 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+from schemas.ids import MAX_ID_LENGTH, PART_ID_CHARS
+
 log = logging.getLogger(__name__)
 
-#: Identity names: also Zenoh user names, certificate common names and file names.
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+#: Identity names: also Zenoh user names, certificate common names and file names, so part
+#: ids (:mod:`schemas.ids`) that start with a letter or digit.
+NAME_RE = re.compile(rf"^[A-Za-z0-9][{PART_ID_CHARS}]{{0,{MAX_ID_LENGTH - 1}}}$")
 #: Hosts written into a certificate when none are given.
 DEFAULT_HOSTS: tuple[str, ...] = ("localhost", "127.0.0.1")
 #: Validity of issued certificates and of the CA (days).
@@ -90,9 +93,9 @@ class IdentityFiles:
 
 def check_name(name: str) -> str:
     """Return ``name`` if it is a valid identity name, else raise :class:`CredentialsError`."""
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise CredentialsError(
-            f"identity name {name!r} must be 1-64 characters of [A-Za-z0-9_.-], "
+            f"identity name {name!r} must be 1-{MAX_ID_LENGTH} characters of [{PART_ID_CHARS}], "
             "starting with a letter or digit"
         )
     return name

@@ -24,7 +24,6 @@ Validation names the file and the identity; unknown keys are refused (typos).
 
 from __future__ import annotations
 
-import re
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,13 +31,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from schemas.ids import MACHINE_ID_PATTERN, PART_ID_RULE, is_part_id
 from service.security.certs import NAME_RE
 
 #: Roles of a plant's processes.
 ROLES: tuple[str, ...] = ("router", "sensor", "monitor", "api")
-#: Machine ids (as :mod:`schemas.machine` accepts them) and sensor ids (key chunks).
-MACHINE_RE = re.compile(r"^[a-z0-9_-]+$")
-SENSOR_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 #: Largest identities file read (bytes).
 MAX_FILE_BYTES = 1 << 20
 
@@ -65,7 +62,7 @@ class Identity(BaseModel):
 
     name: str = Field(pattern=NAME_RE.pattern)
     role: Literal["router", "sensor", "monitor", "api"]
-    machine: str | None = Field(default=None, pattern=MACHINE_RE.pattern)
+    machine: str | None = Field(default=None, pattern=MACHINE_ID_PATTERN)
     sensors: tuple[str, ...] = ()
 
     @model_validator(mode="after")
@@ -77,8 +74,8 @@ class Identity(BaseModel):
         if self.sensors and self.role != "sensor":
             raise ValueError("only a sensor identity has 'sensors'")
         for s in self.sensors:
-            if not SENSOR_RE.match(s):
-                raise ValueError(f"sensor id {s!r} must be [A-Za-z0-9_.-]+")
+            if not is_part_id(s):
+                raise ValueError(f"sensor id {s!r} must be {PART_ID_RULE}")
         if len(set(self.sensors)) != len(self.sensors):
             raise ValueError(f"duplicate sensors in {list(self.sensors)}")
         return self
