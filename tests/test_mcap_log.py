@@ -29,7 +29,6 @@ from schemas.records import BearingIndicators, IndicatorRecord
 from service.storage.frame_codec import (
     decode_frame_message,
     encode_frame_message,
-    frame_descriptor_set,
 )
 from service.storage.logger import McapLogger
 from service.storage.reader import (
@@ -571,7 +570,140 @@ class TestIndependentReader:
         out = _node_read(node, path, "indexed")
         assert out["counts"]["/acc1/frames"] == n_py
 
-    def test_descriptor_is_a_file_descriptor_set(self):
-        data = frame_descriptor_set()
-        assert data[0] == 0x0A  # field 1 (file), length-delimited
-        assert b"clearmon.proto" not in data and b"clearmon/frame.proto" in data
+
+# ---- the frame schema, read by google.protobuf -----------------------------------------------
+class TestFrameSchemaWithGoogleProtobuf:
+    """The logged FileDescriptorSet builds a message class that decodes the logged frames."""
+
+    def _frames(self, machine):
+        rng = np.random.default_rng(11)
+        out = []
+        for i, (rpm, eor, ridx, ch) in enumerate(
+            [(1500.0, False, None, 1), (None, True, 7, 1), (1490.5, False, 0, 3)]
+        ):
+            x = rng.standard_normal((N, ch)).astype(np.float32)
+            raw = encode_frame(
+                machine.machine,
+                "acc1",
+                seq=2**40 + i,
+                start_ns=T0 + i * 10**8,
+                sample_rate_hz=FS,
+                samples=x if ch > 1 else x[:, 0],
+                unit="g",
+                rpm=rpm,
+                end_of_record=eor,
+                record_index=ridx,
+            )
+            out.append((raw, decode_frame(raw)))
+        raw, fr = out[0]
+        out.append((raw + b"trailer", fr))  # does not split: kept whole in frame_raw
+        return out
+
+    def test_logged_frames_decode_through_the_logged_descriptor(self, tmp_path, machine):
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, unknown_fields
+
+        frames = self._frames(machine)
+        with McapLogger(tmp_path, machine, {}) as lg:
+            for raw, fr in frames:
+                assert lg.write_frame(raw, fr)
+        with open(lg.files[0], "rb") as fh:
+            reader = make_reader(fh, validate_crcs=True)
+            (schema,) = reader.get_summary().schemas.values()
+            msgs = [m.data for _s, _c, m in reader.iter_messages(log_time_order=False)]
+        assert (schema.name, schema.encoding) == ("clearmon.Frame", "protobuf")
+        fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+        pool = descriptor_pool.DescriptorPool()
+        for f in fds.file:
+            pool.Add(f)
+        desc = pool.FindMessageTypeByName("clearmon.Frame")
+        assert desc.file.name == "clearmon/frame.proto"
+        (proto,) = fds.file[0].message_type
+        assert [(r.start, r.end) for r in proto.reserved_range] == [(14, 15)]
+        assert 14 not in desc.fields_by_number
+        assert {f.name: f.number for f in desc.fields} == {
+            "machine": 1, "sensor": 2, "seq": 3, "start_ns": 4, "sample_rate_hz": 5,
+            "n_samples": 6, "n_channels": 7, "rpm": 8, "end_of_record": 9,
+            "record_index": 10, "unit": 11, "samples": 12, "frame_head": 13, "frame_raw": 15,
+        }  # fmt: skip
+        cls = message_factory.GetMessageClass(desc)
+        assert len(msgs) == len(frames)
+        for data, (raw, fr) in zip(msgs, frames, strict=True):
+            m = cls.FromString(data)
+            assert len(unknown_fields.UnknownFieldSet(m)) == 0  # every field is declared
+            assert (m.machine, m.sensor, m.unit) == (fr.machine, fr.sensor, "g")
+            assert (m.seq, m.start_ns, m.sample_rate_hz) == (fr.seq, fr.start_ns, FS)
+            samples = np.asarray(fr.samples, dtype=np.float32).reshape(N, -1)
+            assert (m.n_samples, m.n_channels) == samples.shape
+            assert m.rpm == fr.rpm if fr.rpm is not None else math.isnan(m.rpm)
+            assert m.end_of_record == fr.end_of_record
+            assert m.record_index == (-1 if fr.record_index is None else fr.record_index)
+            got = np.asarray(m.samples, dtype=np.float32)
+            np.testing.assert_array_equal(got, samples.ravel())
+            rebuilt = m.frame_raw or m.frame_head + got.astype("<f4").tobytes()
+            assert rebuilt == raw  # the frame as received, byte for byte
+            assert bool(m.frame_raw) == raw.endswith(b"trailer")
+
+
+# ---- limits and errors -------------------------------------------------------------------------
+class TestLimitsAndErrors:
+    def test_a_record_longer_than_the_limit_is_not_read_by_any_reader(
+        self, tmp_path, machine, caplog
+    ):
+        import logging
+        import struct
+        import tracemalloc
+
+        from service.storage.layout import MAX_RECORD_BYTES
+
+        with McapLogger(tmp_path, machine, {"p": 1}) as lg:
+            lg.write_record(make_record(machine, "acc1", "B1", 1))
+        path = lg.files[0]
+        with open(path, "rb") as fh:
+            index = {m.name: m for m in make_reader(fh).get_summary().metadata_indexes}
+        data = bytearray(path.read_bytes())
+        off = index["clearmon.software"].offset  # the second metadata record
+        huge = 1 << 30  # 1 GiB: over our limit, under the library's default (4 GiB)
+        assert MAX_RECORD_BYTES < huge < 4 << 30
+        data[off + 1 : off + 9] = struct.pack("<Q", huge)
+        path.write_bytes(bytes(data))
+        assert is_clean(path)  # footer intact: read_metadata takes the seeking reader
+        tracemalloc.start()
+        try:
+            with caplog.at_level(logging.DEBUG, logger="service.storage.reader"):
+                meta = read_metadata(path)
+            res = ScanResult(path)
+            assert list(scan_file(path, res)) == []
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 64 << 20, peak  # nothing near the record's claimed length was allocated
+        assert set(meta) == {"clearmon.machine"}  # what precedes the oversized record
+        assert "metadata index unusable (RecordLengthLimitExceeded" in caplog.text
+        assert res.error and res.error.startswith("RecordLengthLimitExceeded")
+
+    def test_one_exception_tree_of_our_own(self, tmp_path):
+        from mcap.exceptions import McapError
+
+        from service.audit import AuditInputError
+        from service.storage.errors import FrameMessageError, LogReadError, StorageError
+
+        assert issubclass(LogReadError, StorageError) and issubclass(AuditInputError, StorageError)
+        assert not issubclass(StorageError, McapError)
+        junk = tmp_path / "junk.mcap"
+        junk.write_bytes(b"not an mcap file")
+        with pytest.raises(LogReadError, match="not an MCAP file"):
+            list(scan_file(junk))
+        with pytest.raises(LogReadError, match="not an MCAP file"):
+            read_metadata(junk)
+        with pytest.raises(LogReadError, match=r"no clearmon\.machine"):
+            read_log_config(junk, {})
+        for bad, why in [
+            (b"\x0a\xff", "truncated varint"),
+            (b"\x62\x05abc", "run past the message"),
+            (b"\x0b", "unsupported wire type 3"),
+            (b"\x35\x01\x00\x00\x00", "0 sample bytes, expected 1 x 1 x 4"),
+        ]:
+            with pytest.raises(FrameMessageError, match=why):
+                decode_frame_message(bad)
+        with pytest.raises(ValueError, match="not ASCII"):  # a FrameMessageError is one too
+            decode_frame_message(b"\x0a\x01\xff")

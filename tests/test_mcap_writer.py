@@ -149,3 +149,174 @@ def test_bad_arguments_are_named() -> None:
     w.start()
     with pytest.raises(RuntimeError, match="start"):
         w.start()
+
+
+# ---- differential: the same messages through both writers -----------------------------------
+def _monitor_messages(n_frames: int = 60):
+    """Metadata, frames of two sensors and records, encoded as the logger encodes them."""
+    import numpy as np
+
+    from schemas.frames import decode_frame, encode_frame
+    from schemas.records import BearingIndicators, IndicatorRecord
+    from service.storage.frame_codec import encode_frame_message
+    from service.storage.record_codec import encode_record_message
+
+    rng = np.random.default_rng(3)
+    t0 = 1_700_000_000 * 10**9
+    out = []
+    for i in range(n_frames):
+        for sensor in ("acc1", "acc2"):
+            raw = encode_frame(
+                "rig",
+                sensor,
+                seq=i,
+                start_ns=t0 + i * 10**8,
+                sample_rate_hz=20480.0,
+                samples=rng.standard_normal(512).astype(np.float32),
+                unit="g",
+                rpm=1500.0 if i % 3 else None,
+            )
+            data = encode_frame_message(raw, decode_frame(raw))
+            out.append(("frame", f"/{sensor}/frames", t0 + i * 10**8, data, t0 + i, i))
+        if i % 10 == 9:
+            rec = IndicatorRecord(
+                machine="rig",
+                sensor="acc1",
+                bearing="B1",
+                window_start_ns=t0 + (i - 9) * 10**8,
+                window_s=1.0,
+                rpm=1500.0,
+                first_seq=i - 9,
+                last_seq=i,
+                monitor="m",
+                indicators=BearingIndicators(
+                    msb_se=0.1 * i,
+                    msb_coherence=0.5,
+                    bpfo_envelope=0.2,
+                    rms=1.0,
+                    kurtosis=3.0,
+                    crest_factor=4.0,
+                    peak=4.0,
+                ),
+            )
+            out.append(
+                ("record", "/B1/indicators", t0 + (i + 1) * 10**8, encode_record_message(rec),
+                 t0 + i, i // 10)
+            )  # fmt: skip
+    return out
+
+
+def _write_both(messages, compression: str, chunk_size: int) -> dict[str, bytes]:
+    from mcap.well_known import MessageEncoding, SchemaEncoding
+
+    from service.storage.frame_codec import frame_descriptor_set
+    from service.storage.record_codec import record_json_schema
+    from service.storage.writer import software_version, start_writer
+
+    library = f"clearmon/{software_version()}"
+    files = {}
+    for who in ("own", "library"):
+        buf = io.BytesIO()
+        if who == "own":
+            w = McapWriter(
+                buf,
+                chunk_size=chunk_size,
+                compression="zstd" if compression == "zstd" else "",
+                zstd_level=3,
+            )
+            w.start(profile="", library=library)
+        else:
+            w = start_writer(buf, chunk_size=chunk_size, compression=compression)
+        w.add_metadata("clearmon.machine", {"machine": "rig", "toml": "machine = 'rig'"})
+        w.add_metadata("clearmon.parameters", {})
+        channels: dict[str, int] = {}
+        for n, (kind, topic, log_time, data, publish, seq) in enumerate(messages):
+            if topic not in channels:
+                if kind == "frame":
+                    sid = w.register_schema(
+                        "clearmon.Frame", SchemaEncoding.Protobuf, frame_descriptor_set()
+                    )
+                    enc = MessageEncoding.Protobuf
+                else:
+                    sid = w.register_schema(
+                        "clearmon.IndicatorRecord", SchemaEncoding.JSONSchema, record_json_schema()
+                    )
+                    enc = MessageEncoding.JSON
+                channels[topic] = w.register_channel(topic, enc, sid, {"machine": "rig"})
+            w.add_message(channels[topic], log_time, data, publish, seq)
+            if n == len(messages) // 2:
+                w.flush()  # the logger's periodic flush closes a chunk early
+        w.add_metadata("clearmon.health.reset", {"by": "tester"})  # an event mid-file
+        w.finish()
+        files[who] = buf.getvalue()
+    return files
+
+
+def _read_back(data: bytes) -> dict:
+    r = make_reader(io.BytesIO(data), validate_crcs=True)
+    s = r.get_summary()
+    st = s.statistics
+    stream = list(StreamReader(io.BytesIO(data), validate_crcs=True).records)
+    return {
+        "header": (r.get_header().profile, r.get_header().library),
+        "schemas": {k: (v.name, v.encoding, v.data) for k, v in s.schemas.items()},
+        "channels": {
+            k: (c.topic, c.message_encoding, c.schema_id, dict(c.metadata))
+            for k, c in s.channels.items()
+        },
+        "statistics": (
+            st.message_count,
+            st.schema_count,
+            st.channel_count,
+            st.attachment_count,
+            st.metadata_count,
+            st.chunk_count,
+            st.message_start_time,
+            st.message_end_time,
+            dict(st.channel_message_counts),
+        ),
+        "chunks": [
+            (c.message_start_time, c.message_end_time, c.compression, c.uncompressed_size)
+            for c in s.chunk_indexes
+        ],
+        "metadata": [(m.name, dict(m.metadata)) for m in r.iter_metadata()],
+        "messages": [
+            (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _s, c, m in r.iter_messages(log_time_order=False)
+        ],
+        "in_time_order": [
+            (c.topic, m.log_time, m.sequence) for _s, c, m in r.iter_messages(log_time_order=True)
+        ],
+        "stream_messages": [
+            (m.channel_id, m.log_time, m.publish_time, m.sequence, m.data)
+            for m in stream
+            if type(m).__name__ == "Message"
+        ],
+        "record_kinds": sorted(
+            {
+                type(x).__name__
+                for x in StreamReader(
+                    io.BytesIO(data), emit_chunks=True, validate_crcs=True
+                ).records
+            }
+        ),
+    }
+
+
+@pytest.mark.parametrize(("compression", "chunk_size"), [("zstd", 64 * 1024), ("none", 20_000)])
+def test_both_writers_read_back_identically(compression: str, chunk_size: int) -> None:
+    messages = _monitor_messages()
+    files = _write_both(messages, compression, chunk_size)
+    own, lib = (_read_back(files[k]) for k in ("own", "library"))
+    assert own == lib
+    want = [(t, lt, p, s, d) for _k, t, lt, d, p, s in messages]
+    assert lib["messages"] == want  # exactly what was written, in order
+    assert len(lib["chunks"]) > 3 and lib["statistics"][0] == len(messages)
+    assert [m[0] for m in lib["metadata"]] == [
+        "clearmon.machine",
+        "clearmon.parameters",
+        "clearmon.health.reset",
+    ]
+    for kind in ("Chunk", "MessageIndex", "ChunkIndex", "Statistics", "MetadataIndex"):
+        assert kind in lib["record_kinds"], kind
+    assert "SummaryOffset" in lib["record_kinds"] and "Footer" in lib["record_kinds"]

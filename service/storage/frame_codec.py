@@ -3,7 +3,7 @@
 The field table, the schema (a ``FileDescriptorSet``), the encoder and the decoder live
 together so that a field number is written once. Protobuf wire format:
 https://protobuf.dev/programming-guides/encoding/ (no ``protobuf`` dependency at run time;
-``tests/test_storage_writers.py`` checks the descriptor with ``google.protobuf``).
+``tests/test_mcap_log.py`` checks the descriptor with ``google.protobuf``).
 
 The frame as received is rebuilt byte for byte as ``frame_head + samples``: the wire format of
 :mod:`schemas.frames` ends with its float32 samples, which are stored once, as a packed
