@@ -90,8 +90,9 @@ class McapLogger:
     fsync : bool
         fsync the file at every flush (protects against power loss, not only crashes).
     compression : str
-        Chunk compression: ``"zstd"`` (default) or ``"none"`` (noisy float32 samples shrink
-        by only ~8 % while zstd costs ~40 % of the write time; see ``docs/storage.md``).
+        Chunk compression: ``"zstd"`` (default, the ``mcap`` library's level 3) or ``"none"``
+        (noisy float32 samples shrink by only ~8 % while zstd costs ~30 % of the write time;
+        see ``docs/storage.md``).
     recover : bool
         At construction, rewrite this machine's files that were not closed properly
         (:func:`recover_dir`); failures are logged, never raised.
