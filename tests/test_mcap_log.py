@@ -707,3 +707,48 @@ class TestLimitsAndErrors:
                 decode_frame_message(bad)
         with pytest.raises(ValueError, match="not ASCII"):  # a FrameMessageError is one too
             decode_frame_message(b"\x0a\x01\xff")
+
+
+# ---- the package: one home per name ------------------------------------------------------------
+def _defined_at_top(path: Path) -> set[str]:
+    import ast
+
+    names: set[str] = set()
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.FunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+    return names
+
+
+def test_every_storage_name_is_imported_from_its_own_module():
+    import ast
+
+    homes = {
+        f"service.storage.{f.stem}": _defined_at_top(f)
+        for f in (REPO / "service" / "storage").glob("*.py")
+        if f.stem != "__init__"
+    }
+    seen = 0
+    for top in ("schemas", "service", "simulator", "dashboard_api", "clearmon", "bench", "tests"):
+        for f in sorted((REPO / top).rglob("*.py")):
+            if "node_modules" in f.parts:
+                continue
+            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+                if not isinstance(node, ast.ImportFrom) or not (node.module or "").startswith(
+                    "service.storage"
+                ):
+                    continue
+                where = f"{f.relative_to(REPO)}:{node.lineno}"
+                assert node.module in homes, f"{where}: import from {node.module}"
+                for alias in node.names:
+                    assert alias.name in homes[node.module], (
+                        f"{where}: {alias.name} is not defined in {node.module}"
+                    )
+                    seen += 1
+    assert seen > 50  # the walk found the importers
+    for gone in ("service/mcap_log.py", "service/mcap_read.py", "service/mcap_writer.py"):
+        assert not (REPO / gone).exists()
