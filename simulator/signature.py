@@ -25,8 +25,12 @@ import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from simulator.physics.geartrain import TrainParams
 
 log = logging.getLogger(__name__)
 
@@ -192,6 +196,9 @@ PINION_REF = (25, 1.56, 1.37e-3)
 #: Settings of the per-machine golden file: two cage positions (0 and half a ball spacing of a
 #: 9-ball bearing) and 2 s runs: a quarter of the cost of the paper-spur table per model.
 MACHINE_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 2.0}
+#: Settings of the coupled-model fit: 8 s runs (0.125 Hz resolution) separate f_m1 - BPFO_B3
+#: (799.75 Hz) from the fourth g34 mesh harmonic (800.54 Hz), which 2 s runs read as B3's.
+TRAIN_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 8.0}
 #: Golden file of the per-bearing signatures of a machine.
 MACHINE_GOLDEN = "signature_{machine}.json"
 #: Clearance of the other shaft's bearings in a per-bearing run (m): a mid-C3 value.
@@ -304,7 +311,7 @@ def _bearing_params(machine, bearing_id: str, base):
     )
 
 
-def train_model(machine) -> tuple[object, float, list[str], list[str]]:
+def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
     """The coupled lumped model of a whole geared machine (:mod:`simulator.physics.geartrain`).
 
     The stages must form a chain from the reference shaft. Each stage as in
@@ -427,8 +434,8 @@ def fit_stage_signature(
 def fit_train_signatures(
     machine,
     clearances_um: tuple[float, ...] = DEFAULT_CLEARANCES_UM,
-    cage_phases: tuple[float, ...] = MACHINE_FIT["cage_phases"],
-    duration_s: float = MACHINE_FIT["duration_s"],
+    cage_phases: tuple[float, ...] = TRAIN_FIT["cage_phases"],
+    duration_s: float = TRAIN_FIT["duration_s"],
     fs_hz: float = DEFAULT_FS_HZ,
     bearings: tuple[str, ...] | None = None,
 ) -> dict[str, dict[str, ClearanceSignature]]:
