@@ -44,6 +44,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from clearmon.processes import stop_process
+
 REPO = Path(__file__).resolve().parents[1]
 #: Trend points per bearing (a long run-to-failure history).
 POINTS = 838
@@ -145,13 +147,7 @@ def server_process(args: list[str], url: str, ready_path: str) -> Iterator[str]:
         wait_until(up, 60.0, f"{args[0]} on {url}", step=0.1)
         yield url
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc, signal.SIGINT, name=args[0])
         err.close()
 
 

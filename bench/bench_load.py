@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from clearmon.processes import stop_process
 from schemas import keys
 from schemas.frames import encode_frame
 from schemas.machine import MachineConfig, load_machine, machine_from_dict, machine_to_toml
@@ -244,12 +245,7 @@ def run(
                 time.sleep(0.1)
             drain_s = time.monotonic() - t_end
             rss_end = _rss_mb(mon.pid)
-            mon.send_signal(signal.SIGTERM)
-            try:
-                mon.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                mon.kill()
-                mon.wait()
+            stop_process(mon, signal.SIGTERM, 30.0, name="monitor")
             time.sleep(0.3)  # the final status, published at stop
     finally:
         if mon.poll() is None:

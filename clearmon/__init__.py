@@ -15,6 +15,8 @@ Modules here:
 - ``commands``: one module per subcommand (argument parsing only, then a call into the
   package that does the work).
 - ``progress``: a dependency-free progress bar for long work (synthesis, replay).
+- ``processes``: stopping a child process (a signal, then a kill on timeout), for the demo,
+  the tests and the benchmarks.
 """
 
 from schemas.version import software_version

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from clearmon.processes import stop_process
 from clearmon.progress import progress
 from service.zenoh_io import free_local_port
 
@@ -145,6 +146,7 @@ def ensure_dataset(opts: DemoOptions) -> Path:
     from schemas.machine import load_machine
     from simulator.synth import synthesize
 
+    assert opts.records is not None, "only a --dataset replay runs without a record count"
     d = opts.data_dir / "datasets" / f"{opts.machine}-n{opts.records}-s{opts.seed}"
     if (d / "manifest.json").is_file():
         try:
@@ -191,16 +193,9 @@ class _Proc:
         return self.p.poll() is None
 
     def stop(self, timeout: float = 15.0) -> int | None:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGTERM)
-            try:
-                self.p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                log.warning("%s did not stop in %.0f s: killing it", self.name, timeout)
-                self.p.kill()
-                self.p.wait(5)
+        code = stop_process(self.p, signal.SIGTERM, timeout, name=self.name)
         self.fh.close()
-        return self.p.returncode
+        return code
 
 
 def _get(url: str, timeout: float = 3.0, ctx: ssl.SSLContext | None = None) -> Any:

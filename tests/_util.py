@@ -8,21 +8,28 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from service.zenoh_io import free_local_port as free_port
 
 __all__ = ["clearmon", "free_port", "wait_for"]
 
+T = TypeVar("T")
 
-def wait_for(pred: Callable[[], object], timeout: float = 20.0, step: float = 0.05) -> bool:
-    """Poll ``pred`` every ``step`` seconds until it is true or ``timeout`` seconds pass."""
+
+def wait_for(pred: Callable[[], T], timeout: float = 20.0, step: float = 0.05) -> T:
+    """Poll ``pred`` every ``step`` seconds until its answer is true or ``timeout`` seconds pass.
+
+    Returns the last answer: true when the wait succeeded, false at the timeout, so every caller
+    writes ``assert wait_for(...), <what to show when it failed>`` (a test checks that none
+    drops the answer).
+    """
     t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if pred():
-            return True
+    while True:
+        value = pred()
+        if value or time.monotonic() - t >= timeout:
+            return value
         time.sleep(step)
-    return False
 
 
 def clearmon(

@@ -23,6 +23,8 @@ from pathlib import Path
 
 from _ci import require
 
+from clearmon.processes import stop_process
+
 __all__ = ["find_zenohd", "run_zenohd", "wheel_version", "zenohd_or_skip"]
 
 
@@ -105,11 +107,5 @@ def run_zenohd(
             time.sleep(0.05)
         yield p
     finally:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_process(p, signal.SIGINT, 10.0, name="zenohd")
         fh.close()

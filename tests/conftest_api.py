@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import json
 import math
-import socket
-import time
-from collections.abc import Callable
 from typing import Any
 
 import zenoh
+from _util import free_port
 
 from schemas import keys
 from schemas.machine import MachineConfig, load_machine, machine_to_toml
@@ -43,13 +41,6 @@ HOP_NS = 10 * 10**9
 N_WINDOWS = 60
 #: Windows of the fake health's baseline (``learning`` before).
 LEARN_WINDOWS = 10
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def loopback_config(listen: list[str], connect: list[str]) -> zenoh.Config:
@@ -369,14 +360,3 @@ class FakeMonitor:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def wait_for(predicate: Callable[[], Any], timeout_s: float = 10.0, step_s: float = 0.05) -> Any:
-    """Poll ``predicate`` until it returns something truthy; AssertionError on timeout."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(step_s)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {predicate}")

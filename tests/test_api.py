@@ -10,7 +10,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from conftest_api import HOP_NS, N_WINDOWS, T0_NS, FakeMonitor, loopback_config, series, wait_for
+from _util import wait_for
+from conftest_api import HOP_NS, N_WINDOWS, T0_NS, FakeMonitor, loopback_config, series
 from fastapi.testclient import TestClient
 
 from dashboard_api import build_settings, create_app
@@ -32,10 +33,10 @@ def fake() -> Iterator[FakeMonitor]:
 def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
     c = MonitorClient.open(loopback_config([], [fake.endpoint]), timeout_s=2.0)
     try:
-        wait_for(lambda: c.monitor_infos(M))
-        wait_for(lambda: (M, fake.monitor) in c.alive())
+        assert wait_for(lambda: c.monitor_infos(M))
+        assert wait_for(lambda: (M, fake.monitor) in c.alive())
         fake.publish_status()
-        wait_for(lambda: c.statuses())
+        assert wait_for(lambda: c.statuses())
         yield c
     finally:
         c.close()
@@ -83,7 +84,7 @@ class TestMachines:
 
     def test_speed_follows_latest_record(self, api: TestClient, fake: FakeMonitor, client) -> None:
         fake.publish_record("B1", 30)  # rpm 1530
-        wait_for(lambda: (M, "B1") in client.latest_records())
+        assert wait_for(lambda: (M, "B1") in client.latest_records())
         d = api.get(BASE).json()
         assert d["speed_source"] == "latest record"
         assert d["speed_rpm"] == 1530.0
@@ -390,7 +391,7 @@ class TestOps:
 
     def test_metrics(self, api: TestClient, fake: FakeMonitor, client: MonitorClient) -> None:
         fake.publish_record("B2", 7)
-        wait_for(lambda: (M, "B2") in client.latest_records())
+        assert wait_for(lambda: (M, "B2") in client.latest_records())
         r = api.get("/metrics")
         assert r.status_code == 200
         assert r.headers["content-type"].startswith("text/plain; version=0.0.4")
@@ -476,9 +477,9 @@ def test_readyz_storage_error() -> None:
     with FakeMonitor(M, storage_error="disk full: /data/run.mcap") as fm:
         c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
         try:
-            wait_for(lambda: c.monitor_infos(M))
+            assert wait_for(lambda: c.monitor_infos(M))
             fm.publish_status()
-            wait_for(lambda: c.statuses())
+            assert wait_for(lambda: c.statuses())
             r = TestClient(create_app(build_settings(), c)).get("/readyz")
             assert r.status_code == 503
             assert r.json()["problems"] == [
@@ -493,7 +494,7 @@ def test_two_machines() -> None:
     with FakeMonitor("paper-spur") as a, FakeMonitor("cwru-de", monitor="m2") as b:
         c = MonitorClient.open(loopback_config([], [a.endpoint, b.endpoint]), timeout_s=2.0)
         try:
-            wait_for(lambda: len(c.monitor_infos()) == 2)
+            assert wait_for(lambda: len(c.monitor_infos()) == 2)
             tc = TestClient(create_app(build_settings(), c))
             got = {
                 m["machine"]: [x["monitor"] for x in m["monitors"]]
@@ -514,7 +515,7 @@ def test_app_over_a_session(fake: FakeMonitor) -> None:
     with zenoh.open(loopback_config([], [fake.endpoint])) as session:
         app = create_app(build_settings(), session=session)
         with TestClient(app) as tc:
-            wait_for(lambda: tc.get("/readyz").status_code == 200)
+            assert wait_for(lambda: tc.get("/readyz").status_code == 200)
             assert tc.get(f"{BASE}/bearings/B2/trend", params={"limit": 1}).json()["total"] == 60
         # the lifespan closed the client, not the session
         assert list(session.get(keys.monitor_info(M), timeout=2.0))

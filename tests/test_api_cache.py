@@ -7,7 +7,8 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from conftest_api import N_WINDOWS, FakeMonitor, loopback_config, wait_for
+from _util import wait_for
+from conftest_api import N_WINDOWS, FakeMonitor, loopback_config
 from fastapi.responses import Response
 from fastapi.testclient import TestClient
 
@@ -73,7 +74,7 @@ def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
 
     c = MonitorClient(zenoh.open(loopback_config([], [fake.endpoint])), owns_session=True)
     try:
-        wait_for(lambda: c.monitor_infos(M))
+        assert wait_for(lambda: c.monitor_infos(M))
         yield c
     finally:
         c.close()
@@ -101,13 +102,13 @@ def test_trend_served_again_until_a_record_of_the_bearing(
     fake.windows = N_WINDOWS + 1
     v2 = client.record_version(M, "B2")
     fake.publish_record("B2", N_WINDOWS)
-    wait_for(lambda: client.record_version(M, "B2") > v2)
+    assert wait_for(lambda: client.record_version(M, "B2") > v2)
     assert api.get(url).headers[CACHE_HEADER] == "hit"
 
     # a record of B1 does: the very next request asks the monitor
     v1 = client.record_version(M, "B1")
     fake.publish_record("B1", N_WINDOWS)
-    wait_for(lambda: client.record_version(M, "B1") > v1)
+    assert wait_for(lambda: client.record_version(M, "B1") > v1)
     fresh = api.get(url)
     assert fresh.headers[CACHE_HEADER] == "miss"
     assert fresh.json()["total"] == N_WINDOWS + 1

@@ -16,7 +16,8 @@ from collections.abc import Iterator
 from urllib.parse import quote
 
 import pytest
-from conftest_api import FakeMonitor, loopback_config, wait_for
+from _util import wait_for
+from conftest_api import FakeMonitor, loopback_config
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -33,9 +34,9 @@ def app_client() -> Iterator[TestClient]:
     with FakeMonitor(M) as fm:
         c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=1.0)
         try:
-            wait_for(lambda: c.monitor_infos(M))
+            assert wait_for(lambda: c.monitor_infos(M))
             fm.publish_status()
-            wait_for(lambda: c.statuses())
+            assert wait_for(lambda: c.statuses())
             app = create_app(build_settings(max_series=200), c)
             yield TestClient(app, raise_server_exceptions=False)
         finally:

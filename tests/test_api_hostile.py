@@ -8,7 +8,8 @@ from collections.abc import Iterator
 
 import pytest
 import zenoh
-from conftest_api import free_port, loopback_config, wait_for
+from _util import free_port, wait_for
+from conftest_api import loopback_config
 from fastapi.testclient import TestClient
 
 from dashboard_api import build_settings, create_app
@@ -78,7 +79,7 @@ def api() -> Iterator[TestClient]:
     h = HostileMonitor()
     c = MonitorClient.open(loopback_config([], [h.endpoint]), timeout_s=1.0)
     try:
-        wait_for(lambda: len(c.monitor_infos()) >= 2)
+        assert wait_for(lambda: len(c.monitor_infos()) >= 2)
         yield TestClient(create_app(build_settings(), c), raise_server_exceptions=False)
     finally:
         c.close()

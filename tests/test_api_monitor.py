@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import pytest
 from _fixtures import MACHINE, gear_signal
-from conftest_api import free_port, loopback_config, wait_for
+from _util import free_port, wait_for
+from conftest_api import loopback_config
 from fastapi.testclient import TestClient
 
 from dashboard_api import build_settings, create_app
@@ -40,11 +41,11 @@ def test_api_over_real_monitor() -> None:
             assert wait_for(lambda: pub.matching)
             for raw in frames:
                 pub.put(raw)
-            wait_for(lambda: mon.core.counters.windows_computed == 4)
+            assert wait_for(lambda: mon.core.counters.windows_computed == 4)
         client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
         try:
-            wait_for(lambda: client.monitor_infos("stream-rig"))
-            wait_for(lambda: client.statuses())
+            assert wait_for(lambda: client.monitor_infos("stream-rig"))
+            assert wait_for(lambda: client.statuses())
             api = TestClient(create_app(build_settings(), client))
             (m,) = api.get("/api/machines").json()
             assert m["machine"] == "stream-rig"

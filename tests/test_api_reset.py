@@ -14,7 +14,8 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from conftest_api import FakeMonitor, loopback_config, wait_for
+from _util import wait_for
+from conftest_api import FakeMonitor, loopback_config
 from fastapi.testclient import TestClient
 
 from dashboard_api import build_settings, create_app
@@ -38,7 +39,7 @@ def fake() -> Iterator[FakeMonitor]:
 def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
     c = MonitorClient.open(loopback_config([], [fake.endpoint]), timeout_s=2.0)
     try:
-        wait_for(lambda: c.monitor_infos(M))
+        assert wait_for(lambda: c.monitor_infos(M))
         yield c
     finally:
         c.close()
@@ -136,7 +137,7 @@ def test_no_monitor_answers_504() -> None:
     with FakeMonitor(M) as fm:
         c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
         try:
-            wait_for(lambda: c.monitor_infos(M))
+            assert wait_for(lambda: c.monitor_infos(M))
             api = TestClient(create_app(build_settings(reset_timeout_s=0.5), c))
             r = api.post(RESET, json={"reason": "replaced"})
             assert r.status_code == 504

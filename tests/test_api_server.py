@@ -6,16 +6,16 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import time
 from collections.abc import Iterator
 
 import httpx
 import pytest
-from _util import clearmon
-from conftest_api import FakeMonitor, free_port, wait_for
+from _util import clearmon, free_port, wait_for
+from conftest_api import FakeMonitor
 
 from clearmon.cli import main
+from clearmon.processes import stop_process
 from dashboard_api.errors import InsecureBindError
 from dashboard_api.settings import build_settings, check_bind, is_loopback
 
@@ -45,16 +45,10 @@ def server(fake: FakeMonitor) -> Iterator[str]:
                 return False
             return r.status_code == 200
 
-        wait_for(up, timeout_s=30)
+        assert wait_for(up, timeout=30)
         yield url
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc, signal.SIGINT)
     # shutdown was clean: exit code 0 and no traceback
     out = proc.stdout.read()
     assert proc.returncode == 0, out
@@ -222,7 +216,7 @@ def test_ctrl_c_with_an_open_stream(fake: FakeMonitor) -> None:
             except httpx.TransportError:
                 return False
 
-        wait_for(up, timeout_s=30)
+        assert wait_for(up, timeout=30)
         with httpx.stream("GET", f"{url}/api/machines/{M}/events", timeout=20) as r:
             assert next(r.iter_lines()) == "retry: 5000"
             t0 = time.monotonic()

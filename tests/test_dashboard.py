@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 from _ci import require
-from conftest_api import N_WINDOWS, FakeMonitor, free_port, loopback_config, wait_for
+from _util import free_port, wait_for
+from conftest_api import N_WINDOWS, FakeMonitor, loopback_config
 from playwright import sync_api
 
 from dashboard_api import build_settings, create_app
@@ -53,7 +54,7 @@ def served(chromium: str) -> Iterator[tuple[str, FakeMonitor]]:
     with FakeMonitor(M) as fm:
         c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
         try:
-            wait_for(lambda: c.monitor_infos(M))
+            assert wait_for(lambda: c.monitor_infos(M))
             fm.publish_status()
             port = free_port()
             app = create_app(build_settings(port=port), c)
@@ -68,7 +69,7 @@ def served(chromium: str) -> Iterator[tuple[str, FakeMonitor]]:
             )
             thread = threading.Thread(target=server.run, daemon=True)
             thread.start()
-            wait_for(lambda: server.started, timeout_s=15)
+            assert wait_for(lambda: server.started, timeout=15)
             yield f"http://127.0.0.1:{port}", fm
             server.should_exit = True
             thread.join(timeout=10)

@@ -27,6 +27,7 @@ import pytest
 from _ci import require
 from _util import clearmon, free_port, wait_for
 
+from clearmon.processes import stop_process
 from schemas import keys
 from schemas.records import HEALTH_SERIES, MonitorStatus
 from service.storage.reader import iter_records
@@ -75,16 +76,6 @@ def _http(url: str) -> Any:
 def _iso_ns(text: str) -> int:
     t = datetime.fromisoformat(text.replace("Z", "+00:00")).astimezone(UTC)
     return round(t.replace(microsecond=0).timestamp()) * 10**9 + t.microsecond * 1000
-
-
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(30)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
 
 
 def test_replayed_femto_run_has_the_health_of_analyze(tmp_path: Path, shared_data: Path):
@@ -168,8 +159,8 @@ def test_replayed_femto_run_has_the_health_of_analyze(tmp_path: Path, shared_dat
         }
         api_health = _http(f"{base}/bearings/{BEARING}/health")
     finally:
-        _stop(api)
-        _stop(mon)
+        stop_process(api, timeout_s=30.0)
+        stop_process(mon, timeout_s=30.0)
     assert ana.wait(120) == 0
     rows = [json.loads(line) for line in analyze_out.read_text().splitlines()]
     assert len(rows) == SNAPSHOTS * len(SENSORS)
@@ -256,7 +247,7 @@ def test_demo_plays_a_femto_run_to_its_end(tmp_path: Path, shared_data: Path):
     try:
         out, _ = p.communicate(timeout=120)
     finally:
-        _stop(p)
+        stop_process(p, timeout_s=30.0)
     elapsed = time.monotonic() - t
     assert p.returncode == 0, out[-3000:]
     assert elapsed < 60, elapsed

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import errno
 import random
-import signal
 import socket
 import subprocess
 import sys
@@ -31,6 +30,7 @@ from _ci import tmpfs
 from _fixtures import MACHINE, gear_signal
 from _util import clearmon, free_port, wait_for
 
+from clearmon.processes import stop_process
 from schemas import keys
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
 from schemas.frames import encode_frame
@@ -47,18 +47,6 @@ N = 512
 T0 = 1_700_000_000_000_000_000
 HOUR_NS = 3600 * 10**9
 FLUSH_S = 0.5
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.0) -> int:
-    """Signal a process and wait for it (kill it if it does not exit)."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
 
 
 def frame_at(x: np.ndarray, k: int, *, n: int = N, t0: int = T0, seq0: int = 0) -> bytes:
@@ -189,7 +177,7 @@ def test_sigkill_loop(tmp_path):
         finally:
             streamer.halt.set()
             streamer.join(5.0)
-            stop(proc)
+            stop_process(proc, timeout_s=20.0)
     assert kept_total > 100  # the loop did real work
     print(
         f"sigkill loop: 20 kills, {kept_total} records kept, {len(lost_ages)} lost, oldest lost "
@@ -429,7 +417,7 @@ def test_router_restart_everyone_reconnects(tmp_path):
             assert snap["gaps"].get("missing_seq", 0) >= 1  # the outage is a detected gap
             assert snap["frames_dropped"] == {}
     finally:
-        stop(router)
+        stop_process(router, timeout_s=20.0)
     print(f"router restart: frames flow {data_back_s:.2f} s, API answers {api_back_s:.2f} s after")
 
 
@@ -480,7 +468,7 @@ def test_monitor_peer_restart_publisher_and_api_reconnect(tmp_path):
                 proc.wait()
                 proc = clearmon(*args, output=subprocess.DEVNULL)
     finally:
-        stop(proc)
+        stop_process(proc, timeout_s=20.0)
     print(f"peer restart: publisher matched again {reconnect} s after the listener was up")
 
 
