@@ -209,9 +209,10 @@ def _monitor_messages(n_frames: int = 60):
 def _write_both(messages, compression: str, chunk_size: int) -> dict[str, bytes]:
     from mcap.well_known import MessageEncoding, SchemaEncoding
 
+    from schemas.version import software_version
     from service.storage.frame_codec import frame_descriptor_set
     from service.storage.record_codec import record_json_schema
-    from service.storage.writer import software_version, start_writer
+    from service.storage.writer import start_writer
 
     library = f"clearmon/{software_version()}"
     files = {}

@@ -35,6 +35,7 @@ from mcap.writer import Writer
 
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import IndicatorRecord
+from schemas.version import software_version
 from service.storage.frame_codec import encode_frame_message, frame_descriptor_set
 from service.storage.layout import (
     FRAME_MESSAGE_NAME,
@@ -47,12 +48,7 @@ from service.storage.layout import (
 )
 from service.storage.record_codec import encode_record_message, record_json_schema
 from service.storage.recovery import recover_dir
-from service.storage.writer import (
-    COMPRESSIONS,
-    DEFAULT_CHUNK_BYTES,
-    software_version,
-    start_writer,
-)
+from service.storage.writer import COMPRESSIONS, DEFAULT_CHUNK_BYTES, start_writer
 
 logger = logging.getLogger(__name__)
 

@@ -9,24 +9,16 @@ pattern: see ``docs/storage.md``.
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _pkg_version
 from typing import IO
 
 from mcap.writer import CompressionType, Writer
+
+from schemas.version import software_version
 
 #: Chunk compressions by option name.
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 #: Default chunk size (bytes of uncompressed records). A chunk is also closed at every flush.
 DEFAULT_CHUNK_BYTES = 1024 * 1024
-
-
-def software_version() -> str:
-    """clearmon's version (the installed distribution; ``service`` does not import ``clearmon``)."""
-    try:
-        return _pkg_version("clearmon")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"
 
 
 def start_writer(
