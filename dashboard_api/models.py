@@ -71,6 +71,10 @@ def _examples(*examples: dict[str, Any]) -> ConfigDict:
     return ConfigDict(json_schema_extra={"examples": list(examples)})
 
 
+#: Where a machine's current speed comes from (see ``GET /api/machines/{machine}``).
+SpeedSource = Literal["latest record", "monitor info", "reference"]
+
+
 class ErrorOut(BaseModel):
     """Body of every 4xx/5xx answer the API itself produces."""
 
@@ -173,7 +177,7 @@ class MachineDetail(BaseModel):
     description: str
     reference_speed_rpm: float
     speed_rpm: float
-    speed_source: Literal["latest record", "monitor info", "reference"]
+    speed_source: SpeedSource
     shafts_hz: dict[str, float]
     meshes_hz: dict[str, float]
     bearings: list[BearingOut]

@@ -292,7 +292,7 @@ class WindowAnalyzer:
         else:
             m, xd = n, x
         fs_d = self.fs_hz * m / n
-        spectra: dict[int, tuple[NDArray[np.complex128], NDArray[np.float64]]] = {}
+        spectra: dict[int, tuple[NDArray[np.complexfloating], NDArray[np.floating]]] = {}
         envelopes: dict[tuple[float, float], tuple[NDArray[np.float64], float]] = {}
         env_amps: dict[tuple[tuple[float, float], int], NDArray[np.float64]] = {}
         out: dict[str, BearingIndicators] = {}

@@ -481,8 +481,9 @@ class Storage(Protocol):
     ok: bool
     error: str | None
 
-    def write_frame(self, raw: bytes, frame: Frame) -> None: ...
-    def write_record(self, rec: IndicatorRecord) -> None: ...
+    # what the writes answer (whether the message was logged) is not used
+    def write_frame(self, raw: bytes, frame: Frame) -> object: ...
+    def write_record(self, rec: IndicatorRecord) -> object: ...
     def write_event(self, name: str, data: dict[str, str]) -> bool: ...
     def maybe_flush(self) -> None: ...
     def close(self) -> None: ...
@@ -897,7 +898,7 @@ class Monitor:
                 except Exception:
                     log.warning("publishing a record failed", exc_info=True)
 
-    def _storage_call(self, fn: Callable[..., None], *args: Any) -> None:
+    def _storage_call(self, fn: Callable[..., object], *args: Any) -> None:
         try:
             fn(*args)
         except Exception as exc:  # a writer must not raise, but never crash on it
@@ -1032,7 +1033,7 @@ def run_monitor(
         Set it to stop (in-process use); signals are handled only in the main thread.
     """
     stop = stop_event or threading.Event()
-    previous: dict[int, Any] = {}
+    previous: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
         started = threading.Event()
 

@@ -327,7 +327,8 @@ class Node:
                 body = query.payload
                 req = QueryRequest(
                     key,
-                    [(str(k), str(v)) for k, v in query.parameters],
+                    # zenoh's stub declares Parameters.__iter__ as returning the list itself
+                    [(str(k), str(v)) for k, v in query.parameters],  # type: ignore[attr-defined]
                     None if body is None else body.to_bytes(),
                 )
                 ok, payload = handler(req)

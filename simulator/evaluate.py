@@ -189,12 +189,12 @@ def evaluate_dataset(
         x = x[: an.window_samples] if x.ndim == 1 else x[: an.window_samples, 0]
         rpm = rec.rpm or machine.reference_speed_rpm
         cache: dict[tuple, np.ndarray] = {}
-        for b, p in an.plans.items():
+        for bid, p in an.plans.items():
             key = (p.envelope_band_hz, p.segment_s, p.bpfo_per_ref_hz)
             if key not in cache:
-                cache[key] = _envelope_harmonics(x, an, b, rpm)
-            env_h[b].append(cache[key])
-    gen = man.generator or {}
+                cache[key] = _envelope_harmonics(x, an, bid, rpm)
+            env_h[bid].append(cache[key])
+    gen: dict[str, Any] = man.generator or {}
     controls = set(gen.get("control_bearings", []) or [])
     repl = {r["bearing"]: int(r["record"]) for r in gen.get("replacements", []) or []}
     out: dict[str, Any] = {}
@@ -214,7 +214,7 @@ def evaluate_dataset(
             for i in TABLE11_INDICATORS
             if i != "bpfo_envelope_fair"
         }
-        keep = ~np.asarray(blocked[b.id], dtype=bool)
+        keep = np.logical_not(blocked[b.id])
         vals["bpfo_envelope_fair"] = np.array([e[keep].sum() for e in env_h[b.id]])
         out[b.id] = {i: _stats(vals[i], truth, smooth) for i in TABLE11_INDICATORS}
         meta["roles"][b.id] = (

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from simulator.physics import GearboxParams
     from simulator.physics.geartrain import TrainParams
 
 log = logging.getLogger(__name__)
@@ -209,7 +210,7 @@ OTHER_SHAFT_CLEARANCE_M = 18e-6
 HELIX_ANGLE_DEG = {"huddersfield-2stage": 20.0}
 
 
-def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[object, float, int]:
+def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams, float, int]:
     """The 14-DOF model reduced to one stage of a machine, seen from one bearing.
 
     The stage's tooth numbers and helix angle (:data:`HELIX_ANGLE_DEG`; paper-spur module, face

@@ -289,9 +289,9 @@ def wear_paths(
     Reliab. Eng. Syst. Saf. 94 (2009) 2-21 (gamma process for monotone wear).
     """
     ids = {b.id for b in machine.bearings}
-    for b in (*p.control_bearings, *([p.replace_bearing] if p.replace_bearing else [])):
-        if b not in ids:
-            raise ValueError(f"no bearing {b!r} on machine {machine.machine}")
+    for bid in (*p.control_bearings, *([p.replace_bearing] if p.replace_bearing else [])):
+        if bid not in ids:
+            raise ValueError(f"no bearing {bid!r} on machine {machine.machine}")
     if p.replace_bearing in p.control_bearings:
         raise ValueError(f"bearing {p.replace_bearing} cannot be both control and replaced")
     out = {}
@@ -438,6 +438,7 @@ def synth_record(
             if state is None:
                 theta = rng.uniform(0, 2 * np.pi)
             else:
+                assert state.t0_s is not None and state.offsets is not None  # a locked record
                 theta = 2 * np.pi * k * fm * state.t0_s + state.offsets[si * 3 + (k - 1) % 3]
             line(k * fm, a, theta)
             for s_i, fr in enumerate(shafts):
@@ -446,6 +447,7 @@ def synth_record(
                     if state is None:
                         psi = rng.uniform(0, 2 * np.pi)
                     else:
+                        assert state.t0_s is not None and state.offsets is not None
                         off = state.offsets[n_carrier_off + (si * 2 + s_i) * 2 + (j - 1)]
                         psi = 2 * np.pi * j * fr * state.t0_s + off
                     line(k * fm + j * fr, d, theta + psi)

@@ -7,7 +7,7 @@ import logging
 import os
 import signal
 import threading
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from clearmon.commands._common import add_transport_arguments, transport_options
 
@@ -121,7 +121,7 @@ def serve(
         host, port = settings.host, settings.port
         shown = f"[{host}]" if ":" in host else host
         log.info("dashboard at %s://%s:%d/", "https" if tls else "http", shown, port)
-        ssl = {"ssl_certfile": tls[0], "ssl_keyfile": tls[1]} if tls else {}
+        ssl: dict[str, Any] = {"ssl_certfile": tls[0], "ssl_keyfile": tls[1]} if tls else {}
         # open event streams never end by themselves: give them 3 s at shutdown, then cancel
         uvicorn.run(
             app,

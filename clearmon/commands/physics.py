@@ -17,6 +17,10 @@ import logging
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from simulator.physics import GearboxParams
 
 NAME = "physics"
 HELP = "simulate one run of the 14-DOF gear-shaft-bearing-housing model (housing accelerations)"
@@ -77,7 +81,7 @@ def _clearances(text: str) -> tuple[float, float]:
     return vals[0] * 1e-6, vals[1] * 1e-6
 
 
-def _stage_model(args: argparse.Namespace):
+def _stage_model(args: argparse.Namespace) -> tuple[GearboxParams, float, str, str]:
     """``(params, rpm, stage, bearing)`` of a geared machine's stage model."""
     from schemas.errors import ConfigError
     from schemas.machine import load_machine
@@ -115,7 +119,7 @@ def _validate(args: argparse.Namespace) -> tuple[float, float]:
 
 
 def _validate_common(args: argparse.Namespace) -> None:
-    checks = (
+    checks: tuple[tuple[str, Any, bool, str], ...] = (
         ("--spall-width-mm", args.spall_width_mm, 0.0 <= args.spall_width_mm < 50.0, "in [0, 50)"),
         ("--duration-s", args.duration_s, 0.0 < args.duration_s <= 600.0, "in (0, 600]"),
         ("--fs", args.fs, 1000.0 <= args.fs <= 200000.0, "in [1000, 200000] Hz"),
@@ -155,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
         phase = (0.0, 0.0)
     else:
         rng = np.random.default_rng(args.seed)
-        phase = tuple(float(v) for v in rng.uniform(0.0, 2.0 * np.pi, size=2))
+        a, b = rng.uniform(0.0, 2.0 * np.pi, size=2)
+        phase = (float(a), float(b))
     if args.machine in MACHINES:
         params = GearboxParams()
     try:

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"clearmon replay: {args.path}: no such file or directory", file=sys.stderr)
         return 2
     stop = threading.Event()
-    previous: dict[int, Any] = {}
+    previous: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, lambda *_: stop.set())

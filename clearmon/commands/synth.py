@@ -7,10 +7,14 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from clearmon.progress import progress
 from schemas.errors import ConfigError
 from schemas.machine import load_machine
+
+if TYPE_CHECKING:
+    from simulator.synth import SynthParams
 
 NAME = "synth"
 HELP = "synthesize a run-to-failure dataset of a geared machine (default huddersfield-2stage)"
@@ -81,11 +85,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="with --evaluate: print JSON")
 
 
-def synth_params(args: argparse.Namespace):
+def synth_params(args: argparse.Namespace) -> SynthParams:
     """The :class:`~simulator.synth.SynthParams` the flags ask for (ValueError if invalid)."""
     from simulator.synth import HONEST, SynthParams
 
-    kw: dict[str, object] = dict(HONEST) if args.honest else {}
+    kw: dict[str, Any] = dict(HONEST) if args.honest else {}
     for flag, name in _PARAM_FLAGS.items():
         v = getattr(args, flag, None)
         if v is not None:

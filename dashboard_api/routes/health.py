@@ -98,7 +98,8 @@ def health_answer(
     """
     h = rec.health if rec is not None else None
     latest: dict[str, float | None] = {}
-    iso, iso_note = None, NO_VELOCITY
+    iso = None
+    iso_note: str | None = NO_VELOCITY
     if rec is not None:
         latest = {k: finite(v) for k, v in rec.indicators.model_dump().items()}
         v = latest.get("velocity_rms")

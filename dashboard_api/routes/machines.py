@@ -13,6 +13,7 @@ from dashboard_api.models import (
     FrequenciesOut,
     MachineDetail,
     MachineSummary,
+    SpeedSource,
     finite,
 )
 from dashboard_api.queries import machine_view, monitors_of
@@ -51,7 +52,8 @@ def get_machine(machine: MachineDep, client: ClientDep, settings: SettingsDep) -
     """
     view = machine_view(client, machine)
     cfg = view.config
-    rpm, source = cfg.reference_speed_rpm, "reference"
+    source: SpeedSource = "reference"
+    rpm = cfg.reference_speed_rpm
     recs = [r for (m, _), r in client.latest_records().items() if m == machine and r.rpm]
     info_rpm = [
         float(r)
@@ -60,7 +62,7 @@ def get_machine(machine: MachineDep, client: ClientDep, settings: SettingsDep) -
     ]
     if recs:
         latest = max(recs, key=lambda r: r.window_start_ns)
-        rpm, source = float(latest.rpm), "latest record"
+        rpm, source = float(latest.rpm or 0.0), "latest record"
     elif info_rpm:
         rpm, source = info_rpm[0], "monitor info"
     if not (math.isfinite(rpm) and 0 < rpm <= 1e5):

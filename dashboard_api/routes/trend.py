@@ -200,7 +200,7 @@ def _monotonicity(
     machine: str,
     bearing: str,
     indicator: str,
-    method: str,
+    method: Literal["sign", "rank"],
     smooth: int,
 ) -> MonotonicityOut:
     view = machine_view(client, machine)
@@ -243,7 +243,11 @@ async def get_comparison(
 
 
 def _comparison(
-    client: MonitorClient, settings: Settings, machine: str, method: str, smooth: int
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    method: Literal["sign", "rank"],
+    smooth: int,
 ) -> ComparisonOut:
     view = machine_view(client, machine)
     indicators = [i for i in COMPARED_INDICATORS if i in view.indicators]

@@ -41,7 +41,7 @@ class MsbTerms:
 
 
 def msb_terms(
-    X: NDArray[np.complex128], k_c: ArrayLike, k_plus: ArrayLike, k_minus: ArrayLike
+    X: NDArray[np.complexfloating], k_c: ArrayLike, k_plus: ArrayLike, k_minus: ArrayLike
 ) -> MsbTerms:
     """MSB, MSB-SE and MSB coherence at bins (carrier, upper sideband, lower sideband).
 

@@ -7,6 +7,7 @@ from a machine to these numbers lives in :mod:`service.analysis`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,23 +44,25 @@ class SidebandResult:
     values: NDArray[np.float64]
 
 
-def _band_bins(f_hz, half_width_hz, df: float):
+def _band_bins(
+    f_hz: ArrayLike, half_width_hz: float | NDArray[np.floating], df: float
+) -> tuple[Any, Any]:
     """Bins ``floor((f - half) / df) .. ceil((f + half) / df)`` (scalars or arrays)."""
-    lo = np.floor((np.asarray(f_hz) - half_width_hz) / df).astype(np.intp)
-    hi = np.ceil((np.asarray(f_hz) + half_width_hz) / df).astype(np.intp)
+    lo = np.floor((np.asarray(f_hz, dtype=float) - half_width_hz) / df).astype(np.intp)
+    hi = np.ceil((np.asarray(f_hz, dtype=float) + half_width_hz) / df).astype(np.intp)
     if lo.ndim == 0:
         return int(lo), int(hi)
     return lo, hi
 
 
 def msb_se_lines(
-    X: NDArray[np.complex128],
+    X: NDArray[np.complexfloating],
     df_hz: float,
     carriers_hz: ArrayLike,
     fault_hz: ArrayLike,
     *,
     tolerance: float = 0.005,
-    amp: NDArray[np.float64] | None = None,
+    amp: NDArray[np.floating] | None = None,
     exclude: NDArray[np.bool_] | None = None,
 ) -> SidebandResult:
     """MSB-SE of fault lines modulated on discrete carriers (gear-mesh harmonics).
@@ -127,7 +130,7 @@ def msb_se_lines(
 
 
 def msb_se_band(
-    X: NDArray[np.complex128],
+    X: NDArray[np.complexfloating],
     df_hz: float,
     band_hz: tuple[float, float],
     fault_hz: ArrayLike,

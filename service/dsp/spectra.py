@@ -77,8 +77,10 @@ def segment_spectra(
 
 
 @lru_cache(maxsize=64)
-def _hann(nperseg: int, dtype: type = np.float64) -> NDArray[np.floating]:
-    w = (0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)).astype(dtype)
+def _hann(nperseg: int, dtype: str = "d") -> NDArray[np.floating]:
+    """The periodic Hann window of ``nperseg`` samples (``dtype``: a numpy type character)."""
+    w: NDArray[np.floating] = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    w = w.astype(dtype)
     w.flags.writeable = False
     return w
 
@@ -90,7 +92,7 @@ def _segment_spectra(
     segs = np.lib.stride_tricks.as_strided(
         x, shape=(n_seg, nperseg), strides=(x.strides[0] * step, x.strides[0]), writeable=False
     )
-    w = _hann(nperseg, x.dtype.type)
+    w = _hann(nperseg, x.dtype.char)
     if detrend:
         segs = segs - segs.mean(axis=1, keepdims=True)
     X = sp_fft.rfft(segs * w, axis=1, overwrite_x=True)  # the product is a temporary

@@ -240,7 +240,7 @@ class BearingTracker:
 
     def _advance(self, age: float, hs: float, devs: dict[str, float]) -> None:
         p = self.params
-        kw = {
+        kw: dict[str, Any] = {
             "watch": p.watch,
             "alarm": p.alarm,
             "confirm": p.confirm,

@@ -101,7 +101,8 @@ def make_identity(
         With the rule that failed.
     """
     try:
-        return Identity(name=name, role=role, machine=machine, sensors=tuple(sensors))
+        data = {"name": name, "role": role, "machine": machine, "sensors": tuple(sensors)}
+        return Identity.model_validate(data)
     except ValidationError as exc:
         raise IdentitiesError(f"identity {name!r}: {_explain(exc)}") from None
 

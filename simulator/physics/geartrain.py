@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import optimize
 
 from simulator.physics.bearing_contact import (
@@ -454,7 +455,7 @@ def _static(pk: _Packed, tp: TrainParams) -> np.ndarray:
     def resid(z):
         yy = y.copy()
         yy[free] = z * scale
-        train_rhs(0.0, yy, *args, dy, fm)
+        train_rhs(0.0, yy, *args, dy, fm)  # type: ignore[call-arg]  # numba Dispatcher, as below
         return dy[n:][free] * masses[free]
 
     z0 = y[free] / scale
@@ -470,12 +471,12 @@ def _static(pk: _Packed, tp: TrainParams) -> np.ndarray:
 
 def simulate_train(
     tp: TrainParams,
-    clearance_m,
+    clearance_m: ArrayLike,
     duration_s: float = 2.0,
     fs_hz: float = 20480.0,
     speed_rpm: float = 1500.0,
     torque_nm: float = 60.0,
-    cage_phase_rad=0.0,
+    cage_phase_rad: ArrayLike = 0.0,
 ) -> TrainResult:
     """Simulate a gear train and return the vertical housing acceleration at every bearing.
 
@@ -527,7 +528,8 @@ def simulate_train(
     accel = np.zeros((n_settle + n, nb))
     fmesh = np.zeros((n_settle + n, len(tp.stages)))
     t_wall = time.perf_counter()
-    ok = _train_run(y, 0.0, dt, sps, n_settle + n, *_args(pk), accel, fmesh)
+    # numba's Dispatcher is typed as a call of fixed arity, not the jitted function's
+    ok = _train_run(y, 0.0, dt, sps, n_settle + n, *_args(pk), accel, fmesh)  # type: ignore[call-arg]
     wall = time.perf_counter() - t_wall
     if not ok:
         raise IntegrationError("the train's state became non-finite")

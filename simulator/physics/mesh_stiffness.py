@@ -322,8 +322,8 @@ def pair_stiffness(
     loaded_width = width - spall_width_m * in_pit
     if spall.model == "contact_width":
         # every term of Eq. (26) is proportional to the loaded width: b -> b - w_s in the pit
-        comp_h = 4.0 * (1.0 - nu**2) / (math.pi * e_mod * width)
-        return loaded_width / width / (comp_h + comp_p + comp_g)
+        comp_h_full = 4.0 * (1.0 - nu**2) / (math.pi * e_mod * width)
+        return loaded_width / width / (comp_h_full + comp_p + comp_g)
     comp_h = 4.0 * (1.0 - nu**2) / (math.pi * e_mod * loaded_width)
     return 1.0 / (comp_h + comp_p + comp_g)
 

@@ -153,8 +153,10 @@ def coupled_modes(
         All eigenvalues of the state matrix (two are ~0: the rigid torsional mode).
     """
     params = params or GearboxParams()
-    c = (clearance_m, clearance_m) if np.isscalar(clearance_m) else tuple(clearance_m)
-    model = build_model(params, c, 0.0, speed_rpm, torque_nm, tuple(cage_phase_rad))
+    pair = np.broadcast_to(np.asarray(clearance_m, dtype=float), (2,))
+    c = (float(pair[0]), float(pair[1]))
+    phases = (float(cage_phase_rad[0]), float(cage_phase_rad[1]))
+    model = build_model(params, c, 0.0, speed_rpm, torque_nm, phases)
     y0 = _static_equilibrium(model, t0)
     a = linearise(model, y0, t0)
     lam, vec = np.linalg.eig(a)
@@ -169,7 +171,7 @@ def coupled_modes(
         energy = inertia * np.abs(vel) ** 2
         share = {g: energy[[i for i in range(N_DOF) if _GROUPS[i] == g]].sum() for g in groups}
         total = sum(share.values())
-        best = max(share, key=share.get)
+        best = max(share, key=lambda g: share[g])
         modes.append(
             Mode(
                 frequency_hz=float(lam[k].imag / (2.0 * np.pi)),

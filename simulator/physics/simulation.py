@@ -100,7 +100,7 @@ def _pair(name: str, value: float | Sequence[float]) -> tuple[float, float]:
         v = float(value)
         return v, v
     try:
-        a, b = (float(x) for x in value)  # type: ignore[union-attr]
+        a, b = (float(x) for x in value)
     except (TypeError, ValueError) as exc:
         raise InvalidParameterError(name, value, "a number or a pair of numbers") from exc
     return a, b
