@@ -169,7 +169,7 @@ class HealthConfig(_Strict):
 
     #: Indicators fused into the health index.
     indicators: list[str] = Field(
-        default_factory=lambda: ["rms", "peak", "bpfo_envelope", "msb_se"], min_length=1
+        default_factory=lambda: ["rms", "peak"], min_length=1
     )
     #: Windows (without sensor fault) that make the baseline.
     baseline_windows: int = Field(default=100, ge=5, le=1_000_000)
@@ -178,8 +178,8 @@ class HealthConfig(_Strict):
     #: Floor of a log indicator's robust scale (natural-log units).
     min_scale: float = Field(default=0.05, gt=0, le=5)
     #: Health-index levels of watch and alarm (robust-scale units).
-    watch: float = Field(default=2.5, gt=0)
-    alarm: float = Field(default=5.0, gt=0)
+    watch: float = Field(default=2.0, gt=0)
+    alarm: float = Field(default=4.0, gt=0)
     #: Consecutive windows above a level before the state rises to it.
     confirm: int = Field(default=5, ge=1, le=10_000)
     #: Consecutive windows below hysteresis x the level before the state falls.

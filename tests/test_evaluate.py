@@ -213,3 +213,35 @@ class TestEvaluateFemto:
         for e in femto_report["runs"]:
             hi = e["indicators"]["health_index"]
             assert 0.0 <= hi["monotonicity"] <= 1.0 and 0.0 <= hi["monotonicity_15"] <= 1.0
+
+
+class TestSelectStates:
+    """The rule the state defaults were chosen by (docs/health.md), on hand-made figures."""
+
+    def figures(self):
+        # setting -> run -> (lead % or None, nuisance episodes, hours)
+        return {
+            "early_noisy": {"r1": (50.0, 3, 5.0), "r2": (40.0, 2, 5.0)},  # 5 per 10 h
+            "misses_one": {"r1": (60.0, 0, 5.0), "r2": (None, 0, 5.0)},  # no alarm on r2
+            "good": {"r1": (30.0, 1, 5.0), "r2": (20.0, 0, 5.0)},  # 1 per 10 h, median 25
+            "tie_quiet": {"r1": (29.5, 0, 5.0), "r2": (19.8, 0, 5.0)},  # median 24.65, 0
+            "late": {"r1": (5.0, 0, 5.0), "r2": (4.0, 0, 5.0)},
+        }
+
+    def test_largest_median_lead_within_the_nuisance_limit(self):
+        from service.evaluation import select_states
+
+        f = self.figures()
+        # early_noisy breaks the nuisance limit, misses_one does not alarm on r2; good and
+        # tie_quiet are within one point of lead: the quieter wins
+        assert select_states(f, ["r1", "r2"]) == "tie_quiet"
+        del f["tie_quiet"]
+        assert select_states(f, ["r1", "r2"]) == "good"
+        # on r1 alone misses_one qualifies and leads
+        assert select_states(f, ["r1"]) == "misses_one"
+
+    def test_none_when_nothing_qualifies(self):
+        from service.evaluation import select_states
+
+        f = {"x": {"r1": (None, 0, 1.0)}, "y": {"r1": (10.0, 5, 1.0)}}
+        assert select_states(f, ["r1"]) is None

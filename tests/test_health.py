@@ -90,13 +90,18 @@ class TestHealthPriors:
         assert pr.life.scale_s == 3.0 * HOUR and pr.life.shape == 2.0
         assert pr.life.age_at_start_s == HOUR
 
+    def test_pure_parameters_default_to_the_health_section(self):
+        # one definition of each default: the [health] section's, mirrored by HealthParams
+        assert health_params(HealthConfig()) == HealthParams()
+
     def test_default_degradation_prior(self):
         pr = health_priors(HealthConfig())
         d = pr.degradation
         a, b = d.mean
-        assert a == pytest.approx(math.log(2.5), rel=1e-12)  # onset at the watch level
+        watch = HealthConfig().watch
+        assert a == pytest.approx(math.log(watch), rel=1e-12)  # onset at the watch level
         # watch -> failure level (20) in 720 h
-        assert b == pytest.approx(math.log(20.0 / 2.5) / (DEFAULT_WATCH_TO_FAILURE_H * HOUR))
+        assert b == pytest.approx(math.log(20.0 / watch) / (DEFAULT_WATCH_TO_FAILURE_H * HOUR))
         assert a + b * DEFAULT_WATCH_TO_FAILURE_H * HOUR == pytest.approx(d.failure_log_hi)
         assert d.cov == ((0.25, 0.0), (0.0, b * b))
         assert d.noise_var == pytest.approx(0.09)

@@ -474,12 +474,15 @@ class TestTrackerFlat:
         # each deviation is Gaussian, z ~ N(mu, s^2) with mu = (ln level - median) / scale and
         # s = sigma / scale from the learned baseline; E[max(z, 0)] = mu Phi(mu/s) + s phi(mu/s)
         want = []
+        k = [IND.index(n) for n in params.indicators]  # the fused indicators' columns
         for b in tr._baselines.values():
-            mu = (np.log(LEVEL0) - b.median_) / b.scale_
-            sd = SIGMA / b.scale_
+            mu = (np.log(LEVEL0[k]) - b.median_) / b.scale_
+            sd = SIGMA[k] / b.scale_
             want.append(np.mean(mu * stats.norm.cdf(mu / sd) + sd * stats.norm.pdf(mu / sd)))
         assert hi.mean() == pytest.approx(np.mean(want), rel=0.02)
-        assert hi.max() < params.watch
+        # a single flat window may cross watch (rarely); confirmation keeps the state ok
+        assert np.mean(hi > params.watch) < 1e-3
+        assert not any(np.all(hi[i : i + params.confirm] > params.watch) for i in range(hi.size))
         per_indicator = {
             s for e in est[params.baseline_windows :] for s in e.indicator_states.values()
         }

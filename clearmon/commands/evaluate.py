@@ -7,6 +7,7 @@ import json
 import logging
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
 from schemas.errors import ConfigError
@@ -14,10 +15,12 @@ from schemas.machine import MachineConfig, load_machine
 from service.analysis import AnalysisError
 from service.evaluation import (
     RunData,
+    clearance_report,
     evaluate_runs,
     fit_machine_priors,
     priors_toml,
     read_run,
+    tune_states,
 )
 from service.readers import ReaderError
 
@@ -37,6 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--fit-priors",
         action="store_true",
         help="also print the [health] prior keys fitted on all the runs (to freeze in a TOML)",
+    )
+    p.add_argument(
+        "--tune",
+        action="store_true",
+        help="also choose the state settings by leave one run out over the documented grid "
+        "(docs/health.md; about 2 min for the six FEMTO runs)",
     )
     p.add_argument("--jobs", type=int, default=2, help="runs analysed in parallel (default 2)")
 
@@ -99,6 +108,53 @@ def print_table(rep: dict[str, Any], out: Any) -> None:
         )
 
 
+def print_tuning(t: dict[str, Any], out: Any) -> None:
+    """The leave-one-run-out choice of the state settings."""
+    out.write(f"\nstate settings, {t['protocol']}\n")
+    for x in t["held_out"]:
+        s = x["selected"]
+        out.write(
+            f"{x['run']:<14} selected {'+'.join(s.get('indicators', []))} watch "
+            f"{s.get('watch')} alarm {s.get('alarm')} confirm {s.get('confirm')}: lead "
+            f"{_fmt(x['lead_pct'])} %, {x['nuisance_episodes']} nuisance\n"
+        )
+    out.write(
+        f"held out: median alarm lead {t['held_out_median_lead_pct']:.1f} %, alarm on every run "
+        f"{t['held_out_alarm_on_every_run']}, nuisance {t['held_out_nuisance_per_10h']:.2f} per "
+        f"10 h; selected on all runs: {t['selected_on_all_runs']}\n"
+    )
+
+
+def _ground_truth(path: Path) -> Path | None:
+    """The ground-truth sidecar a synthesized dataset's manifest names, if any."""
+    man = path / "manifest.json"
+    if not man.is_file():
+        return None
+    try:
+        name = json.loads(man.read_text()).get("generator", {}).get("ground_truth")
+    except (OSError, ValueError):
+        return None
+    return path / name if isinstance(name, str) and (path / name).is_file() else None
+
+
+def print_clearance(name: str, per: dict[str, Any], out: Any) -> None:
+    """A synthesized run's health against its true clearances."""
+    out.write(f"\n{name}: health against the true clearance (ground truth)\n")
+    out.write(
+        f"{'bearing':<8}{'role':<10}{'growth um':>10}{'at watch':>10}{'at alarm':>10}"
+        f"{'watch ep.':>10}{'alarm ep.':>10}{'final':>8}  Spearman HI / MSB-SE / env\n"
+    )
+    for b, e in per.items():
+        c = e["spearman_with_clearance"]
+        out.write(
+            f"{b:<8}{e['role']:<10}{e['clearance_growth_um']:>10.1f}"
+            f"{_fmt(e['growth_at_first_watch_um']):>10}{_fmt(e['growth_at_first_alarm_um']):>10}"
+            f"{e['watch_episodes']:>10}{e['alarm_episodes']:>10}{e['final_state']:>8}  "
+            + " / ".join(_fmt(c[k], ".2f") for k in ("health_index", "msb_se", "bpfo_envelope"))
+            + "\n"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print; exit 2 with one line on unreadable input."""
     if args.rpm is not None and not args.rpm > 0:
@@ -129,12 +185,29 @@ def run(args: argparse.Namespace) -> int:
             print(f"clearmon evaluate: {p}: fewer than two windows", file=sys.stderr)
             return 2
     rep = evaluate_runs(runs, machine, bearing=args.bearing)
+    clearance: dict[str, Any] = {}
+    for r, p in zip(runs, args.paths, strict=True):
+        gt = _ground_truth(Path(p))
+        if gt is not None:
+            try:
+                clearance[r.name] = clearance_report(r, machine, json.loads(gt.read_text()))
+            except (ValueError, KeyError) as exc:
+                print(f"clearmon evaluate: {gt}: {exc}", file=sys.stderr)
+                return 2
+    if clearance:
+        rep["clearance"] = clearance
+    if args.tune:
+        rep["tuning"] = tune_states(runs, machine, rep["bearing"])
     if args.fit_priors:
         rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(runs, rep["bearing"]))
     if args.json:
         sys.stdout.write(json.dumps(rep) + "\n")
     else:
         print_table(rep, sys.stdout)
+        for name, per in rep.get("clearance", {}).items():
+            print_clearance(name, per, sys.stdout)
+        if "tuning" in rep:
+            print_tuning(rep["tuning"], sys.stdout)
         if args.fit_priors:
             sys.stdout.write("\n[health] priors fitted on all runs:\n" + rep["fitted_priors_toml"])
     return 0

@@ -17,6 +17,9 @@ STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
 class HealthParams:
     """How deviations are learned, fused and turned into states.
 
+    The defaults are those of the machine's ``[health]`` section
+    (:class:`schemas.machine.HealthConfig`; a test keeps the two equal).
+
     Attributes
     ----------
     indicators : tuple of str
@@ -40,12 +43,12 @@ class HealthParams:
         Windows in the running median of the health index that drives the states (1: none).
     """
 
-    indicators: tuple[str, ...] = ("rms", "peak", "bpfo_envelope", "msb_se")
+    indicators: tuple[str, ...] = ("rms", "peak")
     baseline_windows: int = 100
     baseline_s: float | None = None
     min_scale: float = 0.05
-    watch: float = 2.5
-    alarm: float = 5.0
+    watch: float = 2.0
+    alarm: float = 4.0
     confirm: int = 5
     clear: int = 30
     hysteresis: float = 0.7
