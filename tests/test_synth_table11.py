@@ -90,17 +90,17 @@ class TestFairSynthesis:
 
 
 class TestOwnSignatures:
-    """Gear wear 0, fixed noise, shared phases, each bearing's signature from its stage model."""
+    """Gear wear 0, fixed noise, shared phases, each bearing's signature from the coupled model."""
 
-    def test_msb_se_is_not_ahead_of_the_envelope(self, tables):
-        # |rho(c)| MSB-SE against the fair envelope, 120 records: 0.10/0.13, 0.15/0.15,
-        # 0.08/0.26, 0.45/0.45, 0.05/0.07 (838: 0.07/0.10 .. 0.60/0.55, B6 0.78/0.87)
+    def test_b3_b4_follow_the_clearance_in_both(self, tables):
+        # Their coupled-model sidebands grow over 15-35 um: rho(c) MSB-SE 0.74, envelope 0.79
+        # at 120 records (838: 0.74 and 0.50)
         t = tables["own"]
-        for b in ("B1", "B2", "B3", "B4", "B5", "B6"):
-            assert abs(rho(t, b)) <= abs(rho(t, b, "bpfo_envelope_fair")) + 0.15
+        for b in ("B3", "B4"):
+            assert rho(t, b) > 0.45 and rho(t, b, "bpfo_envelope") > 0.45
 
-    def test_b5_falls_with_clearance_in_both(self, tables):
-        # B5's stage model on g34 gives |U|+|L| 0.31 at 20 um and 0.10 at 40 um: both
-        # indicators fall as it wears (120 records: -0.45 and -0.45; 838: -0.60 and -0.55)
+    def test_msb_se_does_not_follow_b1_b2_b5_b6(self, tables):
+        # 120 records: -0.15, -0.12, 0.01, -0.06 (838: -0.19, -0.20, 0.01, 0.01)
         t = tables["own"]
-        assert rho(t, "B5") < -0.3 and rho(t, "B5", "bpfo_envelope") < -0.3
+        for b in ("B1", "B2", "B5", "B6"):
+            assert abs(rho(t, b)) < 0.3
