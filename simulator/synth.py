@@ -23,8 +23,8 @@ wear, its record-relative noise and its independent phases. :data:`HONEST` (``cl
 --honest``) removes them: no gear wear, fixed absolute noise, one cage angle per bearing and
 record shared by its carriers (kinematically locked lines share the record's start, so equal
 lines keep their relative phase), bearing slip, speed wander within a record, a control bearing
-of constant clearance, a bearing replaced half-way, and each bearing's signature from its own
-stage model. The ground truth goes to the manifest and to ``ground_truth.json``.
+of constant clearance, a bearing replaced half-way, and each bearing's signature from the
+coupled model of the machine. The ground truth goes to the manifest and to ``ground_truth.json``.
 """
 
 from __future__ import annotations
@@ -143,9 +143,8 @@ class SynthParams:
     signature : str
         ``"paper-spur"``: every bearing's sidebands from the paper-spur model (6205, 1500 rpm,
         625 Hz mesh), by absolute clearance. ``"own"``: each (bearing, carrier stage) from the
-        14-DOF model reduced to that stage and bearing of this machine
-        (:func:`simulator.signature.stage_model`, golden file
-        ``simulator/data/signature_<machine>.json``).
+        coupled model of this machine (:func:`simulator.signature.fit_train_signatures`,
+        golden file ``simulator/data/signature_<machine>.json``).
     """
 
     record_s: float = 20.0
@@ -249,7 +248,7 @@ HONEST = {
     "control_bearings": ("B6",),
     # B5 (6207, BPFO 12.09 Hz, near the sensor) replaced half-way: clearance reset
     "replace_bearing": "B5",
-    # each bearing's sidebands from its own stage model, not from paper-spur's 6205
+    # each bearing's sidebands from the coupled model of this machine, not paper-spur's 6205
     "signature": "own",
 }
 
