@@ -7,7 +7,7 @@ Room map:
                 numpy/scipy/numba only, no IO); ``simulate()`` gives housing
                 accelerations for one operating point (``docs/physics.md``)
 ``signature``   clearance signature measured on ``physics`` and reduced to a table
-                (paper-spur's, and each bearing's of a machine from its stage model)
+                (paper-spur's; each bearing's of a machine from its coupled model)
 ``data``        golden files (the stored clearance signatures)
 ``synth``       run-to-failure dataset synthesis built on the signature
 ``evaluate``    Table 11 on a dataset with ground truth

@@ -14,6 +14,12 @@ averaged over the cage positions, and so is the coupling phase ``arg(U L)`` that
 
 :mod:`simulator.synth` uses it to put physics-derived clearance sidebands on every mesh
 harmonic of the two-stage rig: a reduced-order model, not hand-tuned constants.
+
+Per machine (``python -m simulator.signature --machine NAME``, golden file
+``simulator/data/signature_<machine>.json``): :func:`fit_train_signatures` measures one table
+per (bearing, carrier stage) on the coupled model of the whole machine (:func:`train_model`,
+:mod:`simulator.physics.geartrain`); :func:`stage_model` is the single-stage reduction that
+``clearmon physics --stage S --bearing B`` runs.
 """
 
 from __future__ import annotations
