@@ -245,3 +245,37 @@ class TestSelectStates:
 
         f = {"x": {"r1": (None, 0, 1.0)}, "y": {"r1": (10.0, 5, 1.0)}}
         assert select_states(f, ["r1"]) is None
+
+
+@pytest.mark.slow
+def test_synthesized_run_against_its_ground_truth(tmp_path, capsys):
+    """The honest synthesis (no gear wear, fixed noise, shared cage angles, slip; B6 control,
+    B5 replaced): the control bearing never leaves ok, the bearings near the sensor (B3, B4: one
+    plan) reach watch, and their health index follows the true clearance.
+
+    Measured on 200 records with a 24-window baseline (the same 12 % of the run as 100 of 838):
+    B3 watch at 12.2 um of growth, Spearman 0.56 with the clearance; B6 no episode. The full
+    838-record run (README): B3 watch at 8.1 um, B4 at 7.1 um, B6 no episode.
+    """
+    import tomllib
+
+    from schemas.machine import load_machine, machine_from_dict, machine_to_toml
+
+    data = tmp_path / "syn"
+    assert main(["synth", "--honest", "--records", "200", "--out", str(data)]) == 0
+    d = tomllib.loads(machine_to_toml(load_machine("huddersfield-2stage")))
+    d["health"]["baseline_windows"] = 24
+    toml = tmp_path / "rig.toml"
+    toml.write_text(machine_to_toml(machine_from_dict(d)))
+    capsys.readouterr()
+    assert main(["evaluate", str(data), "--machine", str(toml), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    (per,) = rep["clearance"].values()
+    assert per["B6"]["role"] == "control"
+    assert per["B6"]["watch_episodes"] == 0 and per["B6"]["alarm_episodes"] == 0
+    assert per["B6"]["final_state"] == "ok"
+    for b in ("B3", "B4"):
+        assert per[b]["growth_at_first_watch_um"] is not None
+        assert per[b]["growth_at_first_watch_um"] < 15.0
+        assert per[b]["spearman_with_clearance"]["health_index"] > 0.4
+    assert per["B5"]["role"] == "replaced"
