@@ -331,8 +331,9 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
         if is_clean(p):  # complete file: seek to the records through the metadata index
             try:
                 fh.seek(0)
-                for rec in SeekingReader(fh, record_size_limit=MAX_RECORD_BYTES).iter_metadata():
-                    out[rec.name] = dict(rec.metadata)
+                seeking = SeekingReader(fh, record_size_limit=MAX_RECORD_BYTES)
+                for meta in seeking.iter_metadata():
+                    out[meta.name] = dict(meta.metadata)
                 return out
             except Exception as exc:
                 logger.debug(
