@@ -168,9 +168,7 @@ class HealthConfig(_Strict):
     """
 
     #: Indicators fused into the health index.
-    indicators: list[str] = Field(
-        default_factory=lambda: ["rms", "peak"], min_length=1
-    )
+    indicators: list[str] = Field(default_factory=lambda: ["rms", "peak"], min_length=1)
     #: Windows (without sensor fault) that make the baseline.
     baseline_windows: int = Field(default=100, ge=5, le=1_000_000)
     #: If given, the baseline also lasts at least this long (h of run time).
