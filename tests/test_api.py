@@ -287,8 +287,8 @@ class TestHealth:
         assert d["time"] == "2024-05-01T00:09:50Z"
         assert d["health_index"] == pytest.approx(hi)
         assert d["thresholds"] == {
-            "watch": 2.5,
-            "alarm": 5.0,
+            "watch": 2.0,
+            "alarm": 4.0,
             "failure_health_index": 20.0,
             "confirm": 5,
             "clear": 30,

@@ -125,13 +125,13 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             n_hi, last_hi, learning, shapes, onset = hi
             assert n_hi == N_WINDOWS and last_hi == pytest.approx(0.002 * 59**2)
             assert learning == [None] * 10  # no index while the baseline is learned
-            assert [y for y, _ in shapes[:2]] == [2.5, 5.0]  # watch, alarm of [health]
+            assert [y for y, _ in shapes[:2]] == [2.0, 4.0]  # watch, alarm of [health]
             assert onset == "2024-05-01T00:06:00Z" and shapes[2][1] == onset
             assert page.evaluate("document.getElementById('hi-B2').layout.shapes.length") == 2
             rul = page.evaluate("document.getElementById('rul-B1').data.map(t => t.y.slice(-1)[0])")
             assert rul == pytest.approx([55 / 3600, 220 / 3600, 110 / 3600])  # low, high, median
             summary = page.inner_text("#hsum-B1")
-            assert "Health index 6.96 (watch 2.5, alarm 5, failure 20)" in summary
+            assert "Health index 6.96 (watch 2, alarm 4, failure 20)" in summary
             assert "RUL 110 s (10-90 %: 55 s - 3.7 min, model)" in summary
             assert "sensor faults: acc1 flatline" in page.inner_text("#hsum-B2")
             # Table 11: B1's MSB-SE trend is strictly growing
