@@ -56,12 +56,46 @@ class StageConfig(_Strict):
     driven_shaft: PartId
     driver_teeth: int = Field(gt=0)
     driven_teeth: int = Field(gt=0)
+    # Tooth geometry, read by the physics model only (the TVMS of the stage and its gear
+    # bodies); defaults: the spur pair of the paper's simulation (Table 3), which a stage whose
+    # gearing is not documented inherits as an assumption. Transverse values for a helical
+    # pair (the model is transverse-plane).
+    #: Module (mm). Default 3 mm (Table 3). Range 0.5-50 mm (ISO 54's series, fine pitch aside).
+    module_mm: float = Field(default=3.0, ge=0.5, le=50.0)
+    #: Pressure angle (deg). Default 20 deg (Table 3; the ISO 53 basic rack). Range 10-30 deg.
+    pressure_angle_deg: float = Field(default=20.0, ge=10.0, le=30.0)
+    #: Face width in contact (mm): the narrower of the two gears. Default 50 mm (Table 3:
+    #: pinion 60 mm, gear 50 mm). At most 1000 mm.
+    face_width_mm: float = Field(default=50.0, gt=0.0, le=1000.0)
+    #: Helix angle (deg), 0 = spur; the hand is not modelled. Default 0 (Table 3's spur pair).
+    #: Below 45 deg (single-helical gearing stays under about 35 deg).
+    helix_angle_deg: float = Field(default=0.0, ge=0.0, lt=45.0)
 
     @model_validator(mode="after")
     def _distinct_shafts(self) -> StageConfig:
         if self.driver_shaft == self.driven_shaft:
             raise ValueError("driver_shaft and driven_shaft must differ")
         return self
+
+    @property
+    def module_m(self) -> float:
+        """Module (m)."""
+        return self.module_mm / 1000.0
+
+    @property
+    def pressure_angle_rad(self) -> float:
+        """Pressure angle (rad)."""
+        return math.radians(self.pressure_angle_deg)
+
+    @property
+    def face_width_m(self) -> float:
+        """Face width in contact (m)."""
+        return self.face_width_mm / 1000.0
+
+    @property
+    def helix_angle_rad(self) -> float:
+        """Helix angle (rad); 0 for a spur pair."""
+        return math.radians(self.helix_angle_deg)
 
 
 class BearingConfig(_Strict):
@@ -240,6 +274,19 @@ class HealthConfig(_Strict):
         return self
 
 
+class PhysicsConfig(_Strict):
+    """The ``[physics]`` section: operating inputs of the physics model (all optional).
+
+    Read only by the simulator (``clearmon physics``, the clearance signatures); the
+    monitoring ignores it.
+    """
+
+    #: Output torque (N m) on the last driven shaft of the gear train, balanced back through
+    #: the chain. Default 60 N m: the gear torque of the paper's simulation (Table 3). Range
+    #: (0, 1e5] N m, the physics model's own limit.
+    load_torque_nm: float = Field(default=60.0, gt=0.0, le=1.0e5)
+
+
 @dataclass(frozen=True)
 class MachineFrequencies:
     """Every predicted line of a machine at one reference speed (Hz)."""
@@ -265,6 +312,7 @@ class MachineConfig(_Strict):
     sensors: list[SensorConfig] = Field(min_length=1)
     indicator: IndicatorConfig = Field(default_factory=IndicatorConfig)
     health: HealthConfig = Field(default_factory=HealthConfig)
+    physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
 
     @field_validator("stages", "bearings", "sensors")
     @classmethod
@@ -517,7 +565,7 @@ def machine_to_toml(cfg: MachineConfig) -> str:
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
-    sections = ("indicator", "health")
+    sections = ("indicator", "health", "physics")
     tables = {k: v for k, v in data.items() if isinstance(v, dict | list) and k not in sections}
     for k, v in data.items():
         if k not in tables and k not in sections:

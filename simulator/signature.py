@@ -197,9 +197,11 @@ def fit_signature(
 
 #: Density of bearing steel (kg/m^3), for the ball mass of a bearing given by geometry.
 STEEL_DENSITY_KG_M3 = 7850.0
-#: Solid-disc scaling of the paper-spur gear bodies to another tooth number (same module and
-#: face width): mass ~ Z^2, polar inertia ~ Z^4, from the 25-tooth pinion (1.56 kg, 1.37e-3).
-PINION_REF = (25, 1.56, 1.37e-3)
+#: Solid-disc scaling of the paper-spur gear bodies to a stage's teeth, module and face width
+#: (an assumption: the paper gives no other gear's bodies): mass ~ (m Z)^2 b, polar inertia
+#: ~ (m Z)^4 b, from the 25-tooth pinion (1.56 kg, 1.37e-3 kg m^2) of module 3 mm on the
+#: 50 mm common face width: ``(Z, mass_kg, inertia_kg_m2, module_m, face_width_m)``.
+PINION_REF = (25, 1.56, 1.37e-3, 3.0e-3, 50.0e-3)
 #: Settings of the per-machine golden file: two cage positions (0 and half a ball spacing of a
 #: 9-ball bearing) and 2 s runs: a quarter of the cost of the paper-spur table per model.
 MACHINE_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 2.0}
@@ -210,21 +212,19 @@ TRAIN_FIT = {"cage_phases": (0.0, 0.3490659), "duration_s": 8.0}
 MACHINE_GOLDEN = "signature_{machine}.json"
 #: Clearance of the other shaft's bearings in a per-bearing run (m): a mid-C3 value.
 OTHER_SHAFT_CLEARANCE_M = 18e-6
-#: Helix angle (deg) of the stages of a machine whose configuration does not give one. The
-#: paper calls the Sec. 4 gearboxes helical without the angle; 20 deg is assumed, the middle
-#: of the 15-25 deg usual for industrial single-helical gearing. Paper-spur: 0.
-HELIX_ANGLE_DEG = {"huddersfield-2stage": 20.0}
 
 
 def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams, float, int]:
     """The 14-DOF model reduced to one stage of a machine, seen from one bearing.
 
-    The stage's tooth numbers and helix angle (:data:`HELIX_ANGLE_DEG`; paper-spur module, face
-    width and tooth form: the Huddersfield rig's module is not given), gear bodies scaled from
-    paper-spur's pinion as solid discs (:data:`PINION_REF`), the bearing's own geometry on both
-    shafts (ball mass from :data:`STEEL_DENSITY_KG_M3`; Hertz constant and contact damping
-    derived), the stage's driver speed at the machine's reference speed, paper-spur's supports
-    and 60 N m.
+    The stage's tooth geometry from its configuration (teeth, ``module_mm``,
+    ``pressure_angle_deg``, ``face_width_mm``, ``helix_angle_deg``; paper-spur's tooth form),
+    gear bodies scaled from paper-spur's pinion as solid discs (:data:`PINION_REF`), the
+    bearing's own geometry on both shafts (ball mass from :data:`STEEL_DENSITY_KG_M3`; Hertz
+    constant and contact damping derived), the stage's driver speed at the machine's reference
+    speed and paper-spur's supports. The load is the machine's ``[physics] load_torque_nm``
+    on the stage's driven gear (pass it as ``torque_nm`` to
+    :func:`~simulator.physics.simulate`).
 
     Returns
     -------
@@ -253,50 +253,45 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams,
         pitch_diameter_m=b.pitch_diameter_mm * 1e-3,
         ball_mass_kg=STEEL_DENSITY_KG_M3 * math.pi * d**3 / 6.0,
     )
-    z0, m0, j0 = PINION_REF
-    g = base.gears
-    zp, zg = st.driver_teeth, st.driven_teeth
-
-    def root(z: int) -> float:
-        return 0.5 * g.module_m * z - g.dedendum_coef * g.module_m
-
-    gears = replace(
-        g,
-        helix_angle_rad=math.radians(HELIX_ANGLE_DEG.get(machine.machine, 0.0)),
-        teeth_pinion=zp,
-        teeth_gear=zg,
-        mass_pinion_kg=m0 * (zp / z0) ** 2,
-        mass_gear_kg=m0 * (zg / z0) ** 2,
-        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4,
-        inertia_gear_kg_m2=j0 * (zg / z0) ** 4,
-        bore_radius_pinion_m=min(g.bore_radius_pinion_m, 0.7 * root(zp)),
-        bore_radius_gear_m=min(g.bore_radius_gear_m, 0.7 * root(zg)),
-    )
+    gears = _stage_gears(st, base.gears)
     rpm = machine.frequencies().shafts_hz[st.driver_shaft] * 60.0
     col = 0 if b.shaft == st.driver_shaft else 1
     return replace(base, bearing=bearing, gears=gears), rpm, col
 
 
-def _stage_gears(machine, st, base_gears):
-    """GearParams of a stage: its teeth and helix, bodies scaled as discs (see stage_model)."""
+def _stage_gears(st, base_gears):
+    """GearParams of a stage from its configuration (see :func:`stage_model`).
+
+    Teeth, module, pressure angle, face width (both gears: the width in contact) and helix
+    angle from the stage; addendum, dedendum, material and hub bores (at most 0.7 of the root
+    radius) from ``base_gears``; bodies scaled from :data:`PINION_REF` as solid discs.
+    """
     from dataclasses import replace
 
-    z0, m0, j0 = PINION_REF
+    z0, m0, j0, mod0, b0 = PINION_REF
     g = base_gears
     zp, zg = st.driver_teeth, st.driven_teeth
+    mod, b = st.module_m, st.face_width_m
+    # disc scaling beyond the tooth number; exactly 1.0 at paper-spur's module and width
+    s_mass = (mod / mod0) ** 2 * (b / b0)
+    s_inertia = (mod / mod0) ** 4 * (b / b0)
 
     def root(z: int) -> float:
-        return 0.5 * g.module_m * z - g.dedendum_coef * g.module_m
+        return 0.5 * mod * z - g.dedendum_coef * mod
 
     return replace(
         g,
-        helix_angle_rad=math.radians(HELIX_ANGLE_DEG.get(machine.machine, 0.0)),
+        module_m=mod,
+        pressure_angle_rad=st.pressure_angle_rad,
+        width_pinion_m=b,
+        width_gear_m=b,
+        helix_angle_rad=st.helix_angle_rad,
         teeth_pinion=zp,
         teeth_gear=zg,
-        mass_pinion_kg=m0 * (zp / z0) ** 2,
-        mass_gear_kg=m0 * (zg / z0) ** 2,
-        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4,
-        inertia_gear_kg_m2=j0 * (zg / z0) ** 4,
+        mass_pinion_kg=m0 * (zp / z0) ** 2 * s_mass,
+        mass_gear_kg=m0 * (zg / z0) ** 2 * s_mass,
+        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4 * s_inertia,
+        inertia_gear_kg_m2=j0 * (zg / z0) ** 4 * s_inertia,
         bore_radius_pinion_m=min(g.bore_radius_pinion_m, 0.7 * root(zp)),
         bore_radius_gear_m=min(g.bore_radius_gear_m, 0.7 * root(zg)),
     )
@@ -322,11 +317,13 @@ def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
     """The coupled lumped model of a whole geared machine (:mod:`simulator.physics.geartrain`).
 
     The stages must form a chain from the reference shaft. Each stage as in
-    :func:`stage_model` (teeth, helix, disc-scaled bodies, paper-spur module and tooth form),
-    the shafts on one horizontal line (every other stage mirrored, so the loads of the two
-    stages on an intermediate shaft add vertically); each configured bearing with its own
-    geometry on its shaft, paper-spur's supports; shafts without a configured bearing on a
-    linear support.
+    :func:`stage_model` (its configured teeth, module, pressure angle, face width and helix
+    angle; disc-scaled bodies; paper-spur's tooth form), the shafts on one horizontal line
+    (every other stage mirrored, so the loads of the two stages on an intermediate shaft add
+    vertically); each configured bearing with its own geometry on its shaft, paper-spur's
+    supports; shafts without a configured bearing on a linear support. The load is the
+    machine's ``[physics] load_torque_nm`` (pass it as ``torque_nm`` to
+    :func:`~simulator.physics.geartrain.simulate_train`).
 
     Returns
     -------
@@ -359,7 +356,7 @@ def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
         shafts.append(st.driven_shaft)
         k = len(shafts) - 2
         # shafts on one horizontal line: each next stage's driver turns the other way
-        stages.append(TrainStage(k, k + 1, _stage_gears(machine, st, base.gears), k % 2 == 1))
+        stages.append(TrainStage(k, k + 1, _stage_gears(st, base.gears), k % 2 == 1))
     idx = {s: i for i, s in enumerate(shafts)}
     bearings = [b for b in machine.bearings if b.shaft in idx]
     tb = tuple(
@@ -387,6 +384,7 @@ def fit_stage_signature(
     from simulator.physics import simulate
 
     params, rpm, col = stage_model(machine, bearing_id, stage_id)
+    torque = machine.physics.load_torque_nm
     ups, los, cps = [], [], []
     skipped: list[list[float]] = []
     for c in clearances_um:
@@ -401,6 +399,7 @@ def fit_stage_signature(
                     duration_s=duration_s,
                     fs_hz=fs_hz,
                     speed_rpm=rpm,
+                    torque_nm=torque,
                     cage_phase_rad=ph,
                 )
             except RuntimeError as exc:  # no static start found from that cage position
@@ -420,7 +419,7 @@ def fit_stage_signature(
         cps.append(np.angle(np.mean(coup, axis=0)))
     meta = {
         "model": f"simulator.physics reduced to stage {stage_id} of {machine.machine}, "
-        f"bearing {bearing_id} geometry, {rpm:.2f} rpm, 60 N m, "
+        f"bearing {bearing_id} geometry, {rpm:.2f} rpm, {torque:g} N m, "
         f"helix {math.degrees(params.gears.helix_angle_rad):g} deg",
         "output": f"vertical housing acceleration at model shaft {'I' if col == 0 else 'II'}",
         "cage_phases_rad": list(cage_phases),
@@ -461,6 +460,7 @@ def fit_train_signatures(
     from simulator.physics.geartrain import simulate_train
 
     tp, rpm, _, ids = train_model(machine)
+    torque = machine.physics.load_torque_nm
     start = np.array(
         [(machine.bearing(b).clearance_um or OTHER_SHAFT_CLEARANCE_M * 1e6) * 1e-6 for b in ids]
     )
@@ -483,7 +483,7 @@ def fit_train_signatures(
                 try:
                     r = simulate_train(
                         tp, clear, duration_s=duration_s, fs_hz=fs_hz, speed_rpm=rpm,
-                        cage_phase_rad=ph,
+                        torque_nm=torque, cage_phase_rad=ph,
                     )  # fmt: skip
                 except RuntimeError:
                     skipped.append([c, ph])
@@ -523,7 +523,7 @@ def fit_train_signatures(
         for sid in stages:
             meta = {
                 "model": f"simulator.physics.geartrain, coupled model of {machine.machine} "
-                f"(signature.train_model), {rpm:g} rpm, 60 N m",
+                f"(signature.train_model), {rpm:g} rpm, {torque:g} N m",
                 "output": f"vertical housing acceleration at {bid}, carriers of {sid}",
                 "cage_phases_rad": list(cage_phases),
                 "duration_s": duration_s,

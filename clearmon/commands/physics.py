@@ -51,7 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rpm", type=float, default=None, help="pinion speed (rev/min; paper-spur 1500)"
     )
-    parser.add_argument("--torque-nm", type=float, default=60.0, help="output torque (N m)")
+    parser.add_argument(
+        "--torque-nm",
+        type=float,
+        default=None,
+        help="output torque (N m; default: the machine's [physics] load_torque_nm, 60)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="sets the starting cage angles")
     parser.add_argument(
         "--out",
@@ -108,6 +113,17 @@ def _stage_model(args: argparse.Namespace) -> tuple[GearboxParams, float, str, s
     return params, rpm, stage, bearing
 
 
+def _load_torque_nm(machine: str) -> float:
+    """The machine's ``[physics] load_torque_nm`` (N m)."""
+    from schemas.errors import ConfigError
+    from schemas.machine import load_machine
+
+    try:
+        return load_machine(machine).physics.load_torque_nm
+    except ConfigError as exc:
+        raise _UsageError(f"--machine: {exc}") from None
+
+
 def _validate(args: argparse.Namespace) -> tuple[float, float]:
     if args.machine in MACHINES and (args.stage or args.bearing):
         raise _UsageError("--stage and --bearing are for a geared machine, not paper-spur")
@@ -123,8 +139,9 @@ def _validate_common(args: argparse.Namespace) -> None:
         ("--spall-width-mm", args.spall_width_mm, 0.0 <= args.spall_width_mm < 50.0, "in [0, 50)"),
         ("--duration-s", args.duration_s, 0.0 < args.duration_s <= 600.0, "in (0, 600]"),
         ("--fs", args.fs, 1000.0 <= args.fs <= 200000.0, "in [1000, 200000] Hz"),
-        ("--torque-nm", args.torque_nm, 0.0 < args.torque_nm <= 1000.0, "in (0, 1000]"),
     )
+    if args.torque_nm is not None:  # else the machine's, validated with its configuration
+        checks += (("--torque-nm", args.torque_nm, 0.0 < args.torque_nm <= 1000.0, "in (0, 1000]"),)
     if args.rpm is not None:
         checks += (("--rpm", args.rpm, 0.0 < args.rpm <= 6000.0, "in (0, 6000]"),)
     for flag, value, ok, rule in checks:
@@ -147,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
             params, rpm, stage, bearing = _stage_model(args)
             if args.rpm is None:
                 args.rpm = rpm
+        if args.torque_nm is None:
+            args.torque_nm = _load_torque_nm(args.machine)
     except _UsageError as exc:
         print(f"clearmon physics: error: {exc}", file=sys.stderr)
         return 2
@@ -246,6 +265,8 @@ def _run_train(args: argparse.Namespace) -> int:
             )
         args.rpm = rpm if args.rpm is None else args.rpm
         _validate_common(args)
+        if args.torque_nm is None:
+            args.torque_nm = m.physics.load_torque_nm
     except _UsageError as exc:
         print(f"clearmon physics: error: {exc}", file=sys.stderr)
         return 2
