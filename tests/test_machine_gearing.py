@@ -1,0 +1,256 @@
+"""Per-stage tooth geometry and the ``[physics]`` section of a machine: validation, the TOML
+round trip, and what the physics model makes of them (the TVMS of a stage).
+
+Analytic expectations: a stage's TVMS with ``helix_angle_deg = 0`` is the spur TVMS; with a
+helix it is the mean of the spur TVMS over the face's staggered slices (Wan et al., Mech.
+Mach. Theory 92 (2015) 447-463), here chosen so that every slice's shift is a whole number of
+table points, which makes the prediction an exact roll of the spur table; every compliance of
+the energy method is proportional to 1 / face width.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tomllib
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from clearmon.cli import main
+from schemas.errors import ConfigError
+from schemas.machine import load_machine, machine_from_dict, machine_to_toml
+from simulator.physics import GearboxParams
+from simulator.physics.mesh_stiffness import mesh_geometry, mesh_stiffness_table
+from simulator.signature import PINION_REF, stage_model, train_model
+
+RIG = load_machine("huddersfield-2stage")
+#: The rig as a plain dict (what a TOML file parses to), to edit per test.
+RIG_DICT = tomllib.loads(machine_to_toml(RIG))
+
+BASE = {
+    "machine": "demo-rig",
+    "reference_speed_rpm": 1500,
+    "reference_shaft": "in",
+    "stages": [
+        {"id": "s1", "driver_shaft": "in", "driven_shaft": "out", "driver_teeth": 25,
+         "driven_teeth": 53},
+    ],
+    "bearings": [
+        {"id": "B1", "shaft": "in", "n_balls": 9, "ball_diameter_mm": 7.9,
+         "pitch_diameter_mm": 38.5},
+    ],
+    "sensors": [{"id": "acc1", "sample_rate_hz": 20480}],
+}  # fmt: skip
+
+
+def edited(base: dict, section: str, key: str, value, index: int | None = 0) -> dict:
+    d = copy.deepcopy(base)
+    node = d.setdefault(section, {} if index is None else [])
+    node = node if index is None else node[index]
+    node[key] = value
+    return d
+
+
+def rig_with(stage_id: str, **keys) -> object:
+    d = copy.deepcopy(RIG_DICT)
+    st = next(s for s in d["stages"] if s["id"] == stage_id)
+    st.update(keys)
+    return machine_from_dict(d, "rig.toml")
+
+
+def stage_gears(machine, stage_id: str):
+    tp, _, _, _ = train_model(machine)
+    return tp.stages[[s.id for s in machine.stages].index(stage_id)].gears
+
+
+class TestValidation:
+    def test_defaults_are_the_paper_spur_pair(self):
+        m = machine_from_dict(BASE, "demo.toml")
+        st = m.stages[0]
+        assert (st.module_mm, st.pressure_angle_deg, st.face_width_mm, st.helix_angle_deg) == (
+            3.0,
+            20.0,
+            50.0,
+            0.0,
+        )
+        # SI inside: the values of GearParams' Table 3 defaults, bit for bit
+        g = GearboxParams().gears
+        assert st.module_m == g.module_m == 3.0e-3
+        assert st.pressure_angle_rad == g.pressure_angle_rad
+        assert st.face_width_m == g.contact_width_m == 50.0e-3
+        assert st.helix_angle_rad == 0.0
+        assert m.physics.load_torque_nm == 60.0
+
+    @pytest.mark.parametrize(
+        ("section", "key", "value", "field", "rule"),
+        [
+            ("stages", "module_mm", 0.2, "stages[0](s1).module_mm", "greater than or equal to 0.5"),
+            ("stages", "module_mm", 80.0, "stages[0](s1).module_mm", "less than or equal to 50"),
+            ("stages", "pressure_angle_deg", 5.0, "stages[0](s1).pressure_angle_deg",
+             "greater than or equal to 10"),
+            ("stages", "pressure_angle_deg", 35.0, "stages[0](s1).pressure_angle_deg",
+             "less than or equal to 30"),
+            ("stages", "face_width_mm", 0.0, "stages[0](s1).face_width_mm", "greater than 0"),
+            ("stages", "face_width_mm", 1500.0, "face_width_mm", "less than or equal to 1000"),
+            ("stages", "helix_angle_deg", -15.0, "stages[0](s1).helix_angle_deg",
+             "greater than or equal to 0"),
+            ("stages", "helix_angle_deg", 45.0, "helix_angle_deg", "less than 45"),
+            ("stages", "helix_angle_deg", "twenty", "helix_angle_deg", "valid number"),
+            ("stages", "helix_deg", 20.0, "stages[0](s1).helix_deg", "Extra inputs"),
+            ("physics", "load_torque_nm", 0.0, "physics.load_torque_nm", "greater than 0"),
+            ("physics", "load_torque_nm", 2.0e5, "physics.load_torque_nm",
+             "less than or equal to 100000"),
+            ("physics", "torque_nm", 40.0, "physics.torque_nm", "Extra inputs"),
+        ],
+    )  # fmt: skip
+    def test_bad_value_names_file_field_and_rule(self, section, key, value, field, rule):
+        index = 0 if section == "stages" else None
+        with pytest.raises(ConfigError) as e:
+            machine_from_dict(edited(BASE, section, key, value, index), "rig.toml")
+        text = str(e.value)
+        assert "rig.toml" in text
+        assert field in text
+        assert rule in text
+
+    def test_limits_are_accepted(self):
+        d = copy.deepcopy(BASE)
+        d["stages"][0].update(
+            module_mm=0.5, pressure_angle_deg=30.0, face_width_mm=1000.0, helix_angle_deg=44.9
+        )
+        d["physics"] = {"load_torque_nm": 1.0e5}
+        st = machine_from_dict(d).stages[0]
+        assert st.module_m == pytest.approx(0.5e-3, rel=1e-15)
+        assert st.helix_angle_rad == pytest.approx(math.radians(44.9), rel=1e-15)
+
+
+class TestRoundTrip:
+    def test_non_default_values_survive_machine_to_toml(self, tmp_path):
+        d = copy.deepcopy(BASE)
+        d["stages"][0].update(
+            module_mm=2.5, pressure_angle_deg=22.5, face_width_mm=30.0, helix_angle_deg=15.0
+        )
+        d["physics"] = {"load_torque_nm": 120.0}
+        m = machine_from_dict(d)
+        text = machine_to_toml(m)
+        stage_block = text.split("[[stages]]")[1].split("[[bearings]]")[0]
+        for line in (
+            "module_mm = 2.5",
+            "pressure_angle_deg = 22.5",
+            "face_width_mm = 30.0",
+            "helix_angle_deg = 15.0",
+        ):
+            assert line in stage_block
+        assert "\n[physics]\nload_torque_nm = 120.0\n" in text
+        p = tmp_path / "m.toml"
+        p.write_text(text)
+        back = load_machine(p)
+        assert back == m
+        assert back.stages[0].helix_angle_deg == 15.0 and back.physics.load_torque_nm == 120.0
+
+    def test_rig_preset_keeps_its_helix(self):
+        back = machine_from_dict(tomllib.loads(machine_to_toml(RIG)))
+        assert [s.helix_angle_deg for s in back.stages] == [20.0, 20.0, 20.0, 20.0]
+        assert back == RIG
+
+
+class TestThePhysicsReadsTheKeys:
+    def test_paper_spur_config_gives_table_3s_pair(self):
+        # The paper-spur preset's stage, through the geartrain builder, is the 14-DOF model's
+        # spur pair: the same TVMS to the last bit, the same pinion body.
+        g = stage_gears(load_machine("paper-spur"), "s1")
+        ref = GearboxParams().gears
+        np.testing.assert_array_equal(
+            mesh_stiffness_table(g).stiffness_n_m, mesh_stiffness_table(ref).stiffness_n_m
+        )
+        assert (g.mass_pinion_kg, g.inertia_pinion_kg_m2) == (1.56, 1.37e-3)
+        assert g.base_radius_gear_m == ref.base_radius_gear_m
+
+    def test_rig_stages_take_the_configured_helix(self):
+        assert [math.degrees(stage_gears(RIG, s.id).helix_angle_rad) for s in RIG.stages] == [
+            pytest.approx(20.0, rel=1e-15)
+        ] * 4
+        m = rig_with("g34", helix_angle_deg=0.0)
+        assert stage_gears(m, "g34").helix_angle_rad == 0.0
+        assert stage_gears(m, "g56") == stage_gears(RIG, "g56")  # the other stages keep theirs
+        p, _, _ = stage_model(m, "B3", "g34")  # the one-stage reduction reads it too
+        assert p.gears.helix_angle_rad == 0.0
+
+    def test_helix_zero_is_the_spur_tvms_exactly(self):
+        helical = stage_gears(RIG, "g34")
+        spur = stage_gears(rig_with("g34", helix_angle_deg=0.0), "g34")
+        assert spur == replace(helical, helix_angle_rad=0.0)  # the helix is all that changed
+        np.testing.assert_array_equal(
+            mesh_stiffness_table(spur).stiffness_n_m,
+            mesh_stiffness_table(replace(helical, helix_angle_rad=0.0)).stiffness_n_m,
+        )
+        # a stage that omits the key is spur
+        d = copy.deepcopy(RIG_DICT)
+        del d["stages"][1]["helix_angle_deg"]
+        assert stage_gears(machine_from_dict(d), "g34") == spur
+
+    def test_helix_gives_the_slicing_prediction(self):
+        # Choose beta so that slice j (of N = 20) shifts by 12 + 24 j table points (512 per base
+        # pitch): the sliced TVMS is then exactly the mean of 20 rolled spur tables.
+        spur = stage_gears(rig_with("g34", helix_angle_deg=0.0), "g34")
+        pb = mesh_geometry(spur).base_pitch_m
+        n, slices = 512, spur.helix_slices
+        tan_bb = 24 * (pb / n) / (spur.contact_width_m / slices)
+        beta_deg = math.degrees(math.atan(tan_bb / math.cos(spur.pressure_angle_rad)))
+        assert beta_deg == pytest.approx(10.0215, abs=1e-4)  # face overlap ratio 480/512
+        k0 = mesh_stiffness_table(spur).stiffness_n_m
+        k = mesh_stiffness_table(
+            stage_gears(rig_with("g34", helix_angle_deg=beta_deg), "g34")
+        ).stiffness_n_m
+        predicted = np.mean([np.roll(k0, -(12 + 24 * j)) for j in range(slices)], axis=0)
+        np.testing.assert_allclose(k, predicted, rtol=1e-9)
+        assert k.mean() == pytest.approx(k0.mean(), rel=1e-12)  # slicing keeps the mean
+        assert np.ptp(k) < 0.2 * np.ptp(k0)
+
+    def test_rig_helix_smooths_the_tvms(self):
+        # The preset's 20 deg on g34 (13/59, face overlap ratio 1.93): ripple 51.8 % -> 3.1 %,
+        # mean 6.911e8 N/m kept (within 1e-12: linear interpolation on a periodic table).
+        k = mesh_stiffness_table(stage_gears(RIG, "g34")).stiffness_n_m
+        k0 = mesh_stiffness_table(
+            stage_gears(rig_with("g34", helix_angle_deg=0.0), "g34")
+        ).stiffness_n_m
+        assert k.mean() == pytest.approx(k0.mean(), rel=1e-12)
+        assert k0.mean() == pytest.approx(6.9107e8, rel=1e-4)
+        assert np.ptp(k0) / k0.mean() == pytest.approx(0.5180, abs=5e-4)
+        assert np.ptp(k) / k.mean() == pytest.approx(0.0314, abs=5e-4)
+
+    def test_face_width_scales_stiffness_and_bodies(self):
+        # spur: every compliance of the energy method goes as 1 / b; disc bodies as b (with a
+        # helix the face overlap changes with b too)
+        full = stage_gears(rig_with("g34", helix_angle_deg=0.0), "g34")
+        half = stage_gears(rig_with("g34", helix_angle_deg=0.0, face_width_mm=25.0), "g34")
+        assert half.contact_width_m == 25.0e-3
+        np.testing.assert_allclose(
+            mesh_stiffness_table(half).stiffness_n_m,
+            0.5 * mesh_stiffness_table(full).stiffness_n_m,
+            rtol=1e-12,
+        )
+        assert half.mass_gear_kg == pytest.approx(0.5 * full.mass_gear_kg, rel=1e-15)
+
+    def test_module_and_pressure_angle_set_the_geometry(self):
+        g = stage_gears(rig_with("g34", module_mm=6.0, pressure_angle_deg=25.0), "g34")
+        z0, m0, j0, _, _ = PINION_REF
+        assert g.module_m == 6.0e-3
+        assert g.base_radius_pinion_m == pytest.approx(0.5 * 6e-3 * 13 * math.cos(math.radians(25)))
+        # solid discs: mass ~ (m Z)^2 b, inertia ~ (m Z)^4 b; here 2x the module
+        assert g.mass_pinion_kg == pytest.approx(m0 * (13 / z0) ** 2 * 4, rel=1e-14)
+        assert g.inertia_gear_kg_m2 == pytest.approx(j0 * (59 / z0) ** 4 * 16, rel=1e-14)
+
+
+def test_cli_load_torque_comes_from_the_machine(tmp_path, capsys):
+    d = copy.deepcopy(RIG_DICT)
+    d["physics"] = {"load_torque_nm": 40.0}
+    toml = tmp_path / "rig.toml"
+    toml.write_text(machine_to_toml(machine_from_dict(d)))
+    args = ["physics", "--machine", str(toml), "--duration-s", "0.02", "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["torque_nm"] == 40.0
+    assert main([*args, "--torque-nm", "25"]) == 0  # the flag wins
+    assert json.loads(capsys.readouterr().out)["torque_nm"] == 25.0
