@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from schemas.machine import MachineConfig
-from schemas.records import BearingIndicators
+from schemas.records import HEALTH_STATES, BearingIndicators
 from service.batch import analyze_paths
 from service.dsp.trend import monotonicity, prognosability, trendability
 from service.health import MachineHealth
@@ -53,7 +53,8 @@ CHALLENGE_FRACTIONS: tuple[float, ...] = (
 )  # fmt: skip
 #: More truncation points, to see the estimate over the life.
 EXTRA_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.9, 0.98)
-LEVEL = {"learning": -1, "ok": 0, "watch": 1, "alarm": 2}
+#: State to level: -1 learning, 0 ok, 1 watch, 2 alarm.
+LEVEL = {s: i - 1 for i, s in enumerate(HEALTH_STATES)}
 N_INSTANTS = 15
 
 
@@ -108,13 +109,14 @@ def read_run(
     return run
 
 
-def recompute_health(
+def health_of(
     run: RunData,
     machine: MachineConfig,
     priors: Priors | None,
     resets: dict[str, int] | None = None,
-) -> None:
-    """The run's health again, from its stored indicators, with other priors.
+) -> list[dict[str, dict[str, Any]]]:
+    """The run's health again (per window, per bearing), from its stored indicators, with
+    other settings or priors; the run itself is not changed.
 
     ``resets`` maps a bearing to the window index before which it is reset (a replacement,
     as the engineer's reset call would do it in the running system).
@@ -128,7 +130,7 @@ def recompute_health(
             if at == i and b in mh.trackers:
                 mh.reset(b)
         out.append({b: mh.update(b, t, s, faults.get(b)).model_dump() for b, s in inds.items()})
-    run.health = out
+    return out
 
 
 def _growth_at(level: np.ndarray, clear: np.ndarray, start: int, lvl: int) -> float | None:
@@ -175,15 +177,14 @@ def clearance_report(
             "truth needs one window per record"
         )
     resets = {r["bearing"]: int(r["record"]) for r in truth.get("replacements", [])}
-    saved = run.health
-    recompute_health(run, machine, None, resets)
+    health = health_of(run, machine, None, resets)
     out: dict[str, Any] = {}
     for b in machine.bearings:
-        if not any(b.id in h for h in run.health):
+        if not any(b.id in h for h in health):
             continue
         start = resets.get(b.id, 0)
         clear = np.array([r["clearance_um"][b.id] for r in recs])
-        hs = [h[b.id] for h in run.health]
+        hs = [h[b.id] for h in health]
         level = np.array([LEVEL[h["state"]] for h in hs])
         w1 = _growth_at(level, clear, start, 1)
         w2 = _growth_at(level, clear, start, 2)
@@ -212,13 +213,14 @@ def clearance_report(
             "final_state": hs[-1]["state"],
             "spearman_with_clearance": corr,
         }
-    run.health = saved
     return out
 
 
-def history(run: RunData, bearing: str) -> RunHistory:
-    """The tracker's history of one bearing over a run (for prior fitting)."""
-    hs = [h[bearing] for h in run.health]
+def history(
+    run: RunData, bearing: str, health: list[dict[str, dict[str, Any]]] | None = None
+) -> RunHistory:
+    """The tracker's history of one bearing over a run (its own health, or ``health``)."""
+    hs = [h[bearing] for h in (run.health if health is None else health)]
     return RunHistory(
         run.name,
         np.array([h["age_s"] for h in hs]),
@@ -330,10 +332,7 @@ def _leave_one_out(
     for r in runs:
         others = [hist[o.name] for o in runs if o.name != r.name]
         priors = fit_priors(others, source=f"leave-one-out: all runs but {r.name}")
-        saved = r.health
-        recompute_health(r, machine, priors)
-        h = [w[b] for w in r.health]
-        r.health = saved
+        h = [w[b] for w in health_of(r, machine, priors)]
         age = np.array([w["age_s"] for w in h])
         life = float(age[-1])
         for f in fractions:
@@ -436,8 +435,10 @@ MAX_NUISANCE_PER_10H = 1.0
 LEAD_TIE_PCT = 1.0
 
 
-def _alarm_figures(run: RunData, b: str) -> tuple[float | None, int, float]:
-    h = history(run, b)
+def _alarm_figures(
+    run: RunData, b: str, health: list[dict[str, dict[str, Any]]]
+) -> tuple[float | None, int, float]:
+    h = history(run, b, health)
     on = h.level >= 2
     _, frac = alarm_lead(on, h.age_s)
     return (None if frac is None else 100.0 * frac), nuisance_episodes(on), run.hours
@@ -484,10 +485,7 @@ def tune_states(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -
         m = machine.model_copy(update={"health": cfg})
         figures[(inds, w, a, conf)] = {}
         for r in runs:
-            saved = r.health
-            recompute_health(r, m, None)
-            figures[(inds, w, a, conf)][r.name] = _alarm_figures(r, bearing)
-            r.health = saved
+            figures[(inds, w, a, conf)][r.name] = _alarm_figures(r, bearing, health_of(r, m, None))
     names = [r.name for r in runs]
     held = []
     for r in runs:

@@ -23,6 +23,7 @@ from typing import Any, Generic, TypeVar
 
 from schemas.machine import HealthConfig, MachineConfig
 from schemas.records import BearingHealth, BearingIndicators, IndicatorRecord
+from service.prognostics.life import weibull_from_l10
 from service.prognostics.params import (
     DegradationPrior,
     HealthParams,
@@ -67,8 +68,6 @@ def health_priors(cfg: HealthConfig) -> Priors:
     rate that takes the index from watch to the failure level in
     ``DEFAULT_WATCH_TO_FAILURE_H``.
     """
-    from service.prognostics.life import weibull_from_l10
-
     if cfg.life_scale_h is not None:
         scale = cfg.life_scale_h * HOUR_S
         life_src = f"Weibull scale {cfg.life_scale_h:g} h, shape {cfg.weibull_shape:g}"

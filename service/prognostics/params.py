@@ -9,9 +9,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-#: Health states, from least to most severe. ``learning``: the baseline is not complete.
-STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
-
 
 @dataclass(frozen=True)
 class HealthParams:
