@@ -74,6 +74,12 @@ def run(quick: bool = False) -> dict:
         "goals": {"x_real_time": 1000.0, "ratio_to_fft_only": 2.0},
     }
     res.update(_health(machine, an.analyze(x), repeat))
+    from service.prognostics.signal_check import signal_fault
+
+    x32 = x.astype(np.float32)  # the monitor's windows are float32 frames
+    check = measure(lambda: signal_fault(x32), repeat=repeat)
+    res["sensor_check_cpu_s"] = check["median_s"]
+    res["sensor_check_ratio_to_indicators"] = check["median_s"] / ours["median_s"]
     try:
         res.update(_pybispectra(X, kc, kx, quick))
     except ImportError:

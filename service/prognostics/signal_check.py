@@ -30,6 +30,8 @@ CLIP_FRACTION = 0.01
 SPIKE_SIGMA = 50.0
 #: Most samples beyond SPIKE_SIGMA / 5 robust standard deviations for a spike to be isolated.
 SPIKE_MAX_SAMPLES = 3
+#: Most samples the median and MAD of the spike rule are taken from (a strided subsample).
+ROBUST_SAMPLES = 65536
 
 
 def _longest_run(mask: np.ndarray) -> int:
@@ -60,28 +62,35 @@ def signal_fault(x: ArrayLike) -> str | None:
     >>> signal_fault(np.sin(np.arange(1000) * 0.3)) is None
     True
     """
-    a = np.asarray(x, dtype=np.float64).ravel()
+    a = np.asarray(x).ravel()
+    if a.dtype.kind != "f":
+        a = a.astype(np.float64)
     n = a.size
     if n < 2:
         return None
-    if a.std() == 0.0:
+    hi, lo = a.max(), a.min()
+    if hi == lo:
         return "flatline"
-    zeros = a == 0.0
-    if zeros.any() and _longest_run(zeros) >= LOST_FRACTION * n:
-        return "lost_signal"
-    same = np.diff(a) == 0.0
+    if lo <= 0.0 <= hi:
+        zeros = a == 0.0
+        if zeros.any() and _longest_run(zeros) >= LOST_FRACTION * n:
+            return "lost_signal"
+    same = a[1:] == a[:-1]
     if same.any() and _longest_run(same) + 1 >= FLAT_RUN_FRACTION * n:
         return "flatline"
-    for rail in (a.max(), a.min()):
+    for rail in (hi, lo):
         at = a == rail
         # on the rail in runs: a tone sampled in step with its period touches its exact peak
         # once a period, never twice in a row
         if np.count_nonzero(at) >= max(3, CLIP_FRACTION * n) and _longest_run(at) >= 2:
             return "clipping"
-    med = np.median(a)
-    dev = np.abs(a - med)
-    sigma = 1.4826 * np.median(dev)
-    if sigma > 0 and dev.max() > SPIKE_SIGMA * sigma:
-        if np.count_nonzero(dev > SPIKE_SIGMA / 5 * sigma) <= SPIKE_MAX_SAMPLES:
+    # median and MAD from an evenly strided subsample of at most ROBUST_SAMPLES: the same
+    # statistics within their sampling error, at a fraction of the cost on long windows
+    sub = a[:: max(1, n // ROBUST_SAMPLES)].astype(np.float64)
+    med = float(np.median(sub))
+    sigma = 1.4826 * float(np.median(np.abs(sub - med)))
+    if sigma > 0 and max(float(hi) - med, med - float(lo)) > SPIKE_SIGMA * sigma:
+        t = SPIKE_SIGMA / 5 * sigma
+        if np.count_nonzero((a > med + t) | (a < med - t)) <= SPIKE_MAX_SAMPLES:
             return "spike"
     return None
