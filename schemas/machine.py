@@ -227,6 +227,13 @@ class HealthConfig(_Strict):
     rated_l10_h: float = Field(default=20_000.0, gt=0)
     life_scale_h: float | None = Field(default=None, gt=0)
     weibull_shape: float = Field(default=1.5, gt=0, le=20)
+    #: Operating points ``[rpm, radial load N]`` of the bearings; with them the life prior is
+    #: that at the first point and a bearing's age counts in equivalent time there (ISO 281:
+    #: an hour at speed n and load P uses (n / n0) (P / P0)^p hours of that life; the load at
+    #: other speeds interpolated in speed). Empty: age in plain time at any speed.
+    operating_points: list[tuple[float, float]] = Field(default_factory=list)
+    #: ISO 281 load-life exponent p: 3 for ball bearings, 10/3 for roller bearings.
+    load_life_exponent: float = Field(default=3.0, gt=0, le=10)
     #: Failure criterion: the health index at end of life. Default 20: the median end-of-life
     #: level of the FEMTO learning runs (an assumption elsewhere; learn or configure it).
     failure_health_index: float = Field(default=20.0, gt=0)
@@ -260,6 +267,18 @@ class HealthConfig(_Strict):
             raise ValueError(f"unknown indicator(s) {unknown} (known: {list(INDICATOR_NAMES)})")
         if len(set(v)) != len(v):
             raise ValueError("indicators must not repeat")
+        return v
+
+    @field_validator("operating_points")
+    @classmethod
+    def _operating_points(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for rpm, load in v:
+            if not (0 < rpm <= 1.0e5 and math.isfinite(rpm)):
+                raise ValueError(f"speed {rpm} rpm must be in (0, 1e5]")
+            if not (load > 0 and math.isfinite(load)):
+                raise ValueError(f"load {load} N must be positive and finite")
+        if len({rpm for rpm, _ in v}) != len(v):
+            raise ValueError("operating points must have distinct speeds")
         return v
 
     @model_validator(mode="after")

@@ -159,7 +159,7 @@ def analyze_paths(
                     for b in {b for _, _, _, w in members for b in w.bearings}:
                         inds = {sid: w.bearings[b] for sid, _, _, w in members if b in w.bearings}
                         watching = {s: faults[s] for s in inds}
-                        h = health.update(b, run_time, inds, watching)
+                        h = health.update(b, run_time, inds, watching, members[0][3].rpm)
                         healths[b] = h.model_dump()
                 for sid, _col, _fs, w in members:
                     row: dict[str, Any] = {

@@ -32,6 +32,7 @@ from service.batch import analyze_paths
 from service.dsp.trend import monotonicity, prognosability, trendability
 from service.health import MachineHealth
 from service.prognostics.fit import RunHistory, fit_priors
+from service.prognostics.life import equivalent_ages
 from service.prognostics.metrics import (
     alarm_lead,
     nuisance_episodes,
@@ -65,6 +66,8 @@ class RunData:
     name: str
     condition: int | None
     run_time_s: list[float] = field(default_factory=list)
+    #: per window: the reference-shaft speed used (rpm)
+    rpm: list[float | None] = field(default_factory=list)
     #: per window: bearing -> sensor -> indicators
     indicators: list[dict[str, dict[str, BearingIndicators]]] = field(default_factory=list)
     faults: list[dict[str, dict[str, str | None]]] = field(default_factory=list)
@@ -92,6 +95,7 @@ def read_run(
         t = row["run_time_s"]
         if t != last_t:
             run.run_time_s.append(t)
+            run.rpm.append(row["rpm"])
             run.indicators.append({})
             run.faults.append({})
             run.health.append({})
@@ -123,13 +127,15 @@ def health_of(
     """
     mh = MachineHealth(machine, priors)
     out = []
-    for i, (t, inds, faults) in enumerate(
-        zip(run.run_time_s, run.indicators, run.faults, strict=True)
+    for i, (t, rpm, inds, faults) in enumerate(
+        zip(run.run_time_s, run.rpm, run.indicators, run.faults, strict=True)
     ):
         for b, at in (resets or {}).items():
             if at == i and b in mh.trackers:
                 mh.reset(b)
-        out.append({b: mh.update(b, t, s, faults.get(b)).model_dump() for b, s in inds.items()})
+        out.append(
+            {b: mh.update(b, t, s, faults.get(b), rpm).model_dump() for b, s in inds.items()}
+        )
     return out
 
 
@@ -217,16 +223,41 @@ def clearance_report(
 
 
 def history(
-    run: RunData, bearing: str, health: list[dict[str, dict[str, Any]]] | None = None
+    run: RunData,
+    bearing: str,
+    health: list[dict[str, dict[str, Any]]] | None = None,
+    machine: MachineConfig | None = None,
 ) -> RunHistory:
-    """The tracker's history of one bearing over a run (its own health, or ``health``)."""
-    hs = [h[bearing] for h in (run.health if health is None else health)]
+    """The tracker's history of one bearing over a run (its own health, or ``health``), with
+    equivalent ages where the ``machine`` has operating points."""
+    windows = run.health if health is None else health
+    hs = [h[bearing] for h in windows]
+    age = np.array([h["age_s"] for h in hs])
+    eq = None
+    if machine is not None and machine.health.operating_points:
+        rpm = [r for r, h in zip(run.rpm, windows, strict=True) if bearing in h]
+        eq = equivalent_ages(
+            age,
+            rpm,
+            [(float(n), float(p)) for n, p in machine.health.operating_points],
+            machine.health.load_life_exponent,
+        )
     return RunHistory(
         run.name,
-        np.array([h["age_s"] for h in hs]),
+        age,
         np.array([np.nan if h["health_index"] is None else h["health_index"] for h in hs]),
         np.array([LEVEL[h["state"]] for h in hs]),
         np.array([np.nan if h["onset_s"] is None else h["onset_s"] for h in hs]),
+        eq,
+    )
+
+
+def _fit(hists: Sequence[RunHistory], machine: MachineConfig, source: str | None) -> Priors:
+    return fit_priors(
+        hists,
+        source=source,
+        operating_points=[(float(n), float(p)) for n, p in machine.health.operating_points],
+        load_exponent=machine.health.load_life_exponent,
     )
 
 
@@ -327,11 +358,11 @@ def evaluate_runs(
 def _leave_one_out(
     runs: Sequence[RunData], machine: MachineConfig, b: str, fractions: Sequence[float]
 ) -> dict[str, Any]:
-    hist = {r.name: history(r, b) for r in runs}
+    hist = {r.name: history(r, b, machine=machine) for r in runs}
     rows = []
     for r in runs:
         others = [hist[o.name] for o in runs if o.name != r.name]
-        priors = fit_priors(others, source=f"leave-one-out: all runs but {r.name}")
+        priors = _fit(others, machine, f"leave-one-out: all runs but {r.name}")
         h = [w[b] for w in health_of(r, machine, priors)]
         age = np.array([w["age_s"] for w in h])
         life = float(age[-1])
@@ -375,9 +406,10 @@ def _leave_one_out(
     }
 
 
-def fit_machine_priors(runs: Sequence[RunData], bearing: str) -> Priors:
-    """Priors from all the runs (to freeze into a machine's ``[health]`` section)."""
-    return fit_priors([history(r, bearing) for r in runs])
+def fit_machine_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> Priors:
+    """Priors from all the runs (to freeze into a machine's ``[health]`` section); lives in
+    equivalent time at the machine's first operating point, if it has any."""
+    return _fit([history(r, bearing, machine=machine) for r in runs], machine, None)
 
 
 def priors_toml(priors: Priors) -> str:

@@ -33,7 +33,7 @@ from service.prognostics.params import (
 from service.prognostics.tracker import BearingTracker, HealthEstimate
 
 #: Version of the health computation written with its state (bump when results change).
-HEALTH_VERSION = "2"
+HEALTH_VERSION = "3"
 #: Name of the MCAP metadata record that holds the health state at the start of a file.
 META_HEALTH = "clearmon.health"
 #: Name of the MCAP metadata record of a health reset (who, why, when).
@@ -89,6 +89,8 @@ def health_priors(cfg: HealthConfig) -> Priors:
             shape=cfg.weibull_shape,
             age_at_start_s=cfg.age_at_start_h * HOUR_S,
             source=life_src,
+            operating_points=tuple((float(n), float(p)) for n, p in cfg.operating_points),
+            load_exponent=cfg.load_life_exponent,
         ),
         degradation=DegradationPrior(
             mean=(a, b),
@@ -161,6 +163,7 @@ class MachineHealth:
         t_s: float,
         indicators: Mapping[str, BearingIndicators],
         faults: Mapping[str, str | None] | None = None,
+        rpm: float | None = None,
     ) -> BearingHealth:
         """One window of one bearing.
 
@@ -174,10 +177,13 @@ class MachineHealth:
             The bearing's indicators from each sensor that gave this window.
         faults : mapping of sensor id to fault name or None, optional
             Sensor faults of the window (:func:`service.prognostics.signal_check.signal_fault`).
+        rpm : float, optional
+            Reference-shaft speed of the window (rpm: the records' ``rpm``), for the life
+            prior's equivalent age where ``[health] operating_points`` are given.
         """
         values = {s: ind.model_dump() for s, ind in indicators.items()}
         self.last_t[bearing] = float(t_s)
-        return to_record(self.trackers[bearing].update(t_s, values, faults))
+        return to_record(self.trackers[bearing].update(t_s, values, faults, rpm))
 
     def reset(self, bearing: str, age_at_start_s: float = 0.0) -> None:
         """Restart a bearing's baseline, state and age (after a repair or replacement)."""
@@ -244,7 +250,7 @@ class MachineHealth:
                 r.sensor: (r.health.sensor_faults.get(r.sensor) if r.health else None)
                 for r in group
             }
-            h = self.update(r0.bearing, t, {r.sensor: r.indicators for r in group}, faults)
+            h = self.update(r0.bearing, t, {r.sensor: r.indicators for r in group}, faults, r0.rpm)
             yield list(group), h
 
         for rec in records:

@@ -386,6 +386,7 @@ class MonitorCore:
             start_ns / 1e9,
             {s: rec.indicators for s, (rec, _) in group.items()},
             {s: fault for s, (_, fault) in group.items()},
+            next(iter(group.values()))[0].rpm,
         )
         return [rec.model_copy(update={"health": h}) for rec, _ in group.values()]
 

@@ -54,6 +54,15 @@ class TestHealthConfig:
             ({"bogus": 1}, "health.bogus", "Extra inputs are not permitted"),
             ({"alarm": 30.0}, "health", "failure_health_index (20.0) must be above alarm"),
             ({"rated_l10_h": -1.0}, "health.rated_l10_h", "greater than 0"),
+            ({"operating_points": [[0, 4000]]}, "health.operating_points", "(0, 1e5]"),
+            ({"operating_points": [[1800, -1]]}, "health.operating_points", "positive"),
+            (
+                {"operating_points": [[1800, 4000], [1800, 5000]]},
+                "health.operating_points",
+                "distinct speeds",
+            ),
+            ({"operating_points": [[1800]]}, "health.operating_points[0].1", "Field required"),
+            ({"load_life_exponent": 0}, "health.load_life_exponent", "greater than 0"),
         ],
     )
     def test_bad_values_name_the_field(self, health, field, rule):

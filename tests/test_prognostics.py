@@ -18,7 +18,13 @@ from scipy import stats
 from service.prognostics.baseline import MAD_TO_SIGMA, RobustBaseline
 from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
 from service.prognostics.fusion import health_index, indicator_deviations
-from service.prognostics.life import fit_weibull, residual_life_quantiles, weibull_from_l10
+from service.prognostics.life import (
+    equivalent_ages,
+    fit_weibull,
+    life_use_factor,
+    residual_life_quantiles,
+    weibull_from_l10,
+)
 from service.prognostics.metrics import (
     alarm_lead,
     nuisance_episodes,
@@ -90,6 +96,14 @@ class TestWeibullLife:
         # the MLE's standard errors at n = 2000 are ~1.7 % (shape) and ~1.4 % (scale)
         assert shape == pytest.approx(1.7, rel=0.05)
         assert scale == pytest.approx(5000.0, rel=0.05)
+
+    def test_fit_weibull_is_scale_equivariant(self):
+        # lives scaled by c give the scale times c and the same shape (what makes fitting in
+        # equivalent time the same as scaling the prior to each operating point)
+        lives = stats.weibull_min.rvs(1.7, scale=5000.0, size=50, random_state=3)
+        s1, k1 = fit_weibull(lives)
+        s2, k2 = fit_weibull(2.5 * lives)
+        assert s2 == pytest.approx(2.5 * s1, rel=1e-6) and k2 == pytest.approx(k1, rel=1e-6)
 
     def test_fit_weibull_rejects_bad_lives(self):
         with pytest.raises(ValueError, match="two positive"):
@@ -517,6 +531,82 @@ class TestTrackerFlat:
         assert est[expected].onset_s == pytest.approx(step_at * DT)
         assert est[-1].rul_source == "model"
         assert est[-1].deviations["rms"] == pytest.approx(math.log(3.0) / 0.05, rel=0.1)
+
+
+# ---- operating points: ISO 281 equivalent age -----------------------------------------------
+PRONOSTIA = [(1800.0, 4000.0), (1650.0, 4200.0), (1500.0, 5000.0)]
+
+
+class TestEquivalentAge:
+    def test_factor_is_iso_281(self):
+        # L10h = (C/P)^3 10^6 / (60 n): the life at (n, P) over the life at (n0, P0)
+        for n, p in PRONOSTIA:
+            life_ratio = (4000.0 / p) ** 3 * (1800.0 / n)
+            assert life_use_factor(n, PRONOSTIA) == pytest.approx(1.0 / life_ratio, rel=1e-12)
+        assert life_use_factor(1500.0, PRONOSTIA) == pytest.approx(1.627604, rel=1e-6)
+        assert life_use_factor(1650.0, PRONOSTIA, 10.0 / 3.0) == pytest.approx(
+            (1650 / 1800) * (4200 / 4000) ** (10 / 3), rel=1e-12
+        )
+
+    def test_load_interpolated_in_speed_and_held_outside(self):
+        # halfway between 1650 and 1800 rpm: 4100 N
+        assert life_use_factor(1725.0, PRONOSTIA) == pytest.approx(
+            (1725 / 1800) * (4100 / 4000) ** 3, rel=1e-12
+        )
+        # above the fastest point the load stays 4000 N, below the slowest 5000 N
+        assert life_use_factor(3600.0, PRONOSTIA) == pytest.approx(2.0, rel=1e-12)
+        assert life_use_factor(900.0, PRONOSTIA) == pytest.approx(0.5 * 1.25**3, rel=1e-12)
+
+    def test_no_points_or_no_speed_is_plain_time(self):
+        assert life_use_factor(1500.0, []) == 1.0
+        assert life_use_factor(None, PRONOSTIA) == 1.0
+        np.testing.assert_array_equal(
+            equivalent_ages([5.0, 15.0, 40.0], [1500.0] * 3, []), [5.0, 15.0, 40.0]
+        )
+
+    def test_batch_steps_each_window_at_its_speed(self):
+        f3 = life_use_factor(1500.0, PRONOSTIA)
+        got = equivalent_ages([0.0, 10.0, 20.0, 30.0], [1800.0, 1800.0, 1500.0, 1500.0], PRONOSTIA)
+        np.testing.assert_allclose(got, [0.0, 10.0, 10.0 + 10 * f3, 10.0 + 20 * f3], rtol=1e-12)
+
+    def test_tracker_equals_batch_and_reads_the_prior_at_equivalent_age(self):
+        # online (the tracker's accumulated age) equals batch (equivalent_ages) on the same
+        # windows, and the life-prior RUL is the residual life at the equivalent age, in hours
+        # of the present operating point
+        priors = Priors(
+            life=LifeParams(scale_s=20_000.0, shape=1.8, operating_points=tuple(PRONOSTIA)),
+            degradation=default_priors().degradation,
+        )
+        tr = one_indicator_tracker(baseline_windows=5, priors=priors)
+        rng = np.random.default_rng(5)
+        ages = np.cumsum(rng.uniform(5.0, 15.0, 300))
+        rpms = rng.choice([1800.0, 1650.0, 1500.0, 1725.0], 300).tolist()
+        est = [
+            tr.update(float(a), {"s": {"rms": 1.0 + 0.01 * rng.standard_normal()}}, rpm=r)
+            for a, r in zip(ages, rpms, strict=True)
+        ]
+        eq = equivalent_ages(ages - ages[0], rpms, PRONOSTIA)
+        assert tr.state_dict()["eq_age"] == eq[-1]  # same additions, same order: exact
+        for i in (10, 150, 299):
+            f = life_use_factor(rpms[i], PRONOSTIA)
+            lo, med, hi = residual_life_quantiles(eq[i], 20_000.0, 1.8, [0.1, 0.5, 0.9]) / f
+            e = est[i]
+            assert e.rul_source == "prior"
+            assert (e.rul_low_s, e.rul_s, e.rul_high_s) == pytest.approx((lo, med, hi), rel=1e-12)
+
+    def test_state_round_trip_keeps_the_equivalent_age(self):
+        priors = Priors(
+            life=LifeParams(scale_s=20_000.0, shape=1.8, operating_points=tuple(PRONOSTIA)),
+            degradation=default_priors().degradation,
+        )
+        a = one_indicator_tracker(baseline_windows=5, priors=priors)
+        for i in range(20):
+            a.update(10.0 * i, {"s": {"rms": 1.0}}, rpm=1500.0)
+        b = one_indicator_tracker(baseline_windows=5, priors=Priors.from_dict(priors.to_dict()))
+        b.load_state(json.loads(json.dumps(a.state_dict())))
+        ea = a.update(200.0, {"s": {"rms": 1.0}}, rpm=1650.0)
+        eb = b.update(200.0, {"s": {"rms": 1.0}}, rpm=1650.0)
+        assert ea == eb and a.state_dict() == b.state_dict()
 
 
 # ---- the tracker: baseline, sensor faults, RUL of an exact exponential ---------------------

@@ -199,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
     if args.tune:
         rep["tuning"] = tune_states(runs, machine, rep["bearing"])
     if args.fit_priors:
-        rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(runs, rep["bearing"]))
+        rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(runs, machine, rep["bearing"]))
     if args.json:
         sys.stdout.write(json.dumps(rep) + "\n")
     else:

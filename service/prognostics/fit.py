@@ -5,7 +5,9 @@ Each run is the health index history a :class:`~service.prognostics.tracker.Bear
 produced over it (ages, health index, states) and its life (the age at its last window: the
 end of life of a run to failure). The fit:
 
-- life: maximum-likelihood Weibull of the runs' lives;
+- life: maximum-likelihood Weibull of the runs' lives (in equivalent time at the reference
+  operating point where the runs carry equivalent ages: runs at other speeds and loads then
+  count by ISO 281, :mod:`service.prognostics.life`);
 - failure level: the median over runs of ``ln HI`` at end of life (median of the last
   ``END_WINDOWS`` windows of each run);
 - episode priors: Weibulls of the time from the start of the last watch-or-worse stretch
@@ -49,6 +51,9 @@ class RunHistory:
         State level per window: -1 learning, 0 ok, 1 watch, 2 alarm.
     onset_s : ndarray
         Onset age reported at each window (nan while ok).
+    equivalent_age_s : ndarray or None
+        Age at each window in equivalent time at the reference operating point (s), if the
+        run's speeds and loads are known (:func:`service.prognostics.life.equivalent_ages`).
     """
 
     name: str
@@ -56,11 +61,19 @@ class RunHistory:
     health_index: NDArray[np.float64]
     level: NDArray[np.int64]
     onset_s: NDArray[np.float64]
+    equivalent_age_s: NDArray[np.float64] | None = None
 
     @property
     def life_s(self) -> float:
         """End of life: the age at the last window (s)."""
         return float(self.age_s[-1])
+
+    @property
+    def equivalent_life_s(self) -> float:
+        """End of life in equivalent time at the reference operating point (s)."""
+        if self.equivalent_age_s is None:
+            return self.life_s
+        return float(self.equivalent_age_s[-1])
 
     def final_episode_s(self, level: int) -> float | None:
         """Time from the start of the last stretch at ``level`` or above to end of life (s)."""
@@ -86,7 +99,12 @@ def _line(tau: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, floa
 
 
 def fit_priors(
-    runs: Sequence[RunHistory], *, hi_floor: float = 1e-3, source: str | None = None
+    runs: Sequence[RunHistory],
+    *,
+    hi_floor: float = 1e-3,
+    source: str | None = None,
+    operating_points: Sequence[tuple[float, float]] = (),
+    load_exponent: float = 3.0,
 ) -> Priors:
     """Learn life, failure-level and degradation priors from runs to failure.
 
@@ -98,6 +116,10 @@ def fit_priors(
         Smallest health index taken before the logarithm.
     source : str, optional
         Description stored with the priors (default: the runs' names).
+    operating_points : sequence of (rpm, load N)
+        The operating points the runs' equivalent ages refer to, kept with the life prior.
+    load_exponent : float
+        ISO 281 load-life exponent of those equivalent ages.
 
     Returns
     -------
@@ -111,7 +133,7 @@ def fit_priors(
     if len(runs) < 2:
         raise ValueError("need at least two runs to failure to learn priors")
     src = source or "learned from " + ", ".join(r.name for r in runs)
-    scale, shape = fit_weibull([r.life_s for r in runs])
+    scale, shape = fit_weibull([r.equivalent_life_s for r in runs])
     ends, lines, resid = [], [], []
     for r in runs:
         hi = r.health_index
@@ -144,7 +166,14 @@ def fit_priors(
         failure_log_hi=float(np.median(ends)),
         source=src,
     )
-    life = LifeParams(scale_s=scale, shape=shape, age_at_start_s=0.0, source=src)
+    life = LifeParams(
+        scale_s=scale,
+        shape=shape,
+        age_at_start_s=0.0,
+        source=src,
+        operating_points=tuple((float(n), float(p)) for n, p in operating_points),
+        load_exponent=float(load_exponent),
+    )
     return Priors(
         life=life,
         degradation=deg,

@@ -6,15 +6,25 @@ For a Weibull life ``T`` of scale ``eta`` and shape ``k``, the survival function
 
 ``r_q = eta ((t/eta)^k - ln(1 - q))^(1/k) - t``.
 
+Where a bearing runs at several operating points (speed, radial load), its age counts in
+equivalent time at the first one: the basic rating life in hours is ``L = (C/P)^p 10^6 /
+(60 n)`` (ISO 281; ``p = 3`` for ball bearings, 10/3 for roller bearings), so an hour at speed
+``n`` and load ``P`` uses ``(n / n_0) (P / P_0)^p`` hours of the life at ``(n_0, P_0)`` (the
+Palmgren-Miner rule of linear damage accumulation). A remaining life in equivalent time is
+divided by the same factor to read in hours at the present operating point.
+
 References
 ----------
 W. Weibull, "A statistical distribution function of wide applicability", J. Appl. Mech. 18
-(1951) 293-297; ISO 281:2007 (life adjustment factor a1 from a Weibull slope of 1.5).
+(1951) 293-297; ISO 281:2007 (rating life, load-life exponent, life adjustment factor a1
+from a Weibull slope of 1.5); A. Palmgren, "Die Lebensdauer von Kugellagern", VDI-Z. 68
+(1924) 339-341.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -73,3 +83,75 @@ def fit_weibull(lives_s: ArrayLike) -> tuple[float, float]:
         raise ValueError("need at least two positive lives")
     shape, _, scale = stats.weibull_min.fit(lives, floc=0.0)
     return float(scale), float(shape)
+
+
+def life_use_factor(
+    rpm: float | None,
+    operating_points: Sequence[tuple[float, float]],
+    load_exponent: float = 3.0,
+) -> float:
+    """Hours of life at the reference point that one hour at speed ``rpm`` uses.
+
+    Parameters
+    ----------
+    rpm : float or None
+        Shaft speed now (rpm); None: unknown, factor 1.
+    operating_points : sequence of (rpm, load N)
+        The machine's operating points (speed in rpm, the bearing's radial load in N); the
+        first is the reference. The load at ``rpm`` is interpolated linearly in speed between
+        points (held at the end points outside them). Empty: factor 1.
+    load_exponent : float
+        ISO 281 load-life exponent ``p`` (3 for ball, 10/3 for roller bearings).
+
+    Returns
+    -------
+    float
+        ``(rpm / n_0) (P(rpm) / P_0) ** p`` (dimensionless).
+
+    Examples
+    --------
+    PRONOSTIA's condition 3 (1500 rpm, 5000 N) against condition 1 (1800 rpm, 4000 N):
+
+    >>> pts = [(1800.0, 4000.0), (1650.0, 4200.0), (1500.0, 5000.0)]
+    >>> round(life_use_factor(1500.0, pts), 4)
+    1.6276
+    """
+    if rpm is None or not operating_points:
+        return 1.0
+    n0, p0 = operating_points[0]
+    pts = sorted(operating_points)
+    load = float(np.interp(rpm, [n for n, _ in pts], [p for _, p in pts]))
+    return (float(rpm) / n0) * (load / p0) ** load_exponent
+
+
+def equivalent_ages(
+    age_s: ArrayLike,
+    rpm: Sequence[float | None],
+    operating_points: Sequence[tuple[float, float]],
+    load_exponent: float = 3.0,
+) -> NDArray[np.float64]:
+    """Ages in equivalent time at the reference operating point, for a whole run (batch form
+    of what the tracker accumulates window by window).
+
+    Parameters
+    ----------
+    age_s : array_like
+        Ages at the windows (s), non-decreasing; the first is taken as already equivalent.
+    rpm : sequence of float or None
+        Speed at each window (rpm); each window's step from the previous one is counted at its
+        own speed.
+    operating_points, load_exponent
+        As in :func:`life_use_factor`.
+
+    Returns
+    -------
+    ndarray
+        Equivalent ages (s).
+    """
+    a = np.asarray(age_s, dtype=np.float64)
+    if a.size == 0:
+        return a
+    f = np.array([life_use_factor(r, operating_points, load_exponent) for r in rpm])
+    steps = np.diff(a, prepend=a[0]) * f
+    steps[0] = a[0]
+    return np.cumsum(steps)  # sequential, as the tracker adds them

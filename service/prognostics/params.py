@@ -66,12 +66,20 @@ class LifeParams:
         Age of the bearing when monitoring starts (s), e.g. time since installation.
     source : str
         Where the prior comes from (``rated L10``, ``learned from N runs``...).
+    operating_points : tuple of (rpm, load N)
+        Operating points (shaft speed in rpm, the bearing's radial load in N); the life is
+        that at the first, and the age counts in equivalent time there
+        (:func:`service.prognostics.life.life_use_factor`). Empty: ages in plain time.
+    load_exponent : float
+        ISO 281 load-life exponent (3 for ball, 10/3 for roller bearings).
     """
 
     scale_s: float
     shape: float
     age_at_start_s: float = 0.0
     source: str = "configured"
+    operating_points: tuple[tuple[float, float], ...] = ()
+    load_exponent: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -120,8 +128,12 @@ class Priors:
     def from_dict(cls, d: dict[str, Any]) -> Priors:
         """Inverse of :meth:`to_dict`."""
         deg = d["degradation"]
+        life = dict(d["life"])
+        life["operating_points"] = tuple(
+            (float(n), float(p)) for n, p in life.get("operating_points", ())
+        )
         return cls(
-            life=LifeParams(**d["life"]),
+            life=LifeParams(**life),
             degradation=DegradationPrior(
                 mean=(float(deg["mean"][0]), float(deg["mean"][1])),
                 cov=(

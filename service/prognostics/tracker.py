@@ -7,7 +7,10 @@ dict (:meth:`BearingTracker.state_dict`), so a monitor can write it into its log
 and an audit can replay it bit for bit.
 
 Time is the bearing's age: seconds since the first window given (or since the last reset),
-plus the configured age at the start of monitoring.
+plus the configured age at the start of monitoring. Where the life prior has operating points,
+the tracker also accumulates the age in equivalent time at the reference point (each window's
+step at its own speed, ISO 281 with Palmgren-Miner: :mod:`service.prognostics.life`), which is
+what the life prior reads.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from service.prognostics.baseline import RobustBaseline
 from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
 from service.prognostics.fusion import health_index, indicator_deviations
-from service.prognostics.life import residual_life_quantiles
+from service.prognostics.life import life_use_factor, residual_life_quantiles
 from service.prognostics.params import HealthParams, Priors
 from service.prognostics.states import LEVELS, AlarmState, step
 
@@ -114,6 +117,9 @@ class BearingTracker:
         self._learning = True
         self._t0: float | None = None
         self._age0 = float(age_at_start_s)
+        self._eq_age = self._age0
+        self._last_age = self._age0
+        self._use = 1.0
         self._alarm = AlarmState()
         self._ind_alarm = [AlarmState() for _ in range(k)]
         self._recent: deque[float] = deque(maxlen=max(1, self.params.smooth))
@@ -132,6 +138,9 @@ class BearingTracker:
             "learning": self._learning,
             "t0": self._t0,
             "age0": self._age0,
+            "eq_age": self._eq_age,
+            "last_age": self._last_age,
+            "use": self._use,
             "alarm": [self._alarm.level, self._alarm.up, self._alarm.down],
             "ind_alarm": [[a.level, a.up, a.down] for a in self._ind_alarm],
             "recent": list(self._recent),
@@ -152,6 +161,9 @@ class BearingTracker:
         self._learning = bool(d["learning"])
         self._t0 = None if d["t0"] is None else float(d["t0"])
         self._age0 = float(d["age0"])
+        self._eq_age = float(d["eq_age"])
+        self._last_age = float(d["last_age"])
+        self._use = float(d["use"])
         self._alarm = AlarmState(*d["alarm"])
         self._ind_alarm = [AlarmState(*a) for a in d["ind_alarm"]]
         self._recent = deque((float(v) for v in d["recent"]), maxlen=max(1, self.params.smooth))
@@ -170,6 +182,7 @@ class BearingTracker:
         t_s: float,
         values: Mapping[str, Mapping[str, float | None]],
         faults: Mapping[str, str | None] | None = None,
+        rpm: float | None = None,
     ) -> HealthEstimate:
         """Take one window and answer the bearing's health.
 
@@ -181,6 +194,9 @@ class BearingTracker:
             The window's indicators from each sensor that produced it (sensor unit).
         faults : mapping of sensor id to fault name or None, optional
             Sensor faults of this window (see :mod:`service.prognostics.signal_check`).
+        rpm : float, optional
+            Shaft speed of the window (rpm), for the equivalent age of the life prior (unused
+            without operating points).
 
         Returns
         -------
@@ -191,6 +207,10 @@ class BearingTracker:
         if self._t0 is None:
             self._t0 = float(t_s)
         age = float(t_s) - self._t0 + self._age0
+        life = self.priors.life
+        self._use = life_use_factor(rpm, life.operating_points, life.load_exponent)
+        self._eq_age += (age - self._last_age) * self._use
+        self._last_age = age
         flagged = {s: f for s, f in faults.items() if f}
         missing = tuple(s for s in self.sensors if s not in values)
         healthy: dict[str, np.ndarray] = {}
@@ -286,7 +306,10 @@ class BearingTracker:
         earliest is kept because a late answer costs a failure in service, an early one a
         planned repair (the PHM 2012 score weighs them 4:1 the same way)."""
         pr = self.priors
-        q = residual_life_quantiles(age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
+        q = (
+            residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
+            / self._use
+        )
         source = "prior"
         if self._onset is not None and pr.after_onset is not None:
             e = pr.after_onset
