@@ -13,8 +13,10 @@ PHM 2012 score by leave-one-run-out: for each run, priors are fitted on the othe
 its indicators with them; the RUL estimate at each truncation fraction of its life is scored
 against the true remaining life. The fractions are those at which the challenge cut its 11
 test runs (:data:`CHALLENGE_FRACTIONS`), plus :data:`EXTRA_FRACTIONS`. Priors are pooled over
-the runs given, whatever their operating condition (two runs per FEMTO condition are too few to
-fit a life distribution); the report groups the scores by condition.
+the runs given (two runs per FEMTO condition are too few to fit a life distribution each); where
+the machine has ``[health] operating_points``, the lives are pooled in equivalent time at the
+first point (ISO 281, :mod:`service.prognostics.life`), else in plain time; the report groups
+the scores by condition.
 """
 
 from __future__ import annotations
