@@ -414,6 +414,74 @@ def fit_machine_priors(runs: Sequence[RunData], machine: MachineConfig, bearing:
     return _fit([history(r, bearing, machine=machine) for r in runs], machine, None)
 
 
+def score_truncated(
+    runs: Sequence[RunData],
+    actual_rul_s: dict[str, float],
+    machine: MachineConfig,
+    bearing: str,
+    priors: Priors | None = None,
+    priors_source: str = "the machine's [health] section",
+) -> dict[str, Any]:
+    """The challenge's own scoring of truncated runs: one RUL estimate at the last window of
+    each run, against its actual remaining life.
+
+    Parameters
+    ----------
+    runs : sequence of RunData
+        Truncated runs (monitoring stopped before failure).
+    actual_rul_s : dict
+        Run name to its actual remaining life after the last window (s).
+    machine : MachineConfig
+        The machine (its ``[health]`` settings; its priors unless ``priors`` is given).
+    bearing : str
+        The bearing scored.
+    priors : Priors, optional
+        Frozen priors (e.g. fitted on runs to failure given in the same call).
+    priors_source : str
+        Where the priors come from, for the report.
+
+    Returns
+    -------
+    dict
+        JSON-able: per run the estimate, band, source, state, percent error and score (0 when
+        there is no estimate yet: the baseline still learning), the mean score overall and by
+        condition, and how often the actual RUL lies inside the 10-90 % band.
+    """
+    rows = []
+    for r in runs:
+        h = health_of(r, machine, priors)[-1][bearing]
+        actual = float(actual_rul_s[r.name])
+        est = h["rul_s"]
+        er = None if est is None else percent_error(actual, est)
+        rows.append(
+            {
+                "run": r.name,
+                "condition": r.condition,
+                "monitored_s": float(h["age_s"]),
+                "actual_rul_s": actual,
+                "rul_s": est,
+                "rul_low_s": h["rul_low_s"],
+                "rul_high_s": h["rul_high_s"],
+                "rul_source": h["rul_source"],
+                "state": h["state"],
+                "percent_error": er,
+                "score": 0.0 if er is None else phm2012_score(er),
+                "in_band": est is not None and h["rul_low_s"] <= actual <= h["rul_high_s"],
+            }
+        )
+    by_cond: dict[str, float] = {}
+    for c in sorted({x["condition"] for x in rows}, key=str):
+        by_cond[str(c)] = float(np.mean([x["score"] for x in rows if x["condition"] == c]))
+    return {
+        "protocol": "the estimate at each truncated run's last window against its actual RUL "
+        f"(IEEE PHM 2012 score); priors: {priors_source}, frozen",
+        "mean_score": float(np.mean([x["score"] for x in rows])) if rows else None,
+        "mean_score_by_condition": by_cond,
+        "band_coverage": float(np.mean([x["in_band"] for x in rows])) if rows else None,
+        "estimates": rows,
+    }
+
+
 def priors_toml(priors: Priors) -> str:
     """The ``[health]`` keys that carry learned priors (hours), for a machine TOML."""
     d = priors.degradation

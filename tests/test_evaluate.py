@@ -142,6 +142,108 @@ class TestEvaluateSynthetic:
         assert code == 2 and "--rpm must be positive" in err
 
 
+# ---- truncated runs, scored the challenge's way ----------------------------------------------
+CUT_AT = 85  # windows kept of run3 (100 windows, onset 70): in alarm, 15 windows before its end
+
+
+@pytest.fixture(scope="module")
+def truncated(synthetic) -> tuple[Path, list[str], Path]:
+    machine, paths = synthetic
+    x = np.load(paths[2])
+    cut = Path(paths[2]).with_name("run3cut.npy")
+    np.save(cut, x[: CUT_AT * WINDOW])
+    actual = cut.with_name("actual.json")
+    actual.write_text(json.dumps({"run3cut": (100 - CUT_AT) * 0.25}))
+    return machine, [*paths, str(cut)], actual
+
+
+class TestEvaluateTruncated:
+    def test_one_estimate_at_the_last_window_with_priors_from_the_full_runs(
+        self, truncated, tmp_path
+    ):
+        machine, paths, actual = truncated
+        code, out, _ = run_cli(
+            ["evaluate", *paths, "--machine", str(machine), "--actual-rul", str(actual),
+             "--fit-priors", "--json", "--jobs", "1"]
+        )  # fmt: skip
+        assert code == 0
+        rep = json.loads(out)
+        assert rep["summary"]["runs"] == 3  # the truncated run is not a run to failure
+        t = rep["truncated"]
+        assert "fitted on run1, run2, run3" in t["protocol"]
+        (row,) = t["estimates"]
+        assert row["run"] == "run3cut"
+        assert row["monitored_s"] == pytest.approx((CUT_AT - 1) * 0.25)
+        assert row["actual_rul_s"] == pytest.approx(3.75)
+        assert row["state"] == "alarm"
+        assert row["score"] == pytest.approx(phm2012_score(row["percent_error"]))
+        assert t["mean_score"] == pytest.approx(row["score"])
+        # the same estimate as the monitor's code path would give with those priors frozen in
+        # the machine's [health] section: clearmon analyze's last row
+        frozen = tmp_path / "frozen.toml"
+        frozen.write_text(machine.read_text() + rep["fitted_priors_toml"])
+        code, out, _ = run_cli(["analyze", paths[-1], "--machine", str(frozen), "--json"])
+        assert code == 0
+        last = json.loads(out.strip().splitlines()[-1])["bearings"]["bearing"]["health"]
+        assert last["state"] == row["state"] and last["rul_source"] == row["rul_source"]
+        # the TOML keeps 6 significant digits of each prior and clamps the (a, b) correlation
+        # to +-0.99 (the three runs' lines are nearly collinear: -0.9999 here): 0.5 % measured
+        assert last["rul_s"] == pytest.approx(row["rul_s"], rel=2e-2)
+
+    def test_truncated_runs_alone_use_the_machines_priors(self, truncated):
+        machine, paths, actual = truncated
+        code, out, _ = run_cli(
+            ["evaluate", paths[-1], "--machine", str(machine), "--actual-rul", str(actual)]
+        )
+        assert code == 0
+        assert "priors: the machine's [health] section, frozen" in out
+        assert "\nrun3cut " in out and "mean PHM 2012 score: " in out
+        assert "alarm on every run" not in out  # no run to failure given
+        code, out, _ = run_cli(
+            ["evaluate", paths[-1], "--machine", str(machine), "--actual-rul", str(actual),
+             "--json"]
+        )  # fmt: skip
+        (row,) = json.loads(out)["truncated"]["estimates"]
+        # exactly clearmon analyze's last answer (the monitor's code path, same priors)
+        code, out, _ = run_cli(["analyze", paths[-1], "--machine", str(machine), "--json"])
+        last = json.loads(out.strip().splitlines()[-1])["bearings"]["bearing"]["health"]
+        assert (row["rul_low_s"], row["rul_s"], row["rul_high_s"], row["rul_source"]) == (
+            last["rul_low_s"], last["rul_s"], last["rul_high_s"], last["rul_source"]
+        )  # fmt: skip
+
+    @pytest.mark.parametrize(
+        ("text", "rule"),
+        [
+            ("run,rul\nrun3cut,abc\n", "line 2: actual RUL 'abc' is not a number"),
+            ("run3cut,abc\n", "no run given"),  # a non-number on line 1 is a header
+            ("run,actual_rul_s\nrun3cut,-1\n", "line 2: actual RUL '-1' must be finite and >= 0 s"),
+            ("run3cut,1\nrun3cut,2\n", "line 2: run 'run3cut' given twice"),
+            ("run3cut,1,2\n", "line 1: expected 'run,actual_rul_s'"),
+            ("# nothing\n", "no run given"),
+            ('{"run3cut": "x"}', "key 'run3cut': actual RUL 'x' is not a number"),
+            ("{bad json", "not valid JSON"),
+            ("other,10\n", "none of its runs (other) is among the PATHs"),
+        ],
+    )
+    def test_bad_actual_rul_file_exits_2(self, truncated, tmp_path, text, rule):
+        machine, paths, _ = truncated
+        f = tmp_path / "actual.csv"
+        f.write_text(text)
+        code, out, err = run_cli(
+            ["evaluate", paths[-1], "--machine", str(machine), "--actual-rul", str(f)]
+        )
+        assert code == 2 and out == ""
+        assert err.startswith(f"clearmon evaluate: --actual-rul {f}: ") and rule in err
+
+    def test_unreadable_actual_rul_file_exits_2(self, truncated, tmp_path):
+        machine, paths, _ = truncated
+        code, _, err = run_cli(
+            ["evaluate", paths[-1], "--machine", str(machine), "--actual-rul",
+             str(tmp_path / "absent.csv")]
+        )  # fmt: skip
+        assert code == 2 and "cannot read" in err
+
+
 # ---- the six FEMTO learning runs ------------------------------------------------------------
 #: Snapshots per learning run (data README), one every 10 s.
 SNAPSHOTS = {

@@ -20,9 +20,10 @@ from service.evaluation import (
     fit_machine_priors,
     priors_toml,
     read_run,
+    score_truncated,
     tune_states,
 )
-from service.readers import ReaderError
+from service.readers import ReaderError, run_name
 
 NAME = "evaluate"
 HELP = "evaluate health, alarms and RUL on runs to failure (leave one run out)"
@@ -31,7 +32,12 @@ log = logging.getLogger(__name__)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``clearmon evaluate``."""
-    p.add_argument("paths", nargs="+", metavar="PATH", help="runs to failure, one per PATH")
+    p.add_argument(
+        "paths",
+        nargs="+",
+        metavar="PATH",
+        help="runs, one per PATH: to failure, or truncated (--actual-rul)",
+    )
     p.add_argument("--machine", default="femto", help="preset name or machine TOML (femto)")
     p.add_argument("--rpm", type=float, help="reference shaft speed in rpm (default: per run)")
     p.add_argument("--bearing", help="the bearing that failed (default: the first)")
@@ -48,6 +54,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(docs/health.md; about 2 min for the six FEMTO runs)",
     )
     p.add_argument("--jobs", type=int, default=2, help="runs analysed in parallel (default 2)")
+    p.add_argument(
+        "--actual-rul",
+        metavar="FILE",
+        help="truncated runs, scored the challenge's way: a JSON object or a CSV of run name "
+        "and actual RUL in s after the run's last window; those PATHs get one estimate each "
+        "(priors fitted on the other PATHs, runs to failure, when there are two or more; "
+        "else the machine's)",
+    )
 
 
 def _read(args: tuple[str, MachineConfig, float | None]) -> RunData:
@@ -58,6 +72,71 @@ def _read(args: tuple[str, MachineConfig, float | None]) -> RunData:
         # ReaderError does not unpickle (two-argument __init__): from a worker process it would
         # break the pool; a plain AnalysisError carries the same message across
         raise AnalysisError(str(exc)) from None
+
+
+def read_actual_rul(path: Path) -> dict[str, float]:
+    """Run name to actual RUL (s) from a JSON object or a ``name,seconds`` CSV.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, the line or key, and the rule broken.
+    """
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    out: dict[str, float] = {}
+    if text.lstrip().startswith("{"):
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from None
+        items = [(str(k), v, f"key {k!r}") for k, v in data.items()]
+    else:
+        items = []
+        for i, line in enumerate(text.splitlines(), 1):
+            line = line.split("#", 1)[0].strip()
+            if not line:
+                continue
+            parts = [x.strip() for x in line.replace(";", ",").split(",")]
+            if len(parts) != 2:
+                raise ValueError(f"{path}: line {i}: expected 'run,actual_rul_s', got {line!r}")
+            items.append((parts[0], parts[1], f"line {i}"))
+    for name, v, where in items:
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            if where == "line 1" and not out:
+                continue  # a header row
+            raise ValueError(f"{path}: {where}: actual RUL {v!r} is not a number") from None
+        if not (x >= 0 and x != float("inf")):
+            raise ValueError(f"{path}: {where}: actual RUL {v!r} must be finite and >= 0 s")
+        if name in out:
+            raise ValueError(f"{path}: {where}: run {name!r} given twice")
+        out[name] = x
+    if not out:
+        raise ValueError(f"{path}: no run given")
+    return out
+
+
+def print_truncated(t: dict[str, Any], out: Any) -> None:
+    """Truncated runs scored the challenge's way."""
+    out.write(f"\ntruncated runs ({t['protocol']})\n")
+    out.write(f"{'run':<14}{'monitored s':>12}{'actual s':>10}{'RUL s':>10}{'10-90 % s':>18}"
+              f"{'src':>7}{'state':>9}{'Er %':>9}{'score':>7}\n")  # fmt: skip
+    for x in t["estimates"]:
+        band = "-" if x["rul_low_s"] is None else f"{x['rul_low_s']:.0f}-{x['rul_high_s']:.0f}"
+        out.write(
+            f"{x['run']:<14}{x['monitored_s']:>12.0f}{x['actual_rul_s']:>10.0f}"
+            f"{_fmt(x['rul_s'], '.0f'):>10}{band:>18}{x['rul_source'] or '-':>7}{x['state']:>9}"
+            f"{_fmt(x['percent_error']):>9}{x['score']:>7.3f}\n"
+        )
+    out.write(
+        f"\nmean PHM 2012 score: {_fmt(t['mean_score'], '.3f')}; by condition "
+        + ", ".join(f"{k}: {v:.3f}" for k, v in t["mean_score_by_condition"].items())
+        + f"; actual RUL inside the 10-90 % band: {_fmt(t['band_coverage'], '.2f')}\n"
+    )
 
 
 def _fmt(v: Any, spec: str = ".1f") -> str:
@@ -170,6 +249,20 @@ def run(args: argparse.Namespace) -> int:
     except KeyError:
         print(f"clearmon evaluate: unknown bearing {args.bearing!r}", file=sys.stderr)
         return 2
+    actual: dict[str, float] = {}
+    if args.actual_rul is not None:
+        try:
+            actual = read_actual_rul(Path(args.actual_rul))
+        except ValueError as exc:
+            print(f"clearmon evaluate: --actual-rul {exc}", file=sys.stderr)
+            return 2
+        if not any(run_name(p) in actual for p in args.paths):
+            print(
+                f"clearmon evaluate: --actual-rul {args.actual_rul}: none of its runs "
+                f"({', '.join(sorted(actual))}) is among the PATHs",
+                file=sys.stderr,
+            )
+            return 2
     work = [(p, machine, args.rpm) for p in args.paths]
     try:
         if args.jobs > 1 and len(work) > 1:
@@ -184,9 +277,26 @@ def run(args: argparse.Namespace) -> int:
         if len(r.run_time_s) < 2:
             print(f"clearmon evaluate: {p}: fewer than two windows", file=sys.stderr)
             return 2
-    rep = evaluate_runs(runs, machine, bearing=args.bearing)
+    bearing = args.bearing or machine.bearings[0].id
+    truncated = [r for r in runs if r.name in actual]
+    full = [r for r in runs if r.name not in actual]
+    rep: dict[str, Any] = (
+        evaluate_runs(full, machine, bearing=bearing) if full else {"bearing": bearing}
+    )
+    if truncated:
+        priors, src = None, "the machine's [health] section"
+        if len(full) >= 2:
+            try:
+                priors = fit_machine_priors(full, machine, bearing)
+            except ValueError as exc:
+                print(f"clearmon evaluate: priors for the truncated runs: {exc}", file=sys.stderr)
+                return 2
+            src = "fitted on " + ", ".join(r.name for r in full)
+        rep["truncated"] = score_truncated(truncated, actual, machine, bearing, priors, src)
     clearance: dict[str, Any] = {}
     for r, p in zip(runs, args.paths, strict=True):
+        if r.name in actual:
+            continue
         gt = _ground_truth(Path(p))
         if gt is not None:
             try:
@@ -196,18 +306,21 @@ def run(args: argparse.Namespace) -> int:
                 return 2
     if clearance:
         rep["clearance"] = clearance
-    if args.tune:
-        rep["tuning"] = tune_states(runs, machine, rep["bearing"])
-    if args.fit_priors:
-        rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(runs, machine, rep["bearing"]))
+    if args.tune and full:
+        rep["tuning"] = tune_states(full, machine, bearing)
+    if args.fit_priors and full:
+        rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(full, machine, bearing))
     if args.json:
         sys.stdout.write(json.dumps(rep) + "\n")
     else:
-        print_table(rep, sys.stdout)
+        if full:
+            print_table(rep, sys.stdout)
+        if "truncated" in rep:
+            print_truncated(rep["truncated"], sys.stdout)
         for name, per in rep.get("clearance", {}).items():
             print_clearance(name, per, sys.stdout)
         if "tuning" in rep:
             print_tuning(rep["tuning"], sys.stdout)
-        if args.fit_priors:
+        if "fitted_priors_toml" in rep:
             sys.stdout.write("\n[health] priors fitted on all runs:\n" + rep["fitted_priors_toml"])
     return 0
