@@ -293,6 +293,29 @@ class HealthConfig(_Strict):
         return self
 
 
+class SupportConfig(_Strict):
+    """Shaft and housing masses, stiffnesses and dampings at a bearing, for the physics model.
+
+    Every key is optional; an absent key keeps the paper's Table 2 value (shaft mass 1.30 kg,
+    housing mass 0.50 kg, shaft stiffness 3.0e8 N/m, housing stiffness 5.0e8 N/m). An absent
+    damping is Table 2's where the mass and stiffness it belongs to are Table 2's, else 10 % of
+    critical, ``2 x 0.10 x sqrt(m K)`` (the ratio Table 2's dampings were made with).
+    """
+
+    #: Shaft mass at the bearing (kg), (0, 1e4].
+    shaft_mass_kg: float | None = Field(default=None, gt=0, le=1.0e4)
+    #: Housing mass at the bearing (kg), (0, 1e5].
+    housing_mass_kg: float | None = Field(default=None, gt=0, le=1.0e5)
+    #: Stiffness tying the bearing's shaft node to its gear body (N/m), (0, 1e12].
+    shaft_stiffness_n_m: float | None = Field(default=None, gt=0, le=1.0e12)
+    #: Housing-to-ground stiffness (N/m), (0, 1e12].
+    housing_stiffness_n_m: float | None = Field(default=None, gt=0, le=1.0e12)
+    #: Shaft damping (N s/m), (0, 1e8].
+    shaft_damping_n_s_m: float | None = Field(default=None, gt=0, le=1.0e8)
+    #: Housing damping (N s/m), (0, 1e8].
+    housing_damping_n_s_m: float | None = Field(default=None, gt=0, le=1.0e8)
+
+
 class PhysicsConfig(_Strict):
     """The ``[physics]`` section: operating inputs of the physics model (all optional).
 
@@ -304,6 +327,10 @@ class PhysicsConfig(_Strict):
     #: the chain. Default 60 N m: the gear torque of the paper's simulation (Table 3). Range
     #: (0, 1e5] N m, the physics model's own limit.
     load_torque_nm: float = Field(default=60.0, gt=0.0, le=1.0e5)
+    #: Supports of every bearing (``[physics.support]``); absent keys: Table 2.
+    support: SupportConfig = Field(default_factory=SupportConfig)
+    #: Per-bearing supports (``[physics.supports.<bearing id>]``), over ``support``.
+    supports: dict[str, SupportConfig] = Field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -360,6 +387,11 @@ class MachineConfig(_Strict):
                 raise ValueError(
                     f"bearing {b.id}: no carrier: give carrier_stages (or a stage on its "
                     "shaft) or carrier_band_hz"
+                )
+        for bid in self.physics.supports:
+            if bid not in bearing_ids:
+                raise ValueError(
+                    f"physics.supports: unknown bearing {bid!r} (known: {sorted(bearing_ids)})"
                 )
         for s in self.sensors:
             for bid in s.bearings or []:
@@ -582,6 +614,8 @@ def machine_to_toml(cfg: MachineConfig) -> str:
             return repr(v)
         if isinstance(v, list | tuple):
             return "[" + ", ".join(scalar(x) for x in v) + "]"
+        if isinstance(v, dict):  # an inline table, keys quoted (part ids may hold dots)
+            return "{" + ", ".join(f"{scalar(str(k))} = {scalar(x)}" for k, x in v.items()) + "}"
         return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
     sections = ("indicator", "health", "physics")

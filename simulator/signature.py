@@ -222,8 +222,9 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams,
     gear bodies scaled from paper-spur's pinion as solid discs (:data:`PINION_REF`), the
     bearing's own geometry on both shafts (ball mass from :data:`STEEL_DENSITY_KG_M3`; Hertz
     constant and contact damping derived), the stage's driver speed at the machine's reference
-    speed and paper-spur's supports. The load is the machine's ``[physics] load_torque_nm``
-    on the stage's driven gear (pass it as ``torque_nm`` to
+    speed and the bearing's supports (:func:`support_params`: Table 2 unless
+    ``[physics.support]`` or ``[physics.supports.<id>]`` say otherwise). The load is the
+    machine's ``[physics] load_torque_nm`` on the stage's driven gear (pass it as ``torque_nm`` to
     :func:`~simulator.physics.simulate`).
 
     Returns
@@ -256,7 +257,11 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams,
     gears = _stage_gears(st, base.gears)
     rpm = machine.frequencies().shafts_hz[st.driver_shaft] * 60.0
     col = 0 if b.shaft == st.driver_shaft else 1
-    return replace(base, bearing=bearing, gears=gears), rpm, col
+    return (
+        replace(base, bearing=bearing, gears=gears, support=support_params(machine, bearing_id)),
+        rpm,
+        col,
+    )
 
 
 def _stage_gears(st, base_gears):
@@ -297,6 +302,31 @@ def _stage_gears(st, base_gears):
     )
 
 
+#: Damping ratio of a support whose mass or stiffness is configured without its damping: the
+#: 10 % of critical that Table 2's dampings are (3949.68 = 2 x 0.10 x sqrt(1.30 x 3.0e8)).
+SUPPORT_DAMPING_RATIO = 0.10
+
+
+def support_params(machine, bearing_id: str):
+    """The physics supports of a bearing: Table 2, then ``[physics.support]``, then
+    ``[physics.supports.<bearing id>]``; an absent damping is Table 2's where its mass and
+    stiffness are, else :data:`SUPPORT_DAMPING_RATIO` of critical."""
+    from simulator.physics import SupportParams
+
+    base = SupportParams()
+    merged: dict[str, float] = {}
+    for cfg in (machine.physics.support, machine.physics.supports.get(bearing_id)):
+        if cfg is not None:
+            merged.update({k: v for k, v in cfg.model_dump().items() if v is not None})
+    vals = {k: merged.get(k, getattr(base, k)) for k in base.__dataclass_fields__}
+    for part in ("shaft", "housing"):
+        damping = f"{part}_damping_n_s_m"
+        m, k = f"{part}_mass_kg", f"{part}_stiffness_n_m"
+        if damping not in merged and (vals[m], vals[k]) != (getattr(base, m), getattr(base, k)):
+            vals[damping] = 2.0 * SUPPORT_DAMPING_RATIO * math.sqrt(vals[m] * vals[k])
+    return SupportParams(**vals)
+
+
 def _bearing_params(machine, bearing_id: str, base):
     from dataclasses import replace
 
@@ -320,9 +350,9 @@ def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
     :func:`stage_model` (its configured teeth, module, pressure angle, face width and helix
     angle; disc-scaled bodies; paper-spur's tooth form), the shafts on one horizontal line
     (every other stage mirrored, so the loads of the two stages on an intermediate shaft add
-    vertically); each configured bearing with its own geometry on its shaft, paper-spur's
-    supports; shafts without a configured bearing on a linear support. The load is the
-    machine's ``[physics] load_torque_nm`` (pass it as ``torque_nm`` to
+    vertically); each configured bearing with its own geometry on its shaft and its supports
+    (:func:`support_params`); shafts without a configured bearing on a linear support. The
+    load is the machine's ``[physics] load_torque_nm`` (pass it as ``torque_nm`` to
     :func:`~simulator.physics.geartrain.simulate_train`).
 
     Returns
@@ -360,7 +390,11 @@ def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
     idx = {s: i for i, s in enumerate(shafts)}
     bearings = [b for b in machine.bearings if b.shaft in idx]
     tb = tuple(
-        TrainBearing(idx[b.shaft], _bearing_params(machine, b.id, base.bearing), base.support)
+        TrainBearing(
+            idx[b.shaft],
+            _bearing_params(machine, b.id, base.bearing),
+            support_params(machine, b.id),
+        )
         for b in bearings
     )
     tp = TrainParams(n_shafts=len(shafts), stages=tuple(stages), bearings=tb)

@@ -24,7 +24,7 @@ from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
 from simulator.physics import GearboxParams
 from simulator.physics.mesh_stiffness import mesh_geometry, mesh_stiffness_table
-from simulator.signature import PINION_REF, stage_model, train_model
+from simulator.signature import PINION_REF, stage_model, support_params, train_model
 
 RIG = load_machine("huddersfield-2stage")
 #: The rig as a plain dict (what a TOML file parses to), to edit per test.
@@ -254,3 +254,88 @@ def test_cli_load_torque_comes_from_the_machine(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["torque_nm"] == 40.0
     assert main([*args, "--torque-nm", "25"]) == 0  # the flag wins
     assert json.loads(capsys.readouterr().out)["torque_nm"] == 25.0
+
+
+# ---- supports: [physics.support] and [physics.supports.<bearing>] ---------------------------
+def rig_supports(support=None, supports=None):
+    d = copy.deepcopy(RIG_DICT)
+    d.setdefault("physics", {})
+    if support is not None:
+        d["physics"]["support"] = support
+    if supports is not None:
+        d["physics"]["supports"] = supports
+    return machine_from_dict(d, "rig.toml")
+
+
+class TestSupports:
+    def test_defaults_are_table_2_exactly(self):
+        from simulator.physics import SupportParams
+
+        tp, _, _, ids = train_model(RIG)
+        assert ids == ["B1", "B2", "B3", "B4", "B5", "B6"]
+        assert all(b.support == SupportParams() for b in tp.bearings)
+        assert support_params(RIG, "B1") == SupportParams(
+            shaft_mass_kg=1.30,
+            housing_mass_kg=0.50,
+            shaft_stiffness_n_m=3.0e8,
+            housing_stiffness_n_m=5.0e8,
+            shaft_damping_n_s_m=3949.68,
+            housing_damping_n_s_m=3162.28,
+        )
+
+    def test_machine_wide_then_per_bearing(self):
+        m = rig_supports(
+            {"housing_mass_kg": 5.0},
+            {"B3": {"housing_stiffness_n_m": 1.0e9, "housing_damping_n_s_m": 1000.0}},
+        )
+        tp, _, _, ids = train_model(m)
+        by_id = dict(zip(ids, (b.support for b in tp.bearings), strict=True))
+        assert {b: s.housing_mass_kg for b, s in by_id.items()} == dict.fromkeys(ids, 5.0)
+        assert by_id["B3"].housing_stiffness_n_m == 1.0e9
+        assert by_id["B3"].housing_damping_n_s_m == 1000.0  # given: kept
+        assert by_id["B1"].housing_stiffness_n_m == 5.0e8
+        # not given, mass changed: 10 % of critical, 2 x 0.1 x sqrt(5 x 5e8) = 10 000 N s/m
+        assert by_id["B1"].housing_damping_n_s_m == pytest.approx(10_000.0, rel=1e-12)
+        # the shaft side untouched: Table 2's damping as printed
+        assert by_id["B1"].shaft_damping_n_s_m == 3949.68
+
+    def test_table_2_dampings_are_ten_percent_of_critical(self):
+        # the rule's ratio reproduces Table 2 to its printed digits
+        assert 2 * 0.10 * math.sqrt(1.30 * 3.0e8) == pytest.approx(3949.68, abs=0.005)
+        assert 2 * 0.10 * math.sqrt(0.50 * 5.0e8) == pytest.approx(3162.28, abs=0.005)
+
+    def test_housing_modes_follow_the_configured_housing(self):
+        # the linearised stage model's housing-dominated modes sit near the housing's
+        # single-mass frequency sqrt(K_h / m_h) / 2 pi: 5033 Hz for Table 2, 2516 Hz with a
+        # housing four times heavier (measured: 5054-5408 and 2500-2606 Hz)
+        from simulator.physics.modes import coupled_modes
+
+        for support, f_h in ((None, 5032.92), ({"housing_mass_kg": 2.0}, 2516.46)):
+            m = rig_supports(supports=None if support is None else {"B1": support})
+            p, rpm, _ = stage_model(m, "B1", m.stages[0].id)
+            modes, _ = coupled_modes(p, 18e-6, rpm, m.physics.load_torque_nm)
+            housing = [x.frequency_hz for x in modes if x.group.startswith("housing")]
+            assert housing and all(0.95 * f_h < f < 1.1 * f_h for f in housing), housing
+
+    @pytest.mark.parametrize(
+        ("physics", "field", "rule"),
+        [
+            ({"supports": {"B9": {}}}, "physics.supports", "unknown bearing 'B9'"),
+            ({"support": {"housing_mass_kg": -1.0}}, "physics.support.housing_mass_kg",
+             "greater than 0"),
+            ({"support": {"bogus": 1.0}}, "physics.support.bogus", "Extra inputs"),
+            ({"supports": {"B1": {"shaft_stiffness_n_m": 2.0e12}}},
+             "physics.supports.B1.shaft_stiffness_n_m", "less than or equal to 1000000000000"),
+        ],
+    )  # fmt: skip
+    def test_bad_support_names_file_field_and_rule(self, physics, field, rule):
+        with pytest.raises(ConfigError) as e:
+            rig_supports(physics.get("support"), physics.get("supports"))
+        text = str(e.value)
+        assert text.startswith("rig.toml") and field in text and rule in text
+
+    def test_supports_survive_machine_to_toml(self):
+        m = rig_supports({"shaft_mass_kg": 2.0}, {"B5": {"housing_mass_kg": 0.8}})
+        again = machine_from_dict(tomllib.loads(machine_to_toml(m)))
+        assert again == m
+        assert support_params(again, "B5") == support_params(m, "B5")
