@@ -70,11 +70,43 @@ class StageConfig(_Strict):
     #: Helix angle (deg), 0 = spur; the hand is not modelled. Default 0 (Table 3's spur pair).
     #: Below 45 deg (single-helical gearing stays under about 35 deg).
     helix_angle_deg: float = Field(default=0.0, ge=0.0, lt=45.0)
+    #: Tooth form: addendum and dedendum over the module. Defaults 1.0 and 1.25 (full-depth
+    #: teeth, the ISO 53 basic rack and Table 3's); ranges 0.5-1.5 and 0.8-1.8, the dedendum
+    #: above the addendum (the root clearance).
+    addendum_coef: float = Field(default=1.0, ge=0.5, le=1.5)
+    dedendum_coef: float = Field(default=1.25, ge=0.8, le=1.8)
+    #: Gear bodies (kg, kg m^2), if known (a drawing, a CAD model). Default: solid discs
+    #: scaled from Table 3's pinion, mass ~ (module x teeth)^2 x face width and polar inertia
+    #: ~ (module x teeth)^4 x face width (an assumption). At most 1e5 kg and 1e5 kg m^2.
+    driver_mass_kg: float | None = Field(default=None, gt=0.0, le=1.0e5)
+    driven_mass_kg: float | None = Field(default=None, gt=0.0, le=1.0e5)
+    driver_inertia_kg_m2: float | None = Field(default=None, gt=0.0, le=1.0e5)
+    driven_inertia_kg_m2: float | None = Field(default=None, gt=0.0, le=1.0e5)
+    #: Hub bore diameters (mm) of the fillet-foundation term, if known. Default: Table 3's
+    #: 25 mm (pinion) and 40 mm (gear), at most 0.7 of each gear's root radius. Below the
+    #: root diameter.
+    driver_bore_mm: float | None = Field(default=None, gt=0.0)
+    driven_bore_mm: float | None = Field(default=None, gt=0.0)
 
     @model_validator(mode="after")
     def _distinct_shafts(self) -> StageConfig:
         if self.driver_shaft == self.driven_shaft:
             raise ValueError("driver_shaft and driven_shaft must differ")
+        if not self.dedendum_coef > self.addendum_coef:
+            raise ValueError(
+                f"dedendum_coef ({self.dedendum_coef}) must be above addendum_coef "
+                f"({self.addendum_coef}): no root clearance"
+            )
+        for which, teeth, bore in (
+            ("driver", self.driver_teeth, self.driver_bore_mm),
+            ("driven", self.driven_teeth, self.driven_bore_mm),
+        ):
+            root_mm = self.module_mm * (teeth - 2.0 * self.dedendum_coef)
+            if bore is not None and not bore < root_mm:
+                raise ValueError(
+                    f"{which}_bore_mm ({bore}) must be below the {which} gear's root diameter "
+                    f"({root_mm:.1f} mm)"
+                )
         return self
 
     @property

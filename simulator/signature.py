@@ -267,9 +267,10 @@ def stage_model(machine, bearing_id: str, stage_id: str) -> tuple[GearboxParams,
 def _stage_gears(st, base_gears):
     """GearParams of a stage from its configuration (see :func:`stage_model`).
 
-    Teeth, module, pressure angle, face width (both gears: the width in contact) and helix
-    angle from the stage; addendum, dedendum, material and hub bores (at most 0.7 of the root
-    radius) from ``base_gears``; bodies scaled from :data:`PINION_REF` as solid discs.
+    Teeth, module, pressure angle, face width (both gears: the width in contact), helix
+    angle and tooth form from the stage; material from ``base_gears``; bodies and hub bores as
+    the stage gives them, else bodies scaled from :data:`PINION_REF` as solid discs and
+    ``base_gears``' bores (at most 0.7 of the root radius).
     """
     from dataclasses import replace
 
@@ -282,7 +283,13 @@ def _stage_gears(st, base_gears):
     s_inertia = (mod / mod0) ** 4 * (b / b0)
 
     def root(z: int) -> float:
-        return 0.5 * mod * z - g.dedendum_coef * mod
+        return 0.5 * mod * z - st.dedendum_coef * mod
+
+    def given(v: float | None, default: float) -> float:
+        return default if v is None else v
+
+    def bore(v_mm: float | None, default_m: float, z: int) -> float:
+        return min(default_m, 0.7 * root(z)) if v_mm is None else 0.5 * v_mm * 1e-3
 
     return replace(
         g,
@@ -293,12 +300,14 @@ def _stage_gears(st, base_gears):
         helix_angle_rad=st.helix_angle_rad,
         teeth_pinion=zp,
         teeth_gear=zg,
-        mass_pinion_kg=m0 * (zp / z0) ** 2 * s_mass,
-        mass_gear_kg=m0 * (zg / z0) ** 2 * s_mass,
-        inertia_pinion_kg_m2=j0 * (zp / z0) ** 4 * s_inertia,
-        inertia_gear_kg_m2=j0 * (zg / z0) ** 4 * s_inertia,
-        bore_radius_pinion_m=min(g.bore_radius_pinion_m, 0.7 * root(zp)),
-        bore_radius_gear_m=min(g.bore_radius_gear_m, 0.7 * root(zg)),
+        addendum_coef=st.addendum_coef,
+        dedendum_coef=st.dedendum_coef,
+        mass_pinion_kg=given(st.driver_mass_kg, m0 * (zp / z0) ** 2 * s_mass),
+        mass_gear_kg=given(st.driven_mass_kg, m0 * (zg / z0) ** 2 * s_mass),
+        inertia_pinion_kg_m2=given(st.driver_inertia_kg_m2, j0 * (zp / z0) ** 4 * s_inertia),
+        inertia_gear_kg_m2=given(st.driven_inertia_kg_m2, j0 * (zg / z0) ** 4 * s_inertia),
+        bore_radius_pinion_m=bore(st.driver_bore_mm, g.bore_radius_pinion_m, zp),
+        bore_radius_gear_m=bore(st.driven_bore_mm, g.bore_radius_gear_m, zg),
     )
 
 

@@ -104,6 +104,15 @@ class TestValidation:
             ("physics", "load_torque_nm", 2.0e5, "physics.load_torque_nm",
              "less than or equal to 100000"),
             ("physics", "torque_nm", 40.0, "physics.torque_nm", "Extra inputs"),
+            ("stages", "addendum_coef", 1.3, "stages[0](s1)", "must be above addendum_coef"),
+            ("stages", "dedendum_coef", 2.0, "stages[0](s1).dedendum_coef",
+             "less than or equal to 1.8"),
+            ("stages", "driver_mass_kg", 0.0, "stages[0](s1).driver_mass_kg", "greater than 0"),
+            ("stages", "driven_inertia_kg_m2", -1.0, "stages[0](s1).driven_inertia_kg_m2",
+             "greater than 0"),
+            # s1's pinion: 25 teeth of 3 mm, root diameter 3 x (25 - 2.5) = 67.5 mm
+            ("stages", "driver_bore_mm", 70.0, "stages[0](s1)",
+             "driver_bore_mm (70.0) must be below the driver gear's root diameter (67.5 mm)"),
         ],
     )  # fmt: skip
     def test_bad_value_names_file_field_and_rule(self, section, key, value, field, rule):
@@ -339,3 +348,47 @@ class TestSupports:
         again = machine_from_dict(tomllib.loads(machine_to_toml(m)))
         assert again == m
         assert support_params(again, "B5") == support_params(m, "B5")
+
+
+# ---- gear bodies, bores and tooth form of a stage -------------------------------------------
+class TestStageBodies:
+    def test_defaults_keep_the_disc_scaling(self):
+        g = stage_gears(RIG, "g12")
+        z0, m0, j0, _, _ = PINION_REF
+        st = next(s for s in RIG.stages if s.id == "g12")
+        assert g.mass_pinion_kg == pytest.approx(m0 * (st.driver_teeth / z0) ** 2, rel=1e-12)
+        assert g.inertia_gear_kg_m2 == pytest.approx(j0 * (st.driven_teeth / z0) ** 4, rel=1e-12)
+        assert (g.addendum_coef, g.dedendum_coef) == (1.0, 1.25)
+
+    def test_configured_bodies_and_bores_reach_the_model(self):
+        m = rig_with(
+            "g12", driver_mass_kg=2.5, driven_mass_kg=9.0, driver_inertia_kg_m2=3.0e-3,
+            driven_inertia_kg_m2=0.05, driver_bore_mm=30.0, driven_bore_mm=45.0,
+        )  # fmt: skip
+        g = stage_gears(m, "g12")
+        assert (g.mass_pinion_kg, g.mass_gear_kg) == (2.5, 9.0)
+        assert (g.inertia_pinion_kg_m2, g.inertia_gear_kg_m2) == (3.0e-3, 0.05)
+        assert (g.bore_radius_pinion_m, g.bore_radius_gear_m) == pytest.approx((0.015, 0.0225))
+        # the other stage keeps its defaults
+        assert stage_gears(m, "g34") == stage_gears(RIG, "g34")
+
+    def test_addendum_sets_the_contact_ratio(self):
+        # eps = [sqrt(r_ap^2 - r_bp^2) + sqrt(r_ag^2 - r_bg^2) - a sin(alpha)] / p_b with the
+        # tip radii r_a = m (z / 2 + addendum): a longer addendum, a longer path of contact
+        for add in (1.0, 1.2):
+            m = rig_with("g12", addendum_coef=add, dedendum_coef=1.4)
+            g = stage_gears(m, "g12")
+            mod, alpha = g.module_m, g.pressure_angle_rad
+            zp, zg = g.teeth_pinion, g.teeth_gear
+            rp, rg = mod * zp / 2, mod * zg / 2
+            rbp, rbg = rp * math.cos(alpha), rg * math.cos(alpha)
+            eps = (
+                math.sqrt((rp + add * mod) ** 2 - rbp**2)
+                + math.sqrt((rg + add * mod) ** 2 - rbg**2)
+                - (rp + rg) * math.sin(alpha)
+            ) / (math.pi * mod * math.cos(alpha))
+            assert mesh_geometry(g).contact_ratio == pytest.approx(eps, rel=1e-9)
+
+    def test_stage_keys_survive_machine_to_toml(self):
+        m = rig_with("g56", addendum_coef=0.9, driven_mass_kg=12.0, driver_bore_mm=20.0)
+        assert machine_from_dict(tomllib.loads(machine_to_toml(m))) == m
