@@ -15,7 +15,7 @@ from collections import deque
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -286,6 +286,22 @@ class HealthConfig(_Strict):
     alarm_life_shape: float = Field(default=1.5, gt=0, le=20)
     #: Scatter of ln HI about the model (natural-log units).
     model_noise_sd: float = Field(default=0.3, gt=0)
+    #: Failure criterion on an indicator, configured (both keys, or an ISO zone): the level
+    #: of ``failure_indicator`` (its unit: g, mm/s...) on any of the bearing's sensors that
+    #: ends its life. With it, after onset, a second exponential model of that indicator
+    #: (vague prior: its windows since onset decide) extrapolates to the level, and the RUL is
+    #: the earlier of both answers.
+    failure_indicator: str | None = None
+    failure_level: float | None = Field(default=None, gt=0)
+    #: Or: the start of an ISO 10816-3 zone of ``velocity_rms`` (``C`` restricted operation,
+    #: ``D`` damage likely) for the machine's group (1: 300 kW - 50 MW, 2: 15 - 300 kW) and
+    #: foundation.
+    failure_iso_zone: Literal["C", "D"] | None = None
+    iso_group: Literal[1, 2] = 2
+    iso_foundation: Literal["rigid", "flexible"] = "rigid"
+    #: Scatter of the log indicator about that model (natural-log units): default 0.3, the
+    #: same as the index model's default.
+    failure_noise_sd: float = Field(default=0.3, gt=0)
     #: Where the priors come from (free text, stored with them).
     priors_source: str = "configured defaults"
 
@@ -312,6 +328,39 @@ class HealthConfig(_Strict):
         if len({rpm for rpm, _ in v}) != len(v):
             raise ValueError("operating points must have distinct speeds")
         return v
+
+    @model_validator(mode="after")
+    def _failure_criterion(self) -> HealthConfig:
+        from schemas.records import INDICATOR_NAMES
+
+        if self.failure_iso_zone is not None:
+            if self.failure_level is not None or self.failure_indicator not in (
+                None,
+                "velocity_rms",
+            ):
+                raise ValueError(
+                    "failure_iso_zone sets the failure level of velocity_rms: give it alone, "
+                    "not with failure_level or another failure_indicator"
+                )
+        elif (self.failure_indicator is None) != (self.failure_level is None):
+            raise ValueError("failure_indicator and failure_level go together")
+        if self.failure_indicator is not None and self.failure_indicator not in INDICATOR_NAMES:
+            raise ValueError(
+                f"failure_indicator {self.failure_indicator!r} is not an indicator "
+                f"(known: {list(INDICATOR_NAMES)})"
+            )
+        return self
+
+    def failure_criterion(self) -> tuple[str, float] | None:
+        """The configured indicator failure criterion ``(indicator, level)``, if any."""
+        if self.failure_iso_zone is not None:
+            from schemas.iso10816 import zone_start_mm_s
+
+            level = zone_start_mm_s(self.failure_iso_zone, self.iso_group, self.iso_foundation)
+            return "velocity_rms", level
+        if self.failure_indicator is not None and self.failure_level is not None:
+            return self.failure_indicator, self.failure_level
+        return None
 
     @model_validator(mode="after")
     def _levels(self) -> HealthConfig:

@@ -27,6 +27,7 @@ from service.prognostics.life import weibull_from_l10
 from service.prognostics.params import (
     DegradationPrior,
     HealthParams,
+    IndicatorFailure,
     LifeParams,
     Priors,
 )
@@ -102,6 +103,36 @@ def health_priors(cfg: HealthConfig) -> Priors:
         version=HEALTH_VERSION,
         after_onset=_episode(cfg.onset_life_scale_h, cfg.onset_life_shape, cfg.priors_source),
         after_alarm=_episode(cfg.alarm_life_scale_h, cfg.alarm_life_shape, cfg.priors_source),
+        indicator_failure=_indicator_failure(cfg),
+    )
+
+
+#: Vague prior of the indicator failure model ``d = a + b tau`` (``d`` = ln(x / level)): sd 5
+#: of ``a`` (a factor e^5 ~ 150 on the level at onset), sd 0.01/s of ``b`` (an e-fold in
+#: 100 s), both centred on 0: the windows since onset decide, not an assumed wear rate.
+INDICATOR_FAILURE_PRIOR_SD = (5.0, 0.01)
+
+
+def _indicator_failure(cfg: HealthConfig) -> IndicatorFailure | None:
+    crit = cfg.failure_criterion()
+    if crit is None:
+        return None
+    sd_a, sd_b = INDICATOR_FAILURE_PRIOR_SD
+    src = f"configured: {crit[0]} at {crit[1]:g}" + (
+        f" (ISO 10816-3 zone {cfg.failure_iso_zone}, group {cfg.iso_group}, {cfg.iso_foundation})"
+        if cfg.failure_iso_zone
+        else ""
+    )
+    return IndicatorFailure(
+        crit[0],
+        crit[1],
+        DegradationPrior(
+            mean=(0.0, 0.0),
+            cov=((sd_a**2, 0.0), (0.0, sd_b**2)),
+            noise_var=cfg.failure_noise_sd**2,
+            failure_log_hi=0.0,
+            source=src,
+        ),
     )
 
 

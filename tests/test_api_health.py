@@ -9,9 +9,9 @@ import pytest
 from conftest_api import T0_NS, fake_health, record
 
 from dashboard_api import build_settings
-from dashboard_api.health import ISO10816_3_LIMITS, iso10816_zone
 from dashboard_api.routes.events import StateChanges, state_event_text
 from dashboard_api.routes.health import NO_HEALTH, NO_RECORD, NO_VELOCITY, health_answer
+from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
 from schemas.machine import HealthConfig, load_machine
 from schemas.records import BearingHealth
 

@@ -63,6 +63,21 @@ class TestHealthConfig:
             ),
             ({"operating_points": [[1800]]}, "health.operating_points[0].1", "Field required"),
             ({"load_life_exponent": 0}, "health.load_life_exponent", "greater than 0"),
+            ({"failure_indicator": "peak"}, "health", "failure_indicator and failure_level go"),
+            ({"failure_level": 20.0}, "health", "failure_indicator and failure_level go"),
+            (
+                {"failure_indicator": "bogus", "failure_level": 1.0},
+                "health",
+                "failure_indicator 'bogus' is not an indicator",
+            ),
+            (
+                {"failure_iso_zone": "D", "failure_level": 3.0},
+                "health",
+                "failure_iso_zone sets the failure level of velocity_rms",
+            ),
+            ({"failure_iso_zone": "A"}, "health.failure_iso_zone", "'C' or 'D'"),
+            ({"iso_group": 3}, "health.iso_group", "1 or 2"),
+            ({"failure_noise_sd": 0}, "health.failure_noise_sd", "greater than 0"),
         ],
     )
     def test_bad_values_name_the_field(self, health, field, rule):
@@ -83,6 +98,38 @@ class TestHealthConfig:
     def test_hours_become_seconds(self):
         p = health_params(HealthConfig(baseline_h=2.0, indicators=["rms", "kurtosis"]))
         assert p.baseline_s == 7200.0 and p.indicators == ("rms", "kurtosis")
+
+
+class TestFailureCriterion:
+    @pytest.mark.parametrize(
+        ("keys", "want"),
+        [
+            ({}, None),
+            ({"failure_indicator": "peak", "failure_level": 20.0}, ("peak", 20.0)),
+            # ISO 10816-3 Annex A: group 2 rigid C/D at 4.5 mm/s, B/C at 2.8; group 1
+            # flexible C/D at 11 mm/s
+            ({"failure_iso_zone": "D"}, ("velocity_rms", 4.5)),
+            ({"failure_iso_zone": "C"}, ("velocity_rms", 2.8)),
+            (
+                {"failure_iso_zone": "D", "iso_group": 1, "iso_foundation": "flexible"},
+                ("velocity_rms", 11.0),
+            ),
+        ],
+    )
+    def test_criterion_and_its_prior(self, keys, want):
+        cfg = HealthConfig(**keys)
+        assert cfg.failure_criterion() == want
+        f = health_priors(cfg).indicator_failure
+        if want is None:
+            assert f is None
+            return
+        assert (f.indicator, f.level) == want
+        assert f.prior.mean == (0.0, 0.0) and f.prior.failure_log_hi == 0.0
+        assert f.prior.cov == ((25.0, 0.0), (0.0, 1e-4))
+        assert f.prior.noise_var == pytest.approx(0.09)
+        assert Priors.from_dict(json.loads(json.dumps(health_priors(cfg).to_dict()))) == (
+            health_priors(cfg)
+        )
 
 
 class TestHealthPriors:

@@ -751,6 +751,82 @@ class TestTrackerRul:
 
 
 # ---- streaming state ------------------------------------------------------------------------
+class TestIndicatorFailureModel:
+    """A configured failure level of an indicator: ``d = ln(x / level)`` extrapolated to 0."""
+
+    G = 0.0005  # ln x grows by 0.0005 per second after onset (an e-fold in 2000 s)
+    LEVEL = 3.0
+
+    def tracker(self, level=LEVEL, noise_sd=0.3):
+        from service.prognostics.params import IndicatorFailure
+
+        sd_a, sd_b = 5.0, 0.01  # service.health.INDICATOR_FAILURE_PRIOR_SD
+        prior = Priors(
+            life=LifeParams(scale_s=1.0e9, shape=1.5),  # long: the life prior never binds
+            # the index model: slow (its failure level far away), so it never binds either
+            degradation=DegradationPrior(
+                (math.log(2.5), 1e-9), ((1.0, 0.0), (0.0, 1e-18)), 1e-4, math.log(1e6)
+            ),
+            indicator_failure=IndicatorFailure(
+                "velocity_rms",
+                level,
+                DegradationPrior((0.0, 0.0), ((sd_a**2, 0.0), (0.0, sd_b**2)), noise_sd**2, 0.0),
+            ),
+        )
+        return one_indicator_tracker(baseline_windows=10, priors=prior)
+
+    def run(self, tr, n_after):
+        # the fused index reads rms; the failure criterion velocity_rms (1 mm/s, then growing)
+        est = []
+        for i in range(10 + 20 + n_after):
+            g = self.G * max(0.0, (i - 30) * DT)
+            x = math.exp(g)
+            est.append(tr.update(i * DT, {"s": {"rms": x, "velocity_rms": x}}))
+        return est
+
+    def test_exponential_indicator_gives_its_time_to_the_level(self):
+        # noise free and a model scatter of 0.01: the posterior is tight and the vague prior
+        # (sd 0.01/s on b) shrinks the slope by ~1e-6
+        tr = self.tracker(noise_sd=0.01)
+        est = self.run(tr, 80)
+        e = est[-1]
+        assert e.onset_s is not None and e.rul_source == "model"
+        # ln x = G (t - t0): the level is reached ln(3) / G = 2197 s after t0 = 300 s
+        t_level = 300.0 + math.log(self.LEVEL) / self.G
+        want = t_level - e.age_s
+        assert e.rul_s == pytest.approx(want, rel=0.01)
+        # with the default scatter (0.3) the band is wide and holds the answer
+        e3 = self.run(self.tracker(), 80)[-1]
+        assert e3.rul_low_s < want < e3.rul_high_s
+        assert e.rul_low_s <= e.rul_s <= e.rul_high_s
+
+    def test_too_few_windows_since_onset_do_not_count(self):
+        tr = self.tracker()
+        est = self.run(tr, 80)
+        # windows of the episode (from its onset, the confirmation run included) until there
+        # are FAILURE_MODEL_MIN_WINDOWS = 10 of them: not the model's answer; from then on it is
+        since = [(e.age_s - e.onset_s) / DT + 1 for e in est if e.onset_s is not None]
+        src = [e.rul_source for e in est if e.onset_s is not None]
+        assert since[0] > 1  # the state rose after its confirmation windows
+        assert all(s == "prior" for n, s in zip(since, src, strict=True) if n < 10)
+        assert all(s == "model" for n, s in zip(since, src, strict=True) if n >= 10)
+
+    def test_level_already_passed_gives_zero(self):
+        tr = self.tracker(level=1.2)  # ln 1.2 / G = 365 s after t0: passed before the end
+        e = self.run(tr, 80)[-1]
+        assert e.rul_s == 0.0 and e.rul_source == "model"
+
+    def test_state_round_trip(self):
+        a = self.tracker()
+        self.run(a, 40)
+        b = self.tracker()
+        b.load_state(json.loads(json.dumps(a.state_dict())))
+        x = math.exp(self.G * 41 * DT)
+        ea = a.update(70 * DT, {"s": {"rms": x, "velocity_rms": x}})
+        eb = b.update(70 * DT, {"s": {"rms": x, "velocity_rms": x}})
+        assert ea == eb
+
+
 class TestTrackerState:
     @pytest.mark.parametrize("split", [50, 402, 403, 450, 700])
     def test_round_trip_mid_run_is_bit_for_bit(self, split):

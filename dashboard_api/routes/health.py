@@ -15,7 +15,6 @@ from datetime import timedelta
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from dashboard_api import health
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import NoAnswer, Unavailable
@@ -34,6 +33,7 @@ from dashboard_api.models import (
 from dashboard_api.queries import machine_view, trend_page
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
+from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
 from schemas.machine import HealthConfig
 from schemas.records import HealthReset, IndicatorRecord
 
@@ -107,10 +107,10 @@ def health_answer(
             key = (settings.iso_group, settings.iso_foundation)
             iso = IsoZoneOut(
                 velocity_mm_s=v,
-                zone=health.iso10816_zone(v, *key),
+                zone=iso10816_zone(v, *key),
                 group=settings.iso_group,
                 foundation=settings.iso_foundation,
-                limits_mm_s=list(health.ISO10816_3_LIMITS[key]),
+                limits_mm_s=list(ISO10816_3_LIMITS[key]),
             )
             iso_note = None
     indicators: list[IndicatorHealthOut] = []

@@ -108,6 +108,29 @@ class DegradationPrior:
 
 
 @dataclass(frozen=True)
+class IndicatorFailure:
+    """A configured failure criterion on one indicator, and the prior of its model.
+
+    After onset, ``d = max over sensors of ln(x / level)`` is modelled as ``a + b tau`` (the
+    exponential model of :mod:`service.prognostics.degradation` on the indicator itself) and
+    extrapolated to ``d = 0``.
+
+    Attributes
+    ----------
+    indicator : str
+        Indicator name (a field of the indicator records).
+    level : float
+        Failure level (the indicator's unit, e.g. mm/s or g).
+    prior : DegradationPrior
+        Prior of ``(a, b)`` (``b`` in 1/s) and the scatter of ``d``; ``failure_log_hi`` is 0.
+    """
+
+    indicator: str
+    level: float
+    prior: DegradationPrior
+
+
+@dataclass(frozen=True)
 class Priors:
     """Everything learned or configured before monitoring starts, with its version."""
 
@@ -119,6 +142,8 @@ class Priors:
     after_onset: LifeParams | None = None
     #: Weibull of the time from the first alarm of the last episode to end of life, if known.
     after_alarm: LifeParams | None = None
+    #: A configured failure criterion on an indicator, if any.
+    indicator_failure: IndicatorFailure | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able form (for MCAP metadata and the audit)."""
@@ -132,20 +157,30 @@ class Priors:
         life["operating_points"] = tuple(
             (float(n), float(p)) for n, p in life.get("operating_points", ())
         )
+        fail = d.get("indicator_failure")
         return cls(
             life=LifeParams(**life),
-            degradation=DegradationPrior(
-                mean=(float(deg["mean"][0]), float(deg["mean"][1])),
-                cov=(
-                    (float(deg["cov"][0][0]), float(deg["cov"][0][1])),
-                    (float(deg["cov"][1][0]), float(deg["cov"][1][1])),
-                ),
-                noise_var=float(deg["noise_var"]),
-                failure_log_hi=float(deg["failure_log_hi"]),
-                source=str(deg.get("source", "configured")),
-            ),
+            degradation=_degradation(deg),
             version=str(d.get("version", "1")),
             extra=dict(d.get("extra", {})),
             after_onset=None if d.get("after_onset") is None else LifeParams(**d["after_onset"]),
             after_alarm=None if d.get("after_alarm") is None else LifeParams(**d["after_alarm"]),
+            indicator_failure=None
+            if fail is None
+            else IndicatorFailure(
+                str(fail["indicator"]), float(fail["level"]), _degradation(fail["prior"])
+            ),
         )
+
+
+def _degradation(deg: dict[str, Any]) -> DegradationPrior:
+    return DegradationPrior(
+        mean=(float(deg["mean"][0]), float(deg["mean"][1])),
+        cov=(
+            (float(deg["cov"][0][0]), float(deg["cov"][0][1])),
+            (float(deg["cov"][1][0]), float(deg["cov"][1][1])),
+        ),
+        noise_var=float(deg["noise_var"]),
+        failure_log_hi=float(deg["failure_log_hi"]),
+        source=str(deg.get("source", "configured")),
+    )

@@ -35,6 +35,8 @@ RUL_QUANTILES = (0.1, 0.5, 0.9)
 MIN_SENSOR_WINDOWS = 5
 #: Smallest health index taken before the logarithm in the degradation model.
 HI_FLOOR = 1e-3
+#: Windows since onset before the indicator failure model's answer counts.
+FAILURE_MODEL_MIN_WINDOWS = 10
 
 
 @dataclass(frozen=True)
@@ -123,11 +125,14 @@ class BearingTracker:
         self._alarm = AlarmState()
         self._ind_alarm = [AlarmState() for _ in range(k)]
         self._recent: deque[float] = deque(maxlen=max(1, self.params.smooth))
-        self._pending: deque[tuple[float, float]] = deque(maxlen=max(1, self.params.confirm))
+        self._pending: deque[tuple[float, float, float | None]] = deque(
+            maxlen=max(1, self.params.confirm)
+        )
         self._candidate: float | None = None
         self._onset: float | None = None
         self._alarm_since: float | None = None
         self._model = ExponentialModel()
+        self._fmodel = ExponentialModel()
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue exactly (JSON-able)."""
@@ -149,6 +154,7 @@ class BearingTracker:
             "onset": self._onset,
             "alarm_since": self._alarm_since,
             "model": self._model.state_dict(),
+            "fmodel": self._fmodel.state_dict(),
         }
 
     def load_state(self, d: dict[str, Any]) -> None:
@@ -168,13 +174,15 @@ class BearingTracker:
         self._ind_alarm = [AlarmState(*a) for a in d["ind_alarm"]]
         self._recent = deque((float(v) for v in d["recent"]), maxlen=max(1, self.params.smooth))
         self._pending = deque(
-            ((float(a), float(b)) for a, b in d["pending"]), maxlen=max(1, self.params.confirm)
+            ((float(a), float(b), None if c is None else float(c)) for a, b, c in d["pending"]),
+            maxlen=max(1, self.params.confirm),
         )
         self._candidate = None if d["candidate"] is None else float(d["candidate"])
         self._onset = None if d["onset"] is None else float(d["onset"])
         a = d.get("alarm_since")
         self._alarm_since = None if a is None else float(a)
         self._model = ExponentialModel.from_state_dict(d["model"])
+        self._fmodel = ExponentialModel.from_state_dict(d["fmodel"])
 
     # ---- update --------------------------------------------------------------------------
     def update(
@@ -247,7 +255,7 @@ class BearingTracker:
         if hi is not None:
             self._recent.append(hi)
             hs = float(np.median(np.asarray(self._recent)))
-            self._advance(age, hs, devs)
+            self._advance(age, hs, devs, self._failure_distance(values, healthy))
         state = LEVELS[self._alarm.level]
         ind_states = {
             k: LEVELS[a.level] for k, a in zip(p.indicators, self._ind_alarm, strict=True)
@@ -258,7 +266,18 @@ class BearingTracker:
             flagged, missing, self._learned,
         )  # fmt: skip
 
-    def _advance(self, age: float, hs: float, devs: dict[str, float]) -> None:
+    def _failure_distance(
+        self, values: Mapping[str, Mapping[str, float | None]], healthy: Mapping[str, Any]
+    ) -> float | None:
+        """``max over healthy sensors of ln(x / level)`` of the failure indicator, if any."""
+        crit = self.priors.indicator_failure
+        if crit is None:
+            return None
+        xs = [values[s].get(crit.indicator) for s in healthy]
+        ok = [float(x) for x in xs if x is not None and x > 0 and np.isfinite(x)]
+        return float(np.log(max(ok) / crit.level)) if ok else None
+
+    def _advance(self, age: float, hs: float, devs: dict[str, float], d: float | None) -> None:
         p = self.params
         kw: dict[str, Any] = {
             "watch": p.watch,
@@ -272,25 +291,30 @@ class BearingTracker:
         log_hi = float(np.log(max(hs, HI_FLOOR)))
         if before == 0 and new.level == 0:
             self._candidate = age if new.up == 1 else (self._candidate if new.up else None)
-            self._pending.append((age, log_hi))
+            self._pending.append((age, log_hi, d))
         elif before == 0 and new.level > 0:
             start = self._candidate if self._candidate is not None else age
             self._onset = start
             self._model = ExponentialModel()
-            for a, y in self._pending:
+            self._fmodel = ExponentialModel()
+            for a, y, dd in [*self._pending, (age, log_hi, d)]:
                 if a >= start:
                     self._model.add(a - start, y)
-            self._model.add(age - start, log_hi)
+                    if dd is not None:
+                        self._fmodel.add(a - start, dd)
             self._pending.clear()
         elif new.level == 0:  # cleared back to ok
             self._onset = None
             self._alarm_since = None
             self._candidate = None
             self._model = ExponentialModel()
+            self._fmodel = ExponentialModel()
             self._pending.clear()
         else:
             assert self._onset is not None
             self._model.add(age - self._onset, log_hi)
+            if d is not None:
+                self._fmodel.add(age - self._onset, d)
         if new.level == 2 and self._alarm_since is None:
             self._alarm_since = age
         elif new.level < 2:
@@ -301,10 +325,12 @@ class BearingTracker:
 
     def _rul(self, age: float) -> tuple[float, float, float, str]:
         """RUL quantiles: the earliest of what the life prior gives this age, what the
-        episode priors give the time since onset (and since the alarm), and the degradation
-        model. Each is an estimate of the same remaining life under other evidence; the
-        earliest is kept because a late answer costs a failure in service, an early one a
-        planned repair (the PHM 2012 score weighs them 4:1 the same way)."""
+        episode priors give the time since onset (and since the alarm), the degradation
+        model, and (with a configured indicator failure level, after
+        ``FAILURE_MODEL_MIN_WINDOWS`` windows of the episode) the indicator's own model.
+        Each is an estimate of the same remaining life under other evidence; the earliest is
+        kept because a late answer costs a failure in service, an early one a planned repair
+        (the PHM 2012 score weighs them 4:1 the same way)."""
         pr = self.priors
         q = (
             residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
@@ -327,6 +353,17 @@ class BearingTracker:
             mean, cov = self._model.posterior(deg)
             tau = age - self._onset
             m = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, RUL_QUANTILES)
+            if np.isfinite(m[1]) and m[1] < q[1]:
+                q = np.minimum(q, m)
+                source = "model"
+        crit = pr.indicator_failure
+        if (
+            crit is not None
+            and self._onset is not None
+            and self._fmodel.n >= FAILURE_MODEL_MIN_WINDOWS
+        ):
+            mean, cov = self._fmodel.posterior(crit.prior)
+            m = time_to_threshold_quantiles(mean, cov, 0.0, age - self._onset, RUL_QUANTILES)
             if np.isfinite(m[1]) and m[1] < q[1]:
                 q = np.minimum(q, m)
                 source = "model"

@@ -1,11 +1,8 @@
-"""ISO 10816-3 evaluation zones of broadband velocity RMS: information beside the health state.
+"""ISO 10816-3 evaluation zones of broadband velocity RMS (mm/s, 10-1000 Hz).
 
-The bearing's health state, index and remaining life are computed by the monitors
-(:mod:`service.prognostics`, with the machine's ``[health]`` settings) and carried by every
-indicator record; the API serves them and applies no health rule of its own.
-
-:func:`iso10816_zone` classifies broadband velocity RMS (mm/s, 10-1000 Hz) with the zone
-boundaries of :data:`ISO10816_3_LIMITS`.
+One definition of the zone boundaries (:data:`ISO10816_3_LIMITS`), read by the API (the zone
+beside a bearing's health) and by a machine's ``[health] failure_iso_zone`` (the failure level
+the degradation model extrapolates to). :func:`iso10816_zone` classifies a velocity RMS.
 """
 
 from __future__ import annotations
@@ -65,3 +62,21 @@ def iso10816_zone(velocity_mm_s: float, group: int = 2, foundation: str = "rigid
     if velocity_mm_s <= cd:
         return "C"
     return "D"
+
+
+def zone_start_mm_s(zone: str, group: int = 2, foundation: str = "rigid") -> float:
+    """Velocity RMS (mm/s) above which a machine is in ``zone`` (``B``, ``C`` or ``D``).
+
+    Examples
+    --------
+    >>> zone_start_mm_s("D"), zone_start_mm_s("D", group=1, foundation="flexible")
+    (4.5, 11.0)
+    """
+    try:
+        limits = ISO10816_3_LIMITS[(int(group), foundation)]
+    except KeyError:
+        raise ValueError(f"unknown ISO 10816-3 class: group {group}, {foundation}") from None
+    try:
+        return limits["BCD".index(zone)]
+    except ValueError:
+        raise ValueError(f"zone must be B, C or D, got {zone!r}") from None
