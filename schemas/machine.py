@@ -87,6 +87,15 @@ class StageConfig(_Strict):
     #: root diameter.
     driver_bore_mm: float | None = Field(default=None, gt=0.0)
     driven_bore_mm: float | None = Field(default=None, gt=0.0)
+    #: Gear material: Young's modulus (GPa) and Poisson's ratio. Defaults 206 GPa and 0.3
+    #: (steel, the paper's). Ranges 50-450 GPa (cast iron to carbide), 0.1-0.45.
+    youngs_modulus_gpa: float = Field(default=206.0, ge=50.0, le=450.0)
+    poisson: float = Field(default=0.3, ge=0.1, le=0.45)
+    #: Layout in the physics model: the stage's line of action reflected in the vertical, as
+    #: for a stage whose driver turns the other way with the shafts on one horizontal line.
+    #: Default: every other stage of the chain from the reference shaft (in-line shafts, the
+    #: loads of consecutive stages adding vertically on the shaft they share).
+    mirror: bool | None = None
 
     @model_validator(mode="after")
     def _distinct_shafts(self) -> StageConfig:

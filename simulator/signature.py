@@ -268,7 +268,7 @@ def _stage_gears(st, base_gears):
     """GearParams of a stage from its configuration (see :func:`stage_model`).
 
     Teeth, module, pressure angle, face width (both gears: the width in contact), helix
-    angle and tooth form from the stage; material from ``base_gears``; bodies and hub bores as
+    angle, tooth form and material from the stage; bodies and hub bores as
     the stage gives them, else bodies scaled from :data:`PINION_REF` as solid discs and
     ``base_gears``' bores (at most 0.7 of the root radius).
     """
@@ -300,6 +300,8 @@ def _stage_gears(st, base_gears):
         helix_angle_rad=st.helix_angle_rad,
         teeth_pinion=zp,
         teeth_gear=zg,
+        youngs_modulus_pa=st.youngs_modulus_gpa * 1e9,
+        poisson=st.poisson,
         addendum_coef=st.addendum_coef,
         dedendum_coef=st.dedendum_coef,
         mass_pinion_kg=given(st.driver_mass_kg, m0 * (zp / z0) ** 2 * s_mass),
@@ -394,8 +396,10 @@ def train_model(machine) -> tuple[TrainParams, float, list[str], list[str]]:
         remaining.remove(st)
         shafts.append(st.driven_shaft)
         k = len(shafts) - 2
-        # shafts on one horizontal line: each next stage's driver turns the other way
-        stages.append(TrainStage(k, k + 1, _stage_gears(st, base.gears), k % 2 == 1))
+        # by default the shafts on one horizontal line: each next stage's driver turns the
+        # other way; a stage's `mirror` key says otherwise
+        mirror = k % 2 == 1 if st.mirror is None else st.mirror
+        stages.append(TrainStage(k, k + 1, _stage_gears(st, base.gears), mirror))
     idx = {s: i for i, s in enumerate(shafts)}
     bearings = [b for b in machine.bearings if b.shaft in idx]
     tb = tuple(

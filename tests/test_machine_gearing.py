@@ -110,6 +110,10 @@ class TestValidation:
             ("stages", "driver_mass_kg", 0.0, "stages[0](s1).driver_mass_kg", "greater than 0"),
             ("stages", "driven_inertia_kg_m2", -1.0, "stages[0](s1).driven_inertia_kg_m2",
              "greater than 0"),
+            ("stages", "youngs_modulus_gpa", 20.0, "stages[0](s1).youngs_modulus_gpa",
+             "greater than or equal to 50"),
+            ("stages", "poisson", 0.5, "stages[0](s1).poisson", "less than or equal to 0.45"),
+            ("stages", "mirror", "left", "stages[0](s1).mirror", "valid boolean"),
             # s1's pinion: 25 teeth of 3 mm, root diameter 3 x (25 - 2.5) = 67.5 mm
             ("stages", "driver_bore_mm", 70.0, "stages[0](s1)",
              "driver_bore_mm (70.0) must be below the driver gear's root diameter (67.5 mm)"),
@@ -392,3 +396,21 @@ class TestStageBodies:
     def test_stage_keys_survive_machine_to_toml(self):
         m = rig_with("g56", addendum_coef=0.9, driven_mass_kg=12.0, driver_bore_mm=20.0)
         assert machine_from_dict(tomllib.loads(machine_to_toml(m))) == m
+
+    def test_youngs_modulus_scales_the_tvms(self):
+        # every compliance of the energy method (bending, shear, axial, fillet foundation,
+        # Hertz) goes as 1 / E at a fixed Poisson's ratio
+        half = stage_gears(rig_with("g34", helix_angle_deg=0.0, youngs_modulus_gpa=103.0), "g34")
+        full = stage_gears(rig_with("g34", helix_angle_deg=0.0), "g34")
+        assert full.youngs_modulus_pa == 2.06e11 and full.poisson == 0.3  # steel, Table 3
+        np.testing.assert_allclose(
+            mesh_stiffness_table(half).stiffness_n_m,
+            0.5 * mesh_stiffness_table(full).stiffness_n_m,
+            rtol=1e-12,
+        )
+
+    def test_mirror_defaults_to_every_other_stage_and_can_be_set(self):
+        tp, _, _, _ = train_model(RIG)
+        assert [s.mirror for s in tp.stages] == [False, True, False, True]
+        tp, _, _, _ = train_model(rig_with("g34", mirror=False))
+        assert [s.mirror for s in tp.stages] == [False, False, False, True]
