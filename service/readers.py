@@ -40,6 +40,9 @@ MAX_FILE_BYTES = 2 * 1024**3
 
 _IMS_NAME = re.compile(r"^(\d{4})\.(\d{2})\.(\d{2})\.(\d{2})\.(\d{2})\.(\d{2})$")
 _FEMTO_NAME = re.compile(r"^acc_(\d+)\.csv$")
+#: PRONOSTIA's temperature files beside the acceleration snapshots of a run (10 Hz, one file a
+#: minute): not vibration, skipped in a folder of ``acc_*.csv`` snapshots.
+_FEMTO_TEMP = re.compile(r"^temp_(\d+)\.csv$")
 _FEMTO_RUN = re.compile(r"^Bearing(\d+)_(\d+)$")
 _SUFFIXES = {".npy", ".wav", ".csv", ".txt", ".mat"}
 
@@ -615,7 +618,8 @@ def read_path(path: str | Path) -> Iterator[RawRecord]:
     A directory with ``manifest.json`` is a dataset: its records, sample rate, start times
     and speeds come from the manifest. In any other directory, FEMTO snapshots (``acc_*.csv``
     of six columns) get ``elapsed_s`` from their times of day by :func:`run_clock` (midnight
-    counted, clock glitches repaired and logged as warnings).
+    counted, clock glitches repaired and logged as warnings); the run's temperature files
+    (``temp_*.csv``) beside them are skipped.
 
     A ``.npz`` holding the arrays ``acc_milli_g`` (snapshots x samples x 2, thousandths of g),
     ``time_of_day`` (snapshots x samples x 4: hour, minute, second, microsecond) and ``names``
@@ -663,6 +667,11 @@ def read_path(path: str | Path) -> Iterator[RawRecord]:
     files = _dir_files(p)
     # FEMTO snapshots: the whole run's times of day first (one line per file), then the clock
     snaps = [f for f in files if _FEMTO_NAME.match(f.name)]
+    if snaps:
+        temps = [f for f in files if _FEMTO_TEMP.match(f.name)]
+        if temps:
+            log.info("%s: %d FEMTO temperature files (temp_*.csv) skipped", p, len(temps))
+            files = [f for f in files if not _FEMTO_TEMP.match(f.name)]
     tods = [_femto_time_of_day(f) for f in snaps]
     timed = [(f, t) for f, t in zip(snaps, tods, strict=True) if t is not None]
     elapsed: dict[Path, float] = {}

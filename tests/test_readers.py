@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -225,6 +226,36 @@ def test_femto_directory_glitch_is_not_a_day(tmp_path, caplog):
     glitches = [m for m in caplog.messages if "clock glitch" in m]
     assert len(glitches) == 2 and "acc_00003.csv stamped 09:38:46" in glitches[0]
     assert all(r.rpm == 1800.0 for r in recs)  # condition 1, from the folder's name
+
+
+def test_femto_directory_skips_the_temperature_files(tmp_path, caplog):
+    # the published run folders hold temp_NNNNN.csv (hour, minute, second, 0.1 s, degC at
+    # 10 Hz) beside the snapshots: not vibration, and of another column count
+    d = tmp_path / "Bearing2_3"
+    d.mkdir()
+    for i, hms in enumerate([(10, 0, 0), (10, 0, 10), (10, 0, 20)], start=1):
+        _femto_csv(d, f"acc_{i:05d}.csv", _stamps(*hms), np.full((256, 2), 100, np.int32))
+    for i in (1, 2):
+        (d / f"temp_{i:05d}.csv").write_text("10,0,0,0.0,35.2\n10,0,0,0.1,35.2\n")
+    with caplog.at_level("INFO", logger="service.readers"):
+        recs = list(read_path(d))
+    assert [Path(r.source).name for r in recs] == [
+        "acc_00001.csv",
+        "acc_00002.csv",
+        "acc_00003.csv",
+    ]
+    assert [r.elapsed_s for r in recs] == [0.0, 10.0, 20.0]
+    assert any("2 FEMTO temperature files (temp_*.csv) skipped" in m for m in caplog.messages)
+    assert all(r.rpm == 1650.0 for r in recs)  # condition 2
+
+
+def test_temp_named_files_without_snapshots_are_read(tmp_path):
+    # outside a FEMTO run folder a file named temp_*.csv is a recording like any other
+    d = tmp_path / "logger"
+    d.mkdir()
+    (d / "temp_00001.csv").write_text("1.0,2.0\n3.0,4.0\n")
+    (recs,) = list(read_path(d))
+    np.testing.assert_array_equal(recs.data, [[1.0, 2.0], [3.0, 4.0]])
 
 
 # ---- FEMTO: run names and conditions --------------------------------------------------------
