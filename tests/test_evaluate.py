@@ -293,9 +293,10 @@ class TestEvaluateFemto:
         rul = femto_report["rul"]
         ch = [x for x in rul["estimates"] if x["challenge"]]
         assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
-        # measured: 0.144 with the ISO 281 equivalent age (0.108 pooled in plain time), the
-        # actual RUL inside the 10-90 % band in 73 % of the 90 estimates
-        assert 0.13 <= rul["mean_score_challenge_fractions"] <= 1.0
+        # measured: 0.163 with the ISO 281 equivalent age for the life and the episode priors
+        # (0.144 for the life alone, 0.108 pooled in plain time), the actual RUL inside the
+        # 10-90 % band in 73 % of the 90 estimates
+        assert 0.15 <= rul["mean_score_challenge_fractions"] <= 1.0
         assert rul["band_coverage"] >= 0.65
         assert rul["mean_score_challenge_fractions"] == pytest.approx(
             np.mean([x["score"] for x in ch])

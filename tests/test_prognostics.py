@@ -594,6 +594,32 @@ class TestEquivalentAge:
             assert e.rul_source == "prior"
             assert (e.rul_low_s, e.rul_s, e.rul_high_s) == pytest.approx((lo, med, hi), rel=1e-12)
 
+    def test_episode_priors_count_in_equivalent_time(self):
+        # after onset at a constant 1500 rpm (factor f = 1.63), the time since onset counts
+        # f-fold for the episode prior, and its answer reads in hours at 1500 rpm
+        f = life_use_factor(1500.0, PRONOSTIA)
+        after_onset = LifeParams(scale_s=3000.0, shape=1.3)
+        priors = Priors(
+            life=LifeParams(scale_s=1.0e9, shape=1.8, operating_points=tuple(PRONOSTIA)),
+            degradation=DegradationPrior(
+                (math.log(2.5), 1e-12), ((1e-4, 0.0), (0.0, 1e-24)), 1e-4, math.log(1e6)
+            ),
+            after_onset=after_onset,
+        )
+        tr = one_indicator_tracker(baseline_windows=10, confirm=5, priors=priors)
+        est = [tr.update(i * DT, {"s": {"rms": 1.0}}, rpm=1500.0) for i in range(10)]
+        # a step to 3 robust scales (0.05 floor): watch (2) after 5 windows, not alarm (4)
+        est += [
+            tr.update(i * DT, {"s": {"rms": math.exp(3.0 * 0.05)}}, rpm=1500.0)
+            for i in range(10, 60)
+        ]
+        e = est[-1]
+        assert e.state == "watch" and e.onset_s == pytest.approx(100.0)
+        since = (e.age_s - e.onset_s) * f
+        want = residual_life_quantiles(since, 3000.0, 1.3, [0.1, 0.5, 0.9]) / f
+        assert e.rul_source == "prior"
+        assert (e.rul_low_s, e.rul_s, e.rul_high_s) == pytest.approx(tuple(want), rel=1e-9)
+
     def test_state_round_trip_keeps_the_equivalent_age(self):
         priors = Priors(
             life=LifeParams(scale_s=20_000.0, shape=1.8, operating_points=tuple(PRONOSTIA)),

@@ -76,12 +76,14 @@ class RunHistory:
         return float(self.equivalent_age_s[-1])
 
     def final_episode_s(self, level: int) -> float | None:
-        """Time from the start of the last stretch at ``level`` or above to end of life (s)."""
+        """Time from the start of the last stretch at ``level`` or above to end of life (s),
+        in equivalent time where the run has equivalent ages."""
         if self.level.size == 0 or self.level[-1] < level:
             return None
         below = np.flatnonzero(self.level < level)
         j = int(below[-1]) + 1 if below.size else 0
-        return float(self.age_s[-1] - self.age_s[j])
+        t = self.age_s if self.equivalent_age_s is None else self.equivalent_age_s
+        return float(t[-1] - t[j])
 
     def final_onset_s(self) -> float | None:
         """Onset of the departure that lasts to the end of life, if the run ends above ok."""

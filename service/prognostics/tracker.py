@@ -131,6 +131,10 @@ class BearingTracker:
         self._candidate: float | None = None
         self._onset: float | None = None
         self._alarm_since: float | None = None
+        #: the same three in equivalent age (the life prior's time)
+        self._candidate_eq: float | None = None
+        self._onset_eq: float | None = None
+        self._alarm_eq: float | None = None
         self._model = ExponentialModel()
         self._fmodel = ExponentialModel()
 
@@ -153,6 +157,7 @@ class BearingTracker:
             "candidate": self._candidate,
             "onset": self._onset,
             "alarm_since": self._alarm_since,
+            "eq_marks": [self._candidate_eq, self._onset_eq, self._alarm_eq],
             "model": self._model.state_dict(),
             "fmodel": self._fmodel.state_dict(),
         }
@@ -181,6 +186,9 @@ class BearingTracker:
         self._onset = None if d["onset"] is None else float(d["onset"])
         a = d.get("alarm_since")
         self._alarm_since = None if a is None else float(a)
+        self._candidate_eq, self._onset_eq, self._alarm_eq = (
+            None if v is None else float(v) for v in d["eq_marks"]
+        )
         self._model = ExponentialModel.from_state_dict(d["model"])
         self._fmodel = ExponentialModel.from_state_dict(d["fmodel"])
 
@@ -291,10 +299,14 @@ class BearingTracker:
         log_hi = float(np.log(max(hs, HI_FLOOR)))
         if before == 0 and new.level == 0:
             self._candidate = age if new.up == 1 else (self._candidate if new.up else None)
+            self._candidate_eq = (
+                self._eq_age if new.up == 1 else (self._candidate_eq if new.up else None)
+            )
             self._pending.append((age, log_hi, d))
         elif before == 0 and new.level > 0:
             start = self._candidate if self._candidate is not None else age
             self._onset = start
+            self._onset_eq = self._candidate_eq if self._candidate is not None else self._eq_age
             self._model = ExponentialModel()
             self._fmodel = ExponentialModel()
             for a, y, dd in [*self._pending, (age, log_hi, d)]:
@@ -307,6 +319,7 @@ class BearingTracker:
             self._onset = None
             self._alarm_since = None
             self._candidate = None
+            self._candidate_eq = self._onset_eq = self._alarm_eq = None
             self._model = ExponentialModel()
             self._fmodel = ExponentialModel()
             self._pending.clear()
@@ -317,8 +330,10 @@ class BearingTracker:
                 self._fmodel.add(age - self._onset, d)
         if new.level == 2 and self._alarm_since is None:
             self._alarm_since = age
+            self._alarm_eq = self._eq_age
         elif new.level < 2:
             self._alarm_since = None
+            self._alarm_eq = None
         self._alarm = new
         for i, k in enumerate(p.indicators):
             self._ind_alarm[i] = step(self._ind_alarm[i], max(devs.get(k, 0.0), 0.0), **kw)
@@ -337,16 +352,19 @@ class BearingTracker:
             / self._use
         )
         source = "prior"
-        if self._onset is not None and pr.after_onset is not None:
+        # the episode priors in equivalent time too: the time from onset (or alarm) to the
+        # end of life is fatigue damage like the life, and runs faster at a heavier duty
+        if self._onset_eq is not None and pr.after_onset is not None:
             e = pr.after_onset
+            since = self._eq_age - self._onset_eq
             q = np.minimum(
-                q, residual_life_quantiles(age - self._onset, e.scale_s, e.shape, RUL_QUANTILES)
+                q, residual_life_quantiles(since, e.scale_s, e.shape, RUL_QUANTILES) / self._use
             )
-        if self._alarm_since is not None and pr.after_alarm is not None:
+        if self._alarm_eq is not None and pr.after_alarm is not None:
             e = pr.after_alarm
+            since = self._eq_age - self._alarm_eq
             q = np.minimum(
-                q,
-                residual_life_quantiles(age - self._alarm_since, e.scale_s, e.shape, RUL_QUANTILES),
+                q, residual_life_quantiles(since, e.scale_s, e.shape, RUL_QUANTILES) / self._use
             )
         if self._onset is not None and self._model.n > 0:
             deg = pr.degradation
