@@ -26,16 +26,9 @@ from pathlib import Path
 
 import httpx
 import pytest
+from _plant import MACHINES, SHARDS, assert_plant_trends, sockets_of, write_dataset
 from _util import free_port, wait_for
 from _zenohd import run_zenohd, zenohd_or_skip
-from test_scaleout import (
-    MACHINES,
-    N_RECORDS,
-    SHARDS,
-    _iso_to_ns,
-    _write_dataset,
-    sockets_of,
-)
 
 from clearmon.cli import main
 from schemas.machine import machine_to_toml
@@ -89,7 +82,7 @@ def test_zenohd_router_with_tls_passwords_and_access_control(tmp_path: Path) -> 
     for seed, (name, machine) in enumerate(MACHINES.items()):
         files[name] = tmp_path / f"{name}.toml"
         files[name].write_text(machine_to_toml(machine))
-        expected[name] = _write_dataset(tmp_path / "ds" / name, machine, 100 * seed)
+        expected[name] = write_dataset(tmp_path / "ds" / name, machine, 100 * seed)
 
     zport, hport = free_port(), free_port()
     configs = deploy(tmp_path, f"tls/127.0.0.1:{zport}")
@@ -171,27 +164,7 @@ def test_zenohd_router_with_tls_passwords_and_access_control(tmp_path: Path) -> 
         for name, sim in sims.items():
             assert sim.wait(timeout=60) == 0, output(f"sim-{name}")
 
-        def trend(machine: str, bearing: str) -> list[dict]:
-            r = httpx.get(
-                f"{url}/api/machines/{machine}/bearings/{bearing}/trend",
-                params={"indicator": "msb_se"},
-                timeout=10,
-            )
-            assert r.status_code == 200, r.text
-            return r.json()["points"]
-
-        per_bearing = N_RECORDS * 3
-        for name in MACHINES:
-            for bearing in ("B1", "B2"):
-                assert wait_for(lambda m=name, b=bearing: len(trend(m, b)) == per_bearing, 30.0), (
-                    trend(name, bearing),
-                    {m: output(m)[-2000:] for m in SHARDS},
-                )
-                got = {(bearing, _iso_to_ns(p["time"])): p["value"] for p in trend(name, bearing)}
-                want = {k: v for k, v in expected[name].items() if k[0] == bearing}
-                assert got.keys() == want.keys()
-                for k, v in want.items():
-                    assert got[k] == pytest.approx(v, rel=1e-12, abs=0.0), (name, k)
+        assert_plant_trends(url, expected, output)
 
         listed = {m["machine"]: m["monitors"] for m in machines()}
         assert {m: sorted(x["monitor"] for x in mons) for m, mons in listed.items()} == {

@@ -37,12 +37,13 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from _plant import bearing_signal, one_stage_machine
 from _util import free_port, wait_for
 from _zenohd import run_zenohd, zenohd_or_skip
 
 from schemas import keys
 from schemas.frames import encode_frame
-from schemas.machine import MachineConfig, machine_from_dict
+from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord, TrendReply
 from service.analysis import analyze_array
 from service.monitor import Monitor, MonitorSettings
@@ -57,42 +58,13 @@ T0 = 1_700_000_000_000_000_000
 MACHINE_ID = "secure-rig"
 OTHER_MACHINE = "other-rig"
 
-MACHINE: MachineConfig = machine_from_dict(
-    {
-        "machine": MACHINE_ID,
-        "reference_speed_rpm": 1500,
-        "reference_shaft": "in",
-        "stages": [
-            {
-                "id": "s1",
-                "driver_shaft": "in",
-                "driven_shaft": "out",
-                "driver_teeth": 25,
-                "driven_teeth": 53,
-            }
-        ],
-        "bearings": [
-            {
-                "id": "B1",
-                "shaft": "in",
-                "n_balls": 9,
-                "ball_diameter_mm": 7.9,
-                "pitch_diameter_mm": 38.5,
-            },
-            {
-                "id": "B2",
-                "shaft": "out",
-                "n_balls": 8,
-                "ball_diameter_mm": 7.9,
-                "pitch_diameter_mm": 38.5,
-            },
-        ],
-        "sensors": [
-            {"id": "acc1", "sample_rate_hz": FS, "bearings": ["B1"]},
-            {"id": "acc2", "sample_rate_hz": FS, "bearings": ["B2"]},
-        ],
-        "indicator": {"window_s": 1.0, "hop_s": 0.5, "segment_s": 0.25},
-    }
+MACHINE: MachineConfig = one_stage_machine(
+    MACHINE_ID,
+    25,
+    [
+        {"id": "acc1", "sample_rate_hz": FS, "bearings": ["B1"]},
+        {"id": "acc2", "sample_rate_hz": FS, "bearings": ["B2"]},
+    ],
 )
 
 #: The plant: the monitor, the legitimate sensor (acc1 only), a sensor of another machine and
@@ -107,12 +79,7 @@ IDENTITIES = (
 
 def signal_of(n: int, seed: int) -> np.ndarray:
     """Gear-mesh tone modulated at B1's BPFO, plus noise (float32)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / FS
-    fm = MACHINE.frequencies().meshes_hz["s1"]
-    bpfo = MACHINE.frequencies().bearings["B1"].bpfo_hz
-    x = (1 + 0.3 * np.cos(2 * np.pi * bpfo * t)) * np.sin(2 * np.pi * fm * t)
-    return (x + 0.2 * rng.normal(size=n)).astype(np.float32)
+    return bearing_signal(MACHINE, "B1", n, seed, FS)
 
 
 def frames_of(x: np.ndarray, sensor: str, t0: int, seq0: int = 0) -> list[bytes]:
