@@ -10,12 +10,20 @@ from typing import Any
 from fastapi import Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from dashboard_api.cache import ResponseCache
 from dashboard_api.deps import require_token
 from dashboard_api.errors import ApiError
+from dashboard_api.models import READ_BODIES
 from dashboard_api.routes import dashboard, events, health, machines, ops, trend
+from dashboard_api.security import (
+    BodyLimit,
+    LoginLimiter,
+    SameOrigin,
+    SecurityHeaders,
+    TrustedHosts,
+    trusted_hosts,
+)
 from dashboard_api.settings import Settings, build_settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
 from schemas.version import software_version
@@ -27,32 +35,10 @@ DESCRIPTION = """Streaming condition monitoring of gearbox ball-bearing clearanc
 The API keeps no state of its own: every answer comes from the monitors over Zenoh (a
 bearing's answers are reused until its next record arrives, for at most a few seconds).
 Unknown machines, bearings and indicators are 404; bad parameters 422. When a token is
-configured every route but `/healthz` needs `Authorization: Bearer <token>`.
+configured every route but `/healthz` needs `Authorization: Bearer <token>`. A `Host` header
+naming no trusted host is 400, a state-changing request from another origin 403, a body over
+the limit (64 KiB by default) 413.
 """
-
-
-class NoSniff:
-    """ASGI middleware: ``X-Content-Type-Options: nosniff`` on every HTTP answer that does not
-    set it. A plain ASGI wrapper: Starlette's ``BaseHTTPMiddleware`` costs a task and a
-    memory stream per request."""
-
-    def __init__(self, app: ASGIApp):
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-
-        async def send_nosniff(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                headers = list(message.get("headers", ()))
-                if not any(k.lower() == b"x-content-type-options" for k, _ in headers):
-                    headers.append((b"x-content-type-options", b"nosniff"))
-                    message = {**message, "headers": headers}
-            await send(message)
-
-        await self.app(scope, receive, send_nosniff)
 
 
 def create_app(
@@ -125,7 +111,12 @@ def create_app(
         log.warning("monitor error: %s", exc)
         return JSONResponse({"detail": f"monitor error: {exc}"[:2000]}, status_code=502)
 
-    app.add_middleware(NoSniff)
+    app.state.login_limiter = LoginLimiter(settings.login_attempts_per_minute)
+    # added innermost first: the security headers wrap every refusal of the others
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(SameOrigin)
+    app.add_middleware(TrustedHosts, allowed=trusted_hosts(settings.host, settings.allowed_hosts))
+    app.add_middleware(SecurityHeaders, tls=settings.tls)
 
     guarded = [Depends(require_token)]
     app.include_router(ops.router)
@@ -134,6 +125,21 @@ def create_app(
     app.include_router(health.router, dependencies=guarded)
     app.include_router(events.router, dependencies=guarded)
     app.include_router(dashboard.build_router())
+
+    generate = app.openapi
+
+    def openapi_with_bodies() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            spec = generate()
+            schemas = spec.setdefault("components", {}).setdefault("schemas", {})
+            for model in READ_BODIES:
+                schemas.setdefault(
+                    model.__name__,
+                    model.model_json_schema(ref_template="#/components/schemas/{model}"),
+                )
+        return app.openapi_schema or generate()
+
+    app.openapi = openapi_with_bodies  # type: ignore[method-assign]
 
     @app.get("/openapi.json", include_in_schema=False, dependencies=guarded)
     def openapi() -> JSONResponse:

@@ -5,14 +5,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from datetime import UTC, datetime, timedelta
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from fastapi import Response
-from pydantic import BaseModel, ConfigDict, Field
+from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from pydantic_core import to_json
 
 from schemas.records import HealthResetReply, MonitorStatus
+
+M = TypeVar("M", bound=BaseModel)
 
 
 def finite(x: float | None) -> float | None:
@@ -65,6 +68,35 @@ def json_response(content: BaseModel | Any, status_code: int = 200) -> Response:
     """
     body = content.model_dump_json() if isinstance(content, BaseModel) else to_json(content)
     return Response(body, status_code=status_code, media_type="application/json")
+
+
+def parse_body(raw: bytes, model: type[M]) -> M:
+    """The JSON request body ``raw`` validated as ``model``.
+
+    For routes that read their body themselves, after authentication (a body declared as a
+    route parameter is read and parsed before any dependency runs).
+
+    Raises
+    ------
+    fastapi.exceptions.RequestValidationError
+        If the body is not JSON or breaks the model's rules (422, FastAPI's error list).
+    """
+    try:
+        return model.model_validate_json(raw or b"null")
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        for err in errors:
+            err["loc"] = ("body", *err.get("loc", ()))
+            err.pop("ctx", None)  # may hold exception objects
+        raise RequestValidationError(errors) from None
+
+
+def body_schema(model: type[BaseModel]) -> dict[str, Any]:
+    """The ``openapi_extra`` documenting a JSON body read by :func:`parse_body`: a reference
+    to the model's schema, which :func:`dashboard_api.app.create_app` adds to the document's
+    components for every model of :data:`READ_BODIES`."""
+    ref = {"$ref": f"#/components/schemas/{model.__name__}"}
+    return {"requestBody": {"required": True, "content": {"application/json": {"schema": ref}}}}
 
 
 def _examples(*examples: dict[str, Any]) -> ConfigDict:
@@ -408,6 +440,10 @@ class HealthResetIn(BaseModel):
     age_at_start_h: float | None = Field(
         default=None, ge=0, le=1e7, allow_inf_nan=False, description="age of the bearing now (h)"
     )
+
+
+#: Request bodies that routes read after authentication (:func:`parse_body`).
+READ_BODIES: tuple[type[BaseModel], ...] = (HealthResetIn,)
 
 
 class HealthResetOut(BaseModel):

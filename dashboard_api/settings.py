@@ -14,6 +14,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dashboard_api.errors import InsecureBindError
 
+#: Shortest bearer token accepted (characters).
+MIN_TOKEN_LENGTH = 24
+
 #: Hard upper bound of one ``/trend`` page (points); ``Settings.max_page`` may lower it.
 HARD_MAX_PAGE = 5000
 
@@ -28,8 +31,24 @@ class Settings(BaseModel):
 
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
-    token: str | None = Field(default=None, min_length=8, description="bearer token, optional")
+    #: Bearer token, optional; at least :data:`MIN_TOKEN_LENGTH` characters (a 24-character
+    #: ``secrets.token_urlsafe`` token holds 144 bits: no online guessing reaches it).
+    token: str | None = Field(
+        default=None,
+        min_length=MIN_TOKEN_LENGTH,
+        max_length=512,
+        description="bearer token, optional",
+    )
     allow_insecure: bool = False
+    #: Extra host names the ``Host`` header may name (``--allowed-host``), beside the bound
+    #: address and the loopback names (see :func:`dashboard_api.security.trusted_hosts`).
+    allowed_hosts: tuple[str, ...] = ()
+    #: Whether the API serves HTTPS: HSTS on every answer, the login cookie ``Secure``.
+    tls: bool = False
+    #: Largest request body (bytes); larger ones get 413 before they are read.
+    max_body_bytes: int = Field(default=64 * 1024, ge=1024, le=16 * 1024 * 1024)
+    #: Login attempts per client address per minute (429 past it).
+    login_attempts_per_minute: int = Field(default=10, ge=1, le=10_000)
 
     #: Seconds to wait for monitors' replies to one query.
     query_timeout_s: float = Field(default=2.0, gt=0, le=60)
@@ -92,6 +111,6 @@ def build_settings(**overrides: object) -> Settings:
     Raises
     ------
     pydantic.ValidationError
-        If an override breaks a rule (e.g. a token shorter than 8 characters).
+        If an override breaks a rule (e.g. a token shorter than 24 characters).
     """
     return Settings.model_validate(overrides)

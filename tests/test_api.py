@@ -44,7 +44,7 @@ def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
 
 @pytest.fixture(scope="module")
 def api(client: MonitorClient) -> TestClient:
-    return TestClient(create_app(build_settings(), client))
+    return TestClient(create_app(build_settings(), client), base_url="http://127.0.0.1")
 
 
 def test_healthz(api: TestClient) -> None:
@@ -153,7 +153,10 @@ class TestTrend:
         assert d["points"] == [] and d["next"] is None and d["total"] == 60
 
     def test_default_page(self, client) -> None:
-        small = TestClient(create_app(build_settings(default_page=5, max_page=10), client))
+        small = TestClient(
+            create_app(build_settings(default_page=5, max_page=10), client),
+            base_url="http://127.0.0.1",
+        )
         d = small.get(f"{BASE}/bearings/B1/trend").json()
         assert len(d["points"]) == 5 and d["next"] == "5"
         d = small.get(f"{BASE}/bearings/B1/trend", params={"limit": 50}).json()
@@ -460,7 +463,7 @@ def test_readyz_no_monitor() -> None:
     """With nothing on the network: not ready, 503, and every data route 404 (never 500)."""
     c = MonitorClient.open(loopback_config([], []), timeout_s=0.5)
     try:
-        tc = TestClient(create_app(build_settings(), c))
+        tc = TestClient(create_app(build_settings(), c), base_url="http://127.0.0.1")
         r = tc.get("/readyz")
         assert r.status_code == 503
         assert r.json() == {"ready": False, "monitors": [], "problems": ["no monitor answers"]}
@@ -480,7 +483,9 @@ def test_readyz_storage_error() -> None:
             assert wait_for(lambda: c.monitor_infos(M))
             fm.publish_status()
             assert wait_for(lambda: c.statuses())
-            r = TestClient(create_app(build_settings(), c)).get("/readyz")
+            r = TestClient(create_app(build_settings(), c), base_url="http://127.0.0.1").get(
+                "/readyz"
+            )
             assert r.status_code == 503
             assert r.json()["problems"] == [
                 "paper-spur/fake-1: storage error: disk full: /data/run.mcap"
@@ -495,7 +500,7 @@ def test_two_machines() -> None:
         c = MonitorClient.open(loopback_config([], [a.endpoint, b.endpoint]), timeout_s=2.0)
         try:
             assert wait_for(lambda: len(c.monitor_infos()) == 2)
-            tc = TestClient(create_app(build_settings(), c))
+            tc = TestClient(create_app(build_settings(), c), base_url="http://127.0.0.1")
             got = {
                 m["machine"]: [x["monitor"] for x in m["monitors"]]
                 for m in tc.get("/api/machines").json()
@@ -514,7 +519,7 @@ def test_app_over_a_session(fake: FakeMonitor) -> None:
 
     with zenoh.open(loopback_config([], [fake.endpoint])) as session:
         app = create_app(build_settings(), session=session)
-        with TestClient(app) as tc:
+        with TestClient(app, base_url="http://127.0.0.1") as tc:
             assert wait_for(lambda: tc.get("/readyz").status_code == 200)
             assert tc.get(f"{BASE}/bearings/B2/trend", params={"limit": 1}).json()["total"] == 60
         # the lifespan closed the client, not the session

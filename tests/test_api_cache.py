@@ -18,7 +18,7 @@ from dashboard_api.zenoh_client import MonitorClient
 
 M = "paper-spur"
 BASE = f"/api/machines/{M}"
-TOKEN = "cache-test-token"
+TOKEN = "cache-test-token-of-24-chars"
 
 
 class TestResponseCache:
@@ -87,7 +87,7 @@ def _trend_queries(fake: FakeMonitor) -> int:
 def test_trend_served_again_until_a_record_of_the_bearing(
     fake: FakeMonitor, client: MonitorClient
 ) -> None:
-    api = TestClient(create_app(build_settings(cache_s=60), client))
+    api = TestClient(create_app(build_settings(cache_s=60), client), base_url="http://127.0.0.1")
     url = f"{BASE}/bearings/B1/trend?indicator=msb_se"
     first = api.get(url)
     assert first.status_code == 200 and first.headers[CACHE_HEADER] == "miss"
@@ -116,7 +116,7 @@ def test_trend_served_again_until_a_record_of_the_bearing(
 
 
 def test_health_and_monotonicity_cached_per_url(fake: FakeMonitor, client: MonitorClient) -> None:
-    api = TestClient(create_app(build_settings(cache_s=60), client))
+    api = TestClient(create_app(build_settings(cache_s=60), client), base_url="http://127.0.0.1")
     for url in (
         f"{BASE}/bearings/B1/health",
         f"{BASE}/bearings/B1/monotonicity?method=rank",
@@ -132,7 +132,7 @@ def test_health_and_monotonicity_cached_per_url(fake: FakeMonitor, client: Monit
 
 
 def test_answers_expire_after_cache_s(fake: FakeMonitor, client: MonitorClient) -> None:
-    api = TestClient(create_app(build_settings(cache_s=0.3), client))
+    api = TestClient(create_app(build_settings(cache_s=0.3), client), base_url="http://127.0.0.1")
     url = f"{BASE}/bearings/B1/trend"
     assert api.get(url).json()["total"] == N_WINDOWS
     fake.windows = N_WINDOWS + 2  # no record published: only the time-to-live can show it
@@ -144,7 +144,7 @@ def test_answers_expire_after_cache_s(fake: FakeMonitor, client: MonitorClient) 
 
 
 def test_errors_are_not_cached(fake: FakeMonitor, client: MonitorClient) -> None:
-    api = TestClient(create_app(build_settings(cache_s=60), client))
+    api = TestClient(create_app(build_settings(cache_s=60), client), base_url="http://127.0.0.1")
     for _ in range(2):
         r = api.get(f"{BASE}/bearings/B1/trend?indicator=nope")
         assert r.status_code == 404 and "unknown indicator" in r.json()["detail"]
@@ -155,7 +155,9 @@ def test_errors_are_not_cached(fake: FakeMonitor, client: MonitorClient) -> None
 
 
 def test_token_checked_before_a_cached_answer(fake: FakeMonitor, client: MonitorClient) -> None:
-    api = TestClient(create_app(build_settings(cache_s=60, token=TOKEN), client))
+    api = TestClient(
+        create_app(build_settings(cache_s=60, token=TOKEN), client), base_url="http://127.0.0.1"
+    )
     url = f"{BASE}/bearings/B1/trend"
     ok = api.get(url, headers={"Authorization": f"Bearer {TOKEN}"})
     assert ok.status_code == 200
@@ -169,7 +171,7 @@ def test_token_checked_before_a_cached_answer(fake: FakeMonitor, client: Monitor
 
 
 def test_cache_off(fake: FakeMonitor, client: MonitorClient) -> None:
-    api = TestClient(create_app(build_settings(cache_s=0), client))
+    api = TestClient(create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1")
     url = f"{BASE}/bearings/B1/trend"
     api.get(url)
     asked = _trend_queries(fake)

@@ -38,7 +38,7 @@ def app_client() -> Iterator[TestClient]:
             fm.publish_status()
             assert wait_for(lambda: c.statuses())
             app = create_app(build_settings(max_series=200), c)
-            yield TestClient(app, raise_server_exceptions=False)
+            yield TestClient(app, raise_server_exceptions=False, base_url="http://127.0.0.1")
         finally:
             c.close()
 
@@ -148,7 +148,7 @@ def test_schemathesis(app_client: TestClient) -> None:
         )
         @given(case=strategy)
         def check(case: object) -> None:
-            kwargs = case.as_transport_kwargs(base_url="http://testserver")
+            kwargs = case.as_transport_kwargs(base_url="http://127.0.0.1")
             r = app_client.request(kwargs["method"], kwargs["url"], params=kwargs.get("params"))
             calls.append(r.status_code)
             if r.status_code >= 500:

@@ -80,7 +80,11 @@ def api() -> Iterator[TestClient]:
     c = MonitorClient.open(loopback_config([], [h.endpoint]), timeout_s=1.0)
     try:
         assert wait_for(lambda: len(c.monitor_infos()) >= 2)
-        yield TestClient(create_app(build_settings(), c), raise_server_exceptions=False)
+        yield TestClient(
+            create_app(build_settings(), c),
+            raise_server_exceptions=False,
+            base_url="http://127.0.0.1",
+        )
     finally:
         c.close()
         h.close()

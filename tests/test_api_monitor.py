@@ -46,7 +46,7 @@ def test_api_over_real_monitor() -> None:
         try:
             assert wait_for(lambda: client.monitor_infos("stream-rig"))
             assert wait_for(lambda: client.statuses())
-            api = TestClient(create_app(build_settings(), client))
+            api = TestClient(create_app(build_settings(), client), base_url="http://127.0.0.1")
             (m,) = api.get("/api/machines").json()
             assert m["machine"] == "stream-rig"
             assert m["monitors"][0]["monitor"] == "it1"

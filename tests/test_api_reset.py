@@ -23,7 +23,7 @@ from dashboard_api.routes.events import _stream
 from dashboard_api.zenoh_client import MonitorClient
 
 M = "paper-spur"
-TOKEN = "s3cret-token"
+TOKEN = "s3cret-token-of-the-reset-tests"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 RESET = f"/api/machines/{M}/bearings/B1/health/reset"
 
@@ -48,7 +48,7 @@ def client(fake: FakeMonitor) -> Iterator[MonitorClient]:
 @pytest.fixture(scope="module")
 def api(client: MonitorClient) -> TestClient:
     app = create_app(build_settings(token=TOKEN, reset_timeout_s=2.0), client)
-    return TestClient(app, raise_server_exceptions=False)
+    return TestClient(app, raise_server_exceptions=False, base_url="http://127.0.0.1")
 
 
 class TestReset:
@@ -138,7 +138,9 @@ def test_no_monitor_answers_504() -> None:
         c = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
         try:
             assert wait_for(lambda: c.monitor_infos(M))
-            api = TestClient(create_app(build_settings(reset_timeout_s=0.5), c))
+            api = TestClient(
+                create_app(build_settings(reset_timeout_s=0.5), c), base_url="http://127.0.0.1"
+            )
             r = api.post(RESET, json={"reason": "replaced"})
             assert r.status_code == 504
             assert r.json()["detail"] == (

@@ -19,7 +19,7 @@ from clearmon.processes import stop_process
 from dashboard_api.errors import InsecureBindError
 from dashboard_api.settings import build_settings, check_bind, is_loopback
 
-TOKEN = "s3cret-token-for-tests"
+TOKEN = "s3cret-token-for-the-api-tests"
 M = "paper-spur"
 
 
@@ -186,7 +186,7 @@ class TestBind:
     def test_refused_without_token(self) -> None:
         with pytest.raises(InsecureBindError, match="--allow-insecure"):
             check_bind(build_settings(host="0.0.0.0"))
-        check_bind(build_settings(host="0.0.0.0", token="long-enough-token"))
+        check_bind(build_settings(host="0.0.0.0", token="long-enough-token-of-24-chars"))
         check_bind(build_settings(host="0.0.0.0", allow_insecure=True))
 
     def test_cli_refuses(self, caplog: pytest.LogCaptureFixture) -> None:

@@ -77,6 +77,20 @@ def served(chromium: str) -> Iterator[tuple[str, FakeMonitor]]:
             c.close()
 
 
+def wait_js(page: sync_api.Page, expression: str, timeout: float = 30_000) -> None:
+    """Wait until ``expression`` is truthy in the page (``timeout`` in ms).
+
+    Polled from here with ``page.evaluate`` (the DevTools protocol, which the page's
+    Content-Security-Policy does not govern): Playwright's ``wait_for_function`` evaluates its
+    predicate with ``eval`` inside the page, which the policy forbids, as it should.
+    """
+    end = time.monotonic() + timeout / 1000
+    while not page.evaluate(expression):
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out waiting for {expression!r}")
+        time.sleep(0.05)
+
+
 def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
     assert plotly_js() is not None, "plotly (a dependency: the chart library) is not installed"
     url, fake = served
@@ -92,9 +106,11 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
                 lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None,
             )
             page.goto(url + "/")
-            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            page.wait_for_function(
-                "document.querySelectorAll('.plot[data-points]').length === 16", timeout=30_000
+            wait_js(page, "document.body.dataset.ready === '1'", timeout=30_000)
+            wait_js(
+                page,
+                "document.querySelectorAll('.plot[data-points]').length === 16",
+                timeout=30_000,
             )
             counts = page.evaluate(
                 "Array.from(document.querySelectorAll('.plot')).map(d => [d.id, d.data[0].x.length,"
@@ -107,15 +123,19 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             first = page.evaluate("document.getElementById('plot-B1-msb_se').data[0].y[0]")
             assert first == pytest.approx(1e-3)
             # health states from the fake monitor's series
-            page.wait_for_function(
-                "document.getElementById('state-B1').dataset.state === 'alarm'", timeout=15_000
+            wait_js(
+                page,
+                "document.getElementById('state-B1').dataset.state === 'alarm'",
+                timeout=15_000,
             )
             assert page.get_attribute("#state-B3", "data-state") == "watch"
             assert page.get_attribute("#state-B2", "data-state") == "ok"
             assert page.get_attribute("#state-B4", "data-state") == "learning"
             # the health index panel: the monitor's index, the machine's thresholds, the onset
-            page.wait_for_function(
-                "document.querySelectorAll('.hplot[data-points]').length === 8", timeout=30_000
+            wait_js(
+                page,
+                "document.querySelectorAll('.hplot[data-points]').length === 8",
+                timeout=30_000,
             )
             hi = page.evaluate(
                 "(() => { const d = document.getElementById('hi-B1'); return [d.data[0].x.length,"
@@ -142,14 +162,16 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             title = page.evaluate("document.getElementById('plot-B1-msb_se').layout.title.text")
             assert "monotonicity 1.00" in title
             # a live record extends B1's plots through the event stream
-            page.wait_for_function("document.getElementById('live').textContent === 'live'")
+            wait_js(page, "document.getElementById('live').textContent === 'live'")
             time.sleep(0.3)
             fake.publish_record("B1", N_WINDOWS)
-            page.wait_for_function(
+            wait_js(
+                page,
                 f"document.getElementById('plot-B1-kurtosis').data[0].x.length === {N_WINDOWS + 1}",
                 timeout=15_000,
             )
-            page.wait_for_function(
+            wait_js(
+                page,
                 f"document.getElementById('hi-B1').data[0].x.length === {N_WINDOWS + 1}",
                 timeout=15_000,
             )

@@ -61,7 +61,7 @@ def _machine(machine: str, sensor: str = "acc1") -> dict:
 
 def _api() -> TestClient:
     """The API without its start-up (no Zenoh session): ids are checked before any query."""
-    return TestClient(create_app(Settings()))
+    return TestClient(create_app(Settings()), base_url="http://127.0.0.1")
 
 
 class TestEveryPlaceAppliesIt:

@@ -25,7 +25,7 @@ try:  # tests/ is on sys.path under pytest's default import mode
 except ImportError:  # pragma: no cover - tests/ as a package
     from tests.test_reliability_hostile import FS, frames
 
-TOKEN = "reliability-token-123"
+TOKEN = "reliability-token-123-of-24-chars"
 MAX_PAGE = 4
 TREND = "/api/machines/stream-rig/bearings/B1/trend"
 

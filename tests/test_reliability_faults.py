@@ -289,7 +289,7 @@ def test_disk_full_serves_from_memory_reports_and_resumes(tiny_disk):
     with (
         Monitor(MACHINE, loopback_options(port, serve=True), settings) as mon,
         open_node(loopback_options(port, serve=False)) as peer,
-        TestClient(app) as api,
+        TestClient(app, base_url="http://127.0.0.1") as api,
     ):
         pub = peer.publisher(keys.frames("stream-rig", "acc1"))
         assert wait_for(lambda: pub.matching)
@@ -379,7 +379,7 @@ def test_router_restart_everyone_reconnects(tmp_path):
         with (
             Monitor(MACHINE, client, settings) as mon,
             open_node(client) as peer,
-            TestClient(app) as api,
+            TestClient(app, base_url="http://127.0.0.1") as api,
         ):
             pub = peer.publisher(keys.frames("stream-rig", "acc1"))
             url = "/api/machines/stream-rig/bearings/B1/trend"
@@ -444,7 +444,7 @@ def test_monitor_peer_restart_publisher_and_api_reconnect(tmp_path):
     reconnect: list[float] = []
     proc = clearmon(*args, output=subprocess.DEVNULL)
     try:
-        with open_node(client) as peer, TestClient(app) as api:
+        with open_node(client) as peer, TestClient(app, base_url="http://127.0.0.1") as api:
             pub = peer.publisher(keys.frames("stream-rig", "acc1"))
             k = 0
             for attempt in range(3):

@@ -44,7 +44,7 @@ def start(*args: str, log: Path) -> subprocess.Popen:
 
 def test_api_serves_https_only_with_the_plant_certificate(tmp_path: Path) -> None:
     files = write_credentials(tmp_path / "creds", ["api"])["api"]
-    port, token = free_port(), "s3cret-token-for-the-test"
+    port, token = free_port(), "s3cret-token-for-the-secured-demo-test"
     log = tmp_path / "api.log"
     p = start(
         "api",

@@ -39,6 +39,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="allow binding a non-loopback address without a token",
     )
     parser.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="also serve requests whose Host header names NAME (repeatable; the bound "
+        "address and the loopback names always are): the name users type, behind a proxy",
+    )
+    parser.add_argument(
+        "--max-body-bytes",
+        type=int,
+        default=64 * 1024,
+        metavar="N",
+        help="largest request body in bytes (default 65536; larger ones get 413)",
+    )
+    parser.add_argument(
         "--query-timeout",
         type=float,
         default=2.0,
@@ -163,6 +178,9 @@ def run(args: argparse.Namespace) -> int:
             allow_insecure=args.allow_insecure,
             query_timeout_s=args.query_timeout,
             cache_s=args.cache_s,
+            allowed_hosts=tuple(args.allowed_host),
+            max_body_bytes=args.max_body_bytes,
+            tls=tls is not None,
         )
         return serve(settings, transport_options(args, serve=False), tls)
     except InsecureBindError as exc:

@@ -8,6 +8,7 @@ into the repository). Nothing else on disk is reachable.
 from __future__ import annotations
 
 import importlib.util
+import math
 import re
 from importlib import resources
 from pathlib import Path
@@ -75,14 +76,22 @@ def build_router() -> APIRouter:
 
     @r.post("/login")
     async def login(request: Request, settings: SettingsDep) -> Response:
-        body = await request.body()
+        client = request.client.host if request.client else "unknown"
+        wait = request.app.state.login_limiter.allow(client)
+        if wait > 0:
+            return HTMLResponse(
+                _LOGIN.format(msg="<p>Too many attempts: wait a minute.</p>"),
+                status_code=429,
+                headers={"Retry-After": str(math.ceil(wait))},
+            )
+        body = await request.body()  # at most Settings.max_body_bytes (BodyLimit)
         token = parse_qs(body[:4096].decode("utf-8", "replace")).get("token", [""])[0]
         if settings.token is None:
             return RedirectResponse("/", status_code=303)
         if not token_matches(token, settings):
             return HTMLResponse(_LOGIN.format(msg="<p>Wrong token.</p>"), status_code=401)
         resp = RedirectResponse("/", status_code=303)
-        resp.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict")
+        resp.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict", secure=settings.tls)
         return resp
 
     @r.get("/static/{name}", dependencies=[Depends(require_token)])

@@ -26,9 +26,11 @@ from dashboard_api.models import (
     HealthThresholdsOut,
     IndicatorHealthOut,
     IsoZoneOut,
+    body_schema,
     finite,
     json_response,
     ns_to_datetime,
+    parse_body,
 )
 from dashboard_api.queries import machine_view, trend_page
 from dashboard_api.settings import Settings
@@ -205,9 +207,10 @@ def _health(client: MonitorClient, settings: Settings, machine: str, bearing: st
         504: {"model": ErrorOut, "description": "no monitor answered in time"},
     },
     summary="Restart a bearing's health (baseline, state and age), e.g. after a replacement",
+    openapi_extra=body_schema(HealthResetIn),
 )
 async def post_health_reset(
-    body: HealthResetIn,
+    request: Request,
     machine: MachineDep,
     bearing: BearingDep,
     client: ClientDep,
@@ -217,6 +220,9 @@ async def post_health_reset(
     next window; they log the reset (who, why) in their MCAP files. The answer lists each
     monitor's reply (``applied`` false with a message when it did not apply it).
     """
+    # The body is read here, after the token check of the router's dependencies: a body
+    # declared as a parameter would be read and parsed before any dependency runs.
+    body = parse_body(await request.body(), HealthResetIn)
     return await run_in_threadpool(_reset, client, settings, machine, bearing, body)
 
 
