@@ -342,6 +342,7 @@ def run_demo(opts: DemoOptions) -> int:
                 monitor_id,
                 "--status-interval",
                 "1",
+                "--allow-reset",
                 *transport["monitor"],
             ],
             run_dir / "monitor.log",

@@ -9,6 +9,13 @@ class ApiError(Exception):
     status: int = 400
 
 
+class Forbidden(ApiError):
+    """A command the monitors refuse to carry out (403): a health reset to monitors that do
+    not accept resets."""
+
+    status = 403
+
+
 class NotFound(ApiError):
     """An unknown machine, bearing, indicator or file (404)."""
 

@@ -23,6 +23,7 @@ from pydantic import ValidationError
 from schemas import keys
 from schemas.ids import is_machine_id, is_part_id
 from schemas.records import (
+    RESET_REFUSED,
     HealthReset,
     HealthResetReply,
     IndicatorRecord,
@@ -56,6 +57,12 @@ def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
 
 class MonitorReplyError(Exception):
     """A monitor answered a query with an error (its message is kept)."""
+
+
+class ResetRefused(MonitorReplyError):
+    """Every monitor that answered a health reset refused it: none accepts resets
+    (started without ``--allow-reset``; their error replies begin with
+    :data:`schemas.records.RESET_REFUSED`)."""
 
 
 @dataclass(frozen=True)
@@ -358,6 +365,8 @@ class MonitorClient:
 
         Raises
         ------
+        ResetRefused
+            If monitors answered, but only with refusals (none accepts resets).
         MonitorReplyError
             If monitors answered, but only with errors or malformed replies.
         """
@@ -376,6 +385,8 @@ class MonitorClient:
             except (ValidationError, ValueError):
                 errors.append(f"malformed health reset reply on {rkey}")
         if not out and errors:
+            if all(e.startswith(RESET_REFUSED) for e in errors):
+                raise ResetRefused("; ".join(errors))
             raise MonitorReplyError("; ".join(errors))
         return sorted(out, key=lambda r: r.monitor)
 

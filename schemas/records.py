@@ -183,6 +183,11 @@ class HealthReset(BaseModel):
     requested_ns: int = Field(ge=0, description="when it was asked, ns since the epoch")
 
 
+#: How a monitor's error reply to a :class:`HealthReset` begins when it does not accept resets
+#: (started without ``--allow-reset``); the API answers such a refusal with 403.
+RESET_REFUSED = "health reset refused"
+
+
 class HealthResetReply(BaseModel):
     """A monitor's answer to a :class:`HealthReset`."""
 

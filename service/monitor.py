@@ -46,6 +46,7 @@ from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
 from schemas.ids import MAX_ID_LENGTH, PART_ID_CHARS
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import (
+    RESET_REFUSED,
     BearingIndicators,
     HealthReset,
     HealthResetReply,
@@ -349,7 +350,12 @@ class MonitorCore:
             todo, self._resets = self._resets, []
         for req in todo:
             self.health.reset(req.bearing, req.age_at_start_h * 3600.0)
-            log.warning("health of bearing %s reset by %s: %s", req.bearing, req.by, req.reason)
+            log.warning(
+                "health of bearing %s reset (by %s, as claimed): %s",
+                req.bearing,
+                req.by,
+                req.reason,
+            )
             self.on_reset(req)
 
     def resume(self, health: MachineHealth) -> None:
@@ -661,6 +667,13 @@ class MonitorSettings:
         Rebuild the trend history from ``log_dir`` at start.
     compute_indicators : bool
         False: cut windows but do not analyse them (benchmarks of the ingest path).
+    allow_reset : bool
+        Apply the health resets asked on its health-reset key (``clearmon monitor
+        --allow-reset``). Off by default: the queryable then answers every reset with an error
+        reply that begins with :data:`schemas.records.RESET_REFUSED`, which the API turns into
+        403. Zenoh tells a queryable nothing authenticated about the querier, so in a plain
+        plant anyone on Zenoh could reset a bearing of a monitor that allows it; in a secured
+        plant the access control lets only the API send resets.
     """
 
     monitor_id: str = "monitor"
@@ -678,6 +691,7 @@ class MonitorSettings:
     history_max_points: int | None = DEFAULT_HISTORY_POINTS
     load_history: bool = True
     compute_indicators: bool = True
+    allow_reset: bool = False
 
     def frames_key(self, machine: str) -> str:
         """Key expression of the subscription."""
@@ -982,7 +996,12 @@ class Monitor:
         }
 
     def _reset_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
-        """A :class:`HealthReset` as the query's JSON payload."""
+        """A :class:`HealthReset` as the query's JSON payload; refused without ``allow_reset``."""
+        if not self.settings.allow_reset:
+            return False, (
+                f"{RESET_REFUSED}: monitor {self.settings.monitor_id} does not accept health "
+                "resets (start it with --allow-reset)"
+            )
         if not req.payload or len(req.payload) > 65536:
             return False, "a health reset needs a HealthReset JSON payload (at most 64 KiB)"
         try:
@@ -992,8 +1011,13 @@ class Monitor:
         return True, self.core.request_reset(reset).model_dump_json()
 
     def _log_reset(self, req: HealthReset) -> None:
-        """Worker thread: write the reset into the log, which then starts a new file."""
+        """Worker thread: write the reset into the log, which then starts a new file.
+
+        ``by`` is logged as ``by_claimed``: it is what the caller wrote, and Zenoh gives the
+        monitor no authenticated identity of the querier to check it against.
+        """
         data = {k: str(v) for k, v in req.model_dump().items()}
+        data["by_claimed"] = data.pop("by")
         data["monitor"] = self.settings.monitor_id
         data["applied_ns"] = str(time.time_ns())
         try:

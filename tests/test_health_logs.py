@@ -202,7 +202,7 @@ def test_the_running_monitor_answers_a_reset_query(tmp_path):
     from service.zenoh_io import loopback_options, open_node
 
     port = free_port()
-    settings = MonitorSettings(monitor_id="r1", log_dir=tmp_path)
+    settings = MonitorSettings(monitor_id="r1", log_dir=tmp_path, allow_reset=True)
     with (
         Monitor(MACHINE, loopback_options(port, serve=True), settings) as mon,
         open_node(loopback_options(port, serve=False)) as client,

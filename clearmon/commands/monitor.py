@@ -71,6 +71,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="trend points kept in memory per bearing, 76 bytes each (oldest dropped; default "
         "1000000; 0: no limit; the MCAP logs keep everything)",
     )
+    parser.add_argument(
+        "--allow-reset",
+        action="store_true",
+        help="apply health resets (the API's POST .../health/reset) sent to this monitor; "
+        "off by default: it refuses them (in a plain plant anyone on Zenoh can send one; in a "
+        "secured plant only the API may)",
+    )
     add_transport_arguments(parser)
 
 
@@ -95,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         rotate_s=args.rotate_s,
         queue_size=args.queue_size,
         history_max_points=args.history_max_points or None,
+        allow_reset=args.allow_reset,
     )
     if args.history_max_points < 0:
         print("clearmon monitor: --history-max-points must be >= 0", file=sys.stderr)

@@ -17,7 +17,7 @@ from starlette.concurrency import run_in_threadpool
 
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
-from dashboard_api.errors import NoAnswer, Unavailable
+from dashboard_api.errors import Forbidden, NoAnswer, Unavailable
 from dashboard_api.models import (
     ErrorOut,
     HealthOut,
@@ -34,7 +34,7 @@ from dashboard_api.models import (
 )
 from dashboard_api.queries import machine_view, trend_page
 from dashboard_api.settings import Settings
-from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
+from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError, ResetRefused
 from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
 from schemas.machine import HealthConfig
 from schemas.records import HealthReset, IndicatorRecord
@@ -202,6 +202,7 @@ def _health(client: MonitorClient, settings: Settings, machine: str, bearing: st
     response_model=HealthResetOut,
     responses={
         401: {"model": ErrorOut, "description": "missing or wrong token"},
+        403: {"model": ErrorOut, "description": "the monitors do not accept resets"},
         404: {"model": ErrorOut, "description": "unknown machine or bearing"},
         502: {"model": ErrorOut, "description": "the monitors answered only with errors"},
         504: {"model": ErrorOut, "description": "no monitor answered in time"},
@@ -240,7 +241,10 @@ def _reset(
         requested_ns=time.time_ns(),
     )
     log.info("health reset of %s/%s by %s: %s", machine, bearing, req.by, req.reason[:200])
-    replies = client.reset_health(req, timeout_s=settings.reset_timeout_s)
+    try:
+        replies = client.reset_health(req, timeout_s=settings.reset_timeout_s)
+    except ResetRefused as exc:
+        raise Forbidden(str(exc)[:2000]) from None
     if not replies:
         raise NoAnswer(
             f"no monitor of {machine!r} answered the health reset of {bearing!r} within "

@@ -23,16 +23,19 @@ monitor    out          put                              ``clearmon/M/*/frames``
 monitor    in           put                              ``clearmon/M/*/indicators``,
                                                          ``clearmon/M/@status/N``
 monitor    in           declare_queryable, reply         ``clearmon/M/*/trend``,
-                                                         ``clearmon/M/@monitor/N/info``
+                                                         ``clearmon/M/@monitor/N/info``,
+                                                         ``clearmon/M/@monitor/N/health_reset``
 monitor    out          query                            ``clearmon/*/*/trend``,
-                                                         ``clearmon/*/@monitor/*/info``
+                                                         ``clearmon/*/@monitor/*/info``,
+                                                         ``clearmon/M/@monitor/*/health_reset``
 monitor    in           liveliness_token                 ``clearmon/M/@alive/N``
 monitor    out          declare_subscriber               the API's subscriptions
 api        in           declare_subscriber               ``clearmon/*/*/indicators``,
                                                          ``clearmon/*/@status/*``
 api        out          put                              the same
 api        in           query                            ``clearmon/*/*/trend``,
-                                                         ``clearmon/*/@monitor/*/info``
+                                                         ``clearmon/*/@monitor/*/info``,
+                                                         ``clearmon/*/@monitor/*/health_reset``
 api        out          reply, declare_queryable         the same
 api        in           declare_liveliness_subscriber,   ``clearmon/*/@alive/*``
                         liveliness_query
@@ -42,7 +45,11 @@ router     both         everything                       ``clearmon/**`` (router
 =========  ===========  ===============================  ==================================
 
 Monitors receive queries on any machine's keys (the API asks ``clearmon/*/@monitor/*/info``
-and Zenoh routes the wildcard query as asked); they can answer only on their own keys.
+and Zenoh routes the wildcard query as asked); they can answer only on their own keys. The
+health reset is the one command: only the API may send it (``clearmon/M/@monitor/*/health_reset``,
+the key of :func:`schemas.keys.health_reset`), a monitor receives it for its own machine only and
+serves and answers it on its own key only; no other role may query it. A monitor still refuses it
+unless started with ``--allow-reset``.
 
 References
 ----------
@@ -95,6 +102,7 @@ def grants(ident: Identity) -> list[Grant]:
         ]
     api_subs = (keys.indicators("*", "*"), keys.status("*", "*"))
     queries = (keys.trend("*", "*"), keys.monitor_info("*", "*"))
+    resets = (keys.health_reset("*", "*"),)
     if ident.role == "monitor":
         assert m is not None
         return [
@@ -104,9 +112,9 @@ def grants(ident: Identity) -> list[Grant]:
             (
                 "ingress",
                 ("declare_queryable", "reply"),
-                (keys.trend(m, "*"), keys.monitor_info(m, n)),
+                (keys.trend(m, "*"), keys.monitor_info(m, n), keys.health_reset(m, n)),
             ),
-            ("egress", ("query",), queries),
+            ("egress", ("query",), (*queries, keys.health_reset(m, "*"))),
             ("ingress", ("liveliness_token",), (keys.alive(m, n),)),
             ("egress", ("declare_subscriber",), api_subs),
         ]
@@ -115,8 +123,8 @@ def grants(ident: Identity) -> list[Grant]:
         return [
             ("ingress", ("declare_subscriber",), api_subs),
             ("egress", ("put",), api_subs),
-            ("ingress", ("query",), queries),
-            ("egress", ("reply", "declare_queryable"), queries),
+            ("ingress", ("query",), (*queries, *resets)),
+            ("egress", ("reply", "declare_queryable"), (*queries, *resets)),
             ("ingress", ("declare_liveliness_subscriber", "liveliness_query"), alive),
             ("egress", ("liveliness_token",), alive),
         ]
