@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import threading
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -40,7 +41,13 @@ from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, Win
 from service.health import health_from_metadata
 from service.storage.errors import LogReadError
 from service.storage.frame_codec import decode_frame_message
-from service.storage.layout import META_MACHINE, META_SOFTWARE, is_frames_topic, is_indicators_topic
+from service.storage.layout import (
+    MAX_INVALID_MESSAGES,
+    META_MACHINE,
+    META_SOFTWARE,
+    is_frames_topic,
+    is_indicators_topic,
+)
 from service.storage.reader import (
     ScanResult,
     iter_records,
@@ -112,6 +119,12 @@ class AuditReport:
         Files read.
     truncated_files : list of str
         Files read only up to a cut (crash, full disk) with the reason.
+    refused_files : list of str
+        Files whose reading stopped on a record that breaks a rule of the readers (a limit,
+        a chunk that does not decompress to its declared size, a malformed record, too many
+        invalid messages), with the reason: the audit fails.
+    interrupted : bool
+        The audit was stopped (SIGINT/SIGTERM) before it read everything: it fails.
     frames, frames_invalid : int
         Logged frames read, and those that did not decode.
     records_logged : int
@@ -142,6 +155,8 @@ class AuditReport:
 
     files: int = 0
     truncated_files: list[str] = field(default_factory=list)
+    refused_files: list[str] = field(default_factory=list)
+    interrupted: bool = False
     frames: int = 0
     frames_invalid: int = 0
     records_logged: int = 0
@@ -168,8 +183,9 @@ class AuditReport:
     health_examples: list[str] = field(default_factory=list)
 
     def passed(self, strict: bool = False) -> bool:
-        """True when no value mismatches (and, if ``strict``, nothing is unverified/missing)."""
-        if self.mismatches or self.health_mismatches:
+        """True when no value mismatches, no file was refused and the audit ran to its end
+        (and, if ``strict``, nothing is unverified/missing)."""
+        if self.mismatches or self.health_mismatches or self.refused_files or self.interrupted:
             return False
         return not strict or (self.unverified == 0 and self.missing == 0)
 
@@ -182,7 +198,8 @@ class AuditReport:
         """A human-readable multi-line summary."""
         lines = [
             f"files read           {self.files}"
-            + (f" ({len(self.truncated_files)} cut short)" if self.truncated_files else ""),
+            + (f" ({len(self.truncated_files)} cut short)" if self.truncated_files else "")
+            + (f" ({len(self.refused_files)} refused)" if self.refused_files else ""),
             f"frames               {self.frames}"
             + (f" ({self.frames_invalid} invalid)" if self.frames_invalid else ""),
             f"windows recomputed   {self.windows}",
@@ -206,6 +223,10 @@ class AuditReport:
             )
         for path in self.truncated_files:
             lines.append(f"cut short: {path}")
+        for path in self.refused_files:
+            lines.append(f"REFUSED {path}")
+        if self.interrupted:
+            lines.append("INTERRUPTED before the end of the input")
         for m in self.examples:
             lines.append(f"MISMATCH {m}")
         for u in self.unverified_examples:
@@ -322,28 +343,31 @@ class _Auditor:
                 else:
                     self.recomputed[key] = rc
 
-    def frame(self, sess: _Session, data: bytes, publish_ns: int) -> None:
+    def frame(self, sess: _Session, data: bytes, publish_ns: int) -> bool:
+        """Decode and feed one logged frame; False if it is invalid."""
         rep = self.report
         try:
             lf = decode_frame_message(data, publish_ns)
             frame = decode_frame(lf.raw)
         except (ValueError, FrameError, UnicodeDecodeError) as exc:
             rep.frames_invalid += 1
-            logger.warning("invalid logged frame: %s", exc)
-            return
+            if rep.frames_invalid <= MAX_INVALID_MESSAGES:
+                logger.warning("invalid logged frame: %s", exc)
+            return False
         rep.frames += 1
         rep.frame_signal_s += frame.n_samples / frame.sample_rate_hz
         if (
             frame.machine != sess.machine.machine
             or sess.analyzer(frame.sensor, frame.sample_rate_hz) is None
         ):
-            return
+            return True
         now = publish_ns / 1e9
         if now >= sess.next_stale:
             sess.next_stale = now + _STALE_PERIOD_S
             for st in sess.streams.values():
                 self.windows(sess, st.flush_stale(now))
         self.windows(sess, sess.stream(frame.sensor).push(frame, now))
+        return True
 
     def close_session(self, sess: _Session) -> None:
         for st in sess.streams.values():
@@ -426,7 +450,9 @@ class _Auditor:
         return rep
 
 
-def _audit_health(path: Path, machine: MachineConfig, rep: AuditReport) -> None:
+def _audit_health(
+    path: Path, machine: MachineConfig, rep: AuditReport, stop: threading.Event | None = None
+) -> None:
     """Recompute the file's health answers from its starting state and its records."""
     try:
         mh = health_from_metadata(machine, read_metadata(path))
@@ -436,7 +462,7 @@ def _audit_health(path: Path, machine: MachineConfig, rep: AuditReport) -> None:
         return
     if mh is None:
         return  # written before health was logged
-    for recs, h in mh.replay(iter_records(path)):
+    for recs, h in mh.replay(iter_records(path, stop=stop)):
         for r in recs:
             rep.health_compared += 1
             if r.health == h:
@@ -459,6 +485,7 @@ def _session_key(meta: dict[str, dict[str, str]], path: Path) -> tuple[str, str]
 def audit(
     path_or_dir: str | os.PathLike[str],
     tolerance: float = DEFAULT_TOLERANCE,
+    stop: threading.Event | None = None,
 ) -> AuditReport:
     """Recompute every logged indicator from the logged frames and compare.
 
@@ -469,10 +496,14 @@ def audit(
         whole directory of a session to verify windows that span a file rotation.
     tolerance : float
         Relative tolerance of the comparison (>= 0).
+    stop : threading.Event, optional
+        Checked before every record: when set, the audit stops (``interrupted``: it fails).
 
     Returns
     -------
     AuditReport
+        A file whose reading stops on a record that breaks a rule of the readers is listed
+        in ``refused_files`` and fails the audit (a file cut short by a crash does not).
 
     Raises
     ------
@@ -499,23 +530,48 @@ def audit(
         except (LogReadError, SchemaError) as exc:
             raise AuditInputError(f"{p}: cannot audit: {exc}") from None
     aud = _Auditor(tolerance)
+    logger.info("auditing %d file(s) of %s", len(files), path_or_dir)
     for _key, paths in groups.items():
         machine, params = configs[paths[0]]
         sess = _Session(machine, params)
         for p in paths:
+            if stop is not None and stop.is_set():
+                break
             res = ScanResult(p)
             aud.report.files += 1
-            for ch, msg in scan_file(p, res):  # type: ignore[misc]
+            invalid = 0
+            items = scan_file(p, res, stop=stop)
+            for ch, msg in items:  # type: ignore[misc]
                 if is_frames_topic(ch.topic):
-                    aud.frame(sess, msg.data, msg.publish_time)
+                    ok = aud.frame(sess, msg.data, msg.publish_time)
                 elif is_indicators_topic(ch.topic):
                     try:
                         aud.record(decode_record_message(msg.data))
+                        ok = True
                     except ValueError as exc:
-                        logger.warning("%s: invalid logged record: %s", p, exc)
-            if not res.complete:
+                        ok = False
+                        if invalid < MAX_INVALID_MESSAGES:
+                            logger.warning("%s: invalid logged record: %s", p, exc)
+                else:
+                    continue
+                invalid += not ok
+                if invalid > MAX_INVALID_MESSAGES:
+                    items.close()  # type: ignore[attr-defined]
+                    res.refuse(
+                        f"more than {MAX_INVALID_MESSAGES} invalid messages (MAX_INVALID_MESSAGES)"
+                    )
+                    break
+            if res.stopped:
+                break
+            if res.corrupt:
+                aud.report.refused_files.append(f"{p}: {res.error}")
+                logger.error("%s: refused: %s", p, res.error)
+            elif not res.complete:
                 aud.report.truncated_files.append(f"{p} ({res.error})")
-            _audit_health(p, machine, aud.report)
+            _audit_health(p, machine, aud.report, stop)
+        if stop is not None and stop.is_set():
+            aud.report.interrupted = True
+            break
         aud.close_session(sess)
     rep = aud.finish()
     rep.elapsed_s = time.perf_counter() - t0

@@ -182,6 +182,8 @@ def replay_frames(
         st.last_start_ns = (
             lf.start_ns if st.last_start_ns is None else max(st.last_start_ns, lf.start_ns)
         )
+    if stop is not None and stop.is_set():
+        st.stopped = True
     st.elapsed_s = time.monotonic() - t0
     return st
 
@@ -221,11 +223,13 @@ def replay_log(
     sensors : set of str, optional
         Only these sensors.
     stop : threading.Event, optional
-        Set to stop early.
+        Set to stop early: checked before every record read and every frame published.
 
     Returns
     -------
     ReplayStats
+        ``files`` holds one :class:`ScanResult` per file: a file refused (``corrupt``) was
+        replayed up to the record that broke a rule of the readers.
 
     Raises
     ------
@@ -235,7 +239,8 @@ def replay_log(
         If a file is not MCAP.
     """
     st = ReplayStats()
-    frames = iter_frames(path_or_dir, st.files)
+    logger.info("replaying %s", path_or_dir)
+    frames = iter_frames(path_or_dir, st.files, stop)
     replay_frames(
         frames,
         node,

@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Replay; exit 2 on unreadable input or bad flags, 130 when interrupted."""
+    """Replay; exit 2 on unreadable input, a refused file or bad flags, 130 when interrupted."""
     import time
 
     from service.replay import parse_rate, replay_log
@@ -90,10 +90,15 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    cut = [r for r in st.files if not r.complete]
+    refused = [r for r in st.files if r.corrupt]
+    cut = [r for r in st.files if not r.complete and not r.corrupt and not r.stopped]
+    for r in refused:
+        print(f"clearmon replay: refused {r.path}: {r.error}", file=sys.stderr)
     print(
         f"replayed {st.frames} frames ({st.bytes / 1e6:.1f} MB, {st.signal_span_s:.1f} s of "
         f"signal) from {len(st.files)} file(s) in {st.elapsed_s:.2f} s"
         + (f"; {len(cut)} file(s) cut short, read up to their last complete chunk" if cut else "")
     )
-    return 130 if st.stopped else 0
+    if st.stopped:
+        return 130
+    return 2 if refused else 0

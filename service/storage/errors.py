@@ -13,3 +13,8 @@ class LogReadError(StorageError):
 
 class FrameMessageError(StorageError, ValueError):
     """A ``clearmon.Frame`` message is malformed (a ``ValueError`` too, as decoders raise)."""
+
+
+class CorruptLogError(StorageError):
+    """A log file holds a record that breaks a rule of the readers (a limit, a chunk that does
+    not decompress to its declared size, a record a chunk may not hold): reading stops."""

@@ -8,12 +8,28 @@ the metadata record names, the schema names, the topics and the recovery file su
 
 from __future__ import annotations
 
+from schemas.frames import MAX_FRAME_BYTES
+
 #: MCAP magic bytes, at the start and at the end of a complete file.
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Length of the footer record's body: summary_start u64, summary_offset_start u64, crc u32.
 FOOTER_BODY_BYTES = 8 + 8 + 4
 #: Largest MCAP record any reader accepts (bytes): a chunk is ~1 MiB, a frame at most 16 MiB.
 MAX_RECORD_BYTES = 256 * 1024 * 1024
+#: Largest uncompressed size a chunk may declare (bytes), checked before it is decompressed;
+#: decompression then stops at the declared size, so a chunk never expands beyond this. The
+#: writer closes a chunk once it exceeds ``chunk_size`` (default 1 MiB, at most
+#: :data:`MAX_WRITER_CHUNK_BYTES`) and a chunk holds at most one message past that size (a
+#: frame message, at most :data:`MAX_FRAME_MESSAGE_BYTES`): 32 + 16 MiB, with margin 64 MiB.
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+#: Largest ``chunk_size`` the writer accepts (bytes of uncompressed records).
+MAX_WRITER_CHUNK_BYTES = 32 * 1024 * 1024
+#: Largest logged frame message read (bytes): the frame limit of ``schemas.frames``
+#: (``MAX_FRAME_BYTES``, 16 MiB) plus the message's own fields (ids, numbers: < 4 KiB).
+MAX_FRAME_MESSAGE_BYTES = MAX_FRAME_BYTES + 4096
+#: Messages of one file that may fail to decode before the file is refused as corrupt (the
+#: writer never writes one; a crafted file of tiny invalid messages would flood the log).
+MAX_INVALID_MESSAGES = 100
 
 #: Names of the metadata records written at the start of every file.
 META_MACHINE = "clearmon.machine"

@@ -23,23 +23,28 @@ import json
 import logging
 import os
 import struct
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap.exceptions import RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from pydantic import ValidationError
 
 from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
-from service.storage.errors import LogReadError
+from service.storage.chunks import iter_chunk_records
+from service.storage.errors import CorruptLogError, LogReadError
 from service.storage.frame_codec import LoggedFrame, decode_frame_message
 from service.storage.layout import (
     FOOTER_BODY_BYTES,
+    MAX_FRAME_MESSAGE_BYTES,
+    MAX_INVALID_MESSAGES,
     MAX_RECORD_BYTES,
     MCAP_MAGIC,
     META_MACHINE,
@@ -67,6 +72,12 @@ class ScanResult:
         The footer was reached (the file was closed properly).
     error : str or None
         Why reading stopped early (``None`` when complete).
+    corrupt : bool
+        Reading stopped on a record that breaks a rule (a limit, a chunk that does not
+        decompress to its declared size, a malformed record) rather than at the end of a
+        file cut short: the file was refused from there on, ``error`` says why.
+    stopped : bool
+        Reading was interrupted (the caller's stop event).
     metadata : dict
         Metadata records read so far, by name.
     """
@@ -75,11 +86,22 @@ class ScanResult:
     messages: int = 0
     complete: bool = False
     error: str | None = None
+    corrupt: bool = False
+    stopped: bool = False
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def refuse(self, reason: str) -> None:
+        """Record that reading stopped on a record that breaks a rule (``corrupt``)."""
+        self.error = reason
+        self.corrupt = True
 
 
 #: What :func:`scan_file` yields: a Schema, Channel, Metadata, or (Channel, Message).
 ScanItem = Schema | Channel | Metadata | tuple[Channel, Message]
+
+
+def _reason(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 def scan_file(
@@ -88,8 +110,15 @@ def scan_file(
     *,
     topic_filter: Callable[[str], bool] | None = None,
     raw_records: bool = False,
+    stop: threading.Event | None = None,
 ) -> Iterator[ScanItem]:
     """Read a file's records in order, stopping quietly at a truncated or corrupt tail.
+
+    Chunks are opened by :func:`service.storage.chunks.iter_chunk_records` (declared size at
+    most ``MAX_CHUNK_BYTES``, decompression capped at the declared size), and a message on a
+    frames topic longer than ``MAX_FRAME_MESSAGE_BYTES`` stops the read: memory stays bounded
+    whatever the file claims. Where reading stops is reported in ``result``: at the end of a
+    file cut short (``error`` set), or on a record that breaks a rule (``corrupt`` too).
 
     Parameters
     ----------
@@ -101,6 +130,8 @@ def scan_file(
         Only messages whose channel topic passes are yielded.
     raw_records : bool
         Also yield Schema, Channel and Metadata records (for rewriting a file).
+    stop : threading.Event, optional
+        Checked before every record: when set, reading stops (``result.stopped``).
 
     Yields
     ------
@@ -122,24 +153,47 @@ def scan_file(
         head = fh.read(len(MCAP_MAGIC))
         if head != MCAP_MAGIC:
             raise LogReadError(f"{p}: not an MCAP file (magic {head[:8]!r})")
+        size = os.fstat(fh.fileno()).st_size
         fh.seek(0)
-        reader = StreamReader(fh, record_size_limit=MAX_RECORD_BYTES)
+        reader = StreamReader(fh, emit_chunks=True, record_size_limit=MAX_RECORD_BYTES)
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         records = reader.records
+        inner: Iterator[Any] = iter(())
         while True:
+            if stop is not None and stop.is_set():
+                res.stopped = True
+                res.error = "interrupted"
+                break
             try:
-                rec = next(records)
+                rec = next(inner, None)
+                if rec is None:
+                    rec = next(records)
+                    if isinstance(rec, Chunk):
+                        inner = iter_chunk_records(rec)
+                        continue
             except StopIteration:
                 res.complete = True
                 break
-            except Exception as exc:  # truncated tail: EndOfFile, zstd, struct errors...
-                res.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            except (CorruptLogError, RecordLengthLimitExceeded) as exc:
+                res.refuse(str(exc) if isinstance(exc, CorruptLogError) else _reason(exc))
+                break
+            except Exception as exc:  # EndOfFile, struct errors...: cut tail, or corrupt
+                res.error = _reason(exc)
+                # a file cut short fails where its data ends; anything earlier is corruption
+                res.corrupt = isinstance(exc, MemoryError) or fh.tell() < size
                 break
             if isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)
                 if ch is None:
-                    res.error = f"message on unknown channel {rec.channel_id}"
+                    res.refuse(f"message on unknown channel {rec.channel_id}")
+                    break
+                if is_frames_topic(ch.topic) and len(rec.data) > MAX_FRAME_MESSAGE_BYTES:
+                    res.refuse(
+                        f"frame message of {len(rec.data)} bytes on {ch.topic}, over the limit "
+                        f"of {MAX_FRAME_MESSAGE_BYTES} bytes (MAX_FRAME_MESSAGE_BYTES: the 16 MiB "
+                        "frame limit plus the message's fields)"
+                    )
                     break
                 if topic_filter is not None and not topic_filter(ch.topic):
                     continue
@@ -161,7 +215,9 @@ def scan_file(
                     yield rec
     finally:
         fh.close()
-    if res.error is not None:
+    if res.corrupt:
+        logger.warning("%s: read %d messages, refused the rest: %s", p, res.messages, res.error)
+    elif res.error is not None:
         logger.debug("%s: read %d messages, stopped early: %s", p, res.messages, res.error)
 
 
@@ -231,23 +287,40 @@ def _iter_decoded(
     topic_filter: Callable[[str], bool],
     decode: Callable[[Any], Any],
     what: str,
+    stop: threading.Event | None = None,
 ) -> Iterator[Any]:
     """Decode the messages of the channels ``topic_filter`` accepts, file by file, skipping
-    (with a warning) those that do not decode."""
+    (with a warning) those that do not decode; a file with more than
+    ``MAX_INVALID_MESSAGES`` of them is refused from there on (``corrupt``)."""
     for path in log_files(path_or_dir):
+        if stop is not None and stop.is_set():
+            return
         res = ScanResult(path)
         if results is not None:
             results.append(res)
-        for ch, msg in scan_file(path, res, topic_filter=topic_filter):  # type: ignore[misc]
+        invalid = 0
+        items = scan_file(path, res, topic_filter=topic_filter, stop=stop)
+        for ch, msg in items:  # type: ignore[misc]
             try:
-                yield decode(msg)
+                value = decode(msg)
             except (ValidationError, ValueError, UnicodeDecodeError) as exc:
-                logger.warning("%s: %s: invalid %s: %s", path, ch.topic, what, exc)
+                invalid += 1
+                if invalid <= MAX_INVALID_MESSAGES:
+                    logger.warning("%s: %s: invalid %s: %s", path, ch.topic, what, exc)
+                    continue
+                items.close()  # type: ignore[attr-defined]
+                res.refuse(
+                    f"more than {MAX_INVALID_MESSAGES} invalid {what}s (MAX_INVALID_MESSAGES)"
+                )
+                logger.warning("%s: refused the rest: %s", path, res.error)
+                break
+            yield value
 
 
 def iter_frames(
     path_or_dir: str | os.PathLike[str],
     results: list[ScanResult] | None = None,
+    stop: threading.Event | None = None,
 ) -> Iterator[LoggedFrame]:
     """Every raw frame of a file or directory, in file order.
 
@@ -257,6 +330,8 @@ def iter_frames(
         One MCAP file or a directory of them.
     results : list, optional
         Receives one :class:`ScanResult` per file (integrity report).
+    stop : threading.Event, optional
+        Checked before every record: when set, reading stops.
 
     Yields
     ------
@@ -268,12 +343,14 @@ def iter_frames(
         is_frames_topic,
         lambda msg: decode_frame_message(msg.data, msg.publish_time),
         "frame message",
+        stop,
     )
 
 
 def iter_records(
     path_or_dir: str | os.PathLike[str],
     results: list[ScanResult] | None = None,
+    stop: threading.Event | None = None,
 ) -> Iterator[IndicatorRecord]:
     """Every indicator record of a file or directory, in file order (duplicates kept).
 
@@ -283,6 +360,8 @@ def iter_records(
         One MCAP file or a directory of them.
     results : list, optional
         Receives one :class:`ScanResult` per file (integrity report).
+    stop : threading.Event, optional
+        Checked before every record: when set, reading stops.
 
     Yields
     ------
@@ -294,6 +373,7 @@ def iter_records(
         is_indicators_topic,
         lambda msg: decode_record_message(msg.data),
         "indicator record",
+        stop,
     )
 
 
@@ -332,6 +412,10 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
             try:
                 fh.seek(0)
                 seeking = SeekingReader(fh, record_size_limit=MAX_RECORD_BYTES)
+                # without a summary the library falls back to a reader that decompresses every
+                # chunk without limits: scan below instead
+                if seeking.get_summary() is None:
+                    raise LogReadError("no summary section")
                 for meta in seeking.iter_metadata():
                     out[meta.name] = dict(meta.metadata)
                 return out

@@ -14,6 +14,7 @@ from typing import IO
 from mcap.writer import CompressionType, Writer
 
 from schemas.version import software_version
+from service.storage.layout import MAX_WRITER_CHUNK_BYTES
 
 #: Chunk compressions by option name.
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
@@ -35,7 +36,9 @@ def start_writer(
     stream : binary file object
         Where the file goes; written sequentially. Not closed by the writer.
     chunk_size : int
-        A chunk is closed once its uncompressed records exceed this many bytes.
+        A chunk is closed once its uncompressed records exceed this many bytes; larger values
+        are taken as ``MAX_WRITER_CHUNK_BYTES`` (32 MiB), so that every chunk stays under the
+        readers' ``MAX_CHUNK_BYTES``.
     compression : {"zstd", "none"}
         Chunk compression.
     note : str
@@ -54,6 +57,8 @@ def start_writer(
         raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1 byte, got {chunk_size}")
+    # the readers refuse chunks over MAX_CHUNK_BYTES: a chunk closes at this size at the latest
+    chunk_size = min(chunk_size, MAX_WRITER_CHUNK_BYTES)
     writer = Writer(stream, chunk_size=int(chunk_size), compression=COMPRESSIONS[compression])
     writer.start(profile="", library=f"clearmon/{software_version()}{note}")
     return writer
