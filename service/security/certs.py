@@ -16,6 +16,12 @@ Certificates carry both TLS usages (server and client), so one identity may list
 connect, and subject alternative names for the hosts it is reached at (default
 ``localhost`` and ``127.0.0.1``). Issuing again into the same directory reuses the CA and the
 existing passwords, and replaces the named certificates (rotation, ``docs/deploy.md``).
+
+The directory must be the user's alone (mode 0700, not a symbolic link): one that others may
+read or write is refused, since they could read the keys or plant a file or link where a key
+is about to be written. Every file is written to a temporary file created exclusively
+(``O_CREAT | O_EXCL | O_NOFOLLOW``) with its final mode, relative to the opened directory, then
+renamed over the old one.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import logging
 import os
 import re
 import secrets
+import stat
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -114,16 +121,79 @@ def identity_files(directory: str | Path, name: str) -> IdentityFiles:
     )
 
 
-def _write(path: Path, data: bytes, mode: int) -> None:
-    """Write ``data`` to ``path`` with permissions ``mode`` from the start (no readable gap)."""
-    tmp = path.with_name(path.name + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, mode)
+def _open_directory(d: Path) -> int:
+    """Open (creating it 0700 if missing) a credentials directory that only its owner reaches.
+
+    Returns a file descriptor of the directory: every file is then created relative to it, so
+    the checked directory is the one written, even if its path is swapped meanwhile.
+
+    Raises
+    ------
+    CredentialsError
+        If ``d`` is a symbolic link or not a directory, belongs to another user, or has any
+        group or other permission bit (others could read the keys or plant files).
+    """
+    rule = "a credentials directory must be a directory of yours with mode 0700"
     try:
-        os.write(fd, data)
-    finally:
+        d.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.mkdir(d, 0o700)
+            log.info("created the credentials directory %s (mode 0700)", d)
+        except FileExistsError:
+            pass
+        fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError as exc:
+        if os.path.islink(d):
+            raise CredentialsError(
+                f"{d}: is a symbolic link: refused ({rule}, not a link)"
+            ) from None
+        raise CredentialsError(
+            f"{d}: cannot open the credentials directory ({rule}): {exc}"
+        ) from None
+    st = os.fstat(fd)
+    problem = None
+    if st.st_uid != os.geteuid():
+        problem = f"belongs to uid {st.st_uid}, not to this user (uid {os.geteuid()})"
+    elif stat.S_IMODE(st.st_mode) & 0o077:
+        problem = (
+            f"has mode {stat.S_IMODE(st.st_mode):04o}: group or others may read or write it "
+            f"(chmod 700 {d}, after checking nobody else planted files in it)"
+        )
+    if problem is not None:
         os.close(fd)
-    os.chmod(tmp, mode)
-    os.replace(tmp, path)
+        raise CredentialsError(f"{d}: {problem}: refused ({rule})")
+    return fd
+
+
+def _write(directory_fd: int, path: Path, data: bytes, mode: int) -> None:
+    """Write ``data`` to ``path`` (a file of the open directory) with permissions ``mode`` from
+    the start: a temporary file created exclusively, never through a link, then renamed.
+
+    A ``NAME.tmp`` already there (a crash, or a planted file or link) is removed (the link,
+    never its target) and the temporary file created anew.
+    """
+    name, tmp = path.name, path.name + ".tmp"
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    try:
+        fd = os.open(tmp, flags, mode, dir_fd=directory_fd)
+    except FileExistsError:
+        log.warning(
+            "%s: removing a stale temporary file (not followed if a link)", path.parent / tmp
+        )
+        os.unlink(tmp, dir_fd=directory_fd)
+        fd = os.open(tmp, flags, mode, dir_fd=directory_fd)
+    try:
+        os.fchmod(fd, mode)  # the umask may have removed bits; never added any
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.fsync(fd)
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp, dir_fd=directory_fd)
+        raise
+    os.close(fd)
+    os.replace(tmp, name, src_dir_fd=directory_fd, dst_dir_fd=directory_fd)
 
 
 def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
@@ -305,7 +375,8 @@ def write_credentials(
     Parameters
     ----------
     directory : str or Path
-        Credentials directory (created with mode 0700 if missing).
+        Credentials directory: created with mode 0700 if missing; an existing one must be a
+        directory (not a symbolic link) of this user with no group or other permission bit.
     names : sequence of str
         Identities to issue; their certificates are replaced if present, their passwords kept.
     hosts : sequence of str
@@ -321,7 +392,8 @@ def write_credentials(
     Raises
     ------
     CredentialsError
-        No names, a duplicate or invalid name, an invalid host, or a broken CA in the directory.
+        No names, a duplicate or invalid name, an invalid host, a broken CA in the directory,
+        or a directory that others may reach (a link, another owner, group or other bits).
     """
     if not names:
         raise CredentialsError("give at least one identity name")
@@ -331,22 +403,26 @@ def write_credentials(
         check_name(n)
     _san(hosts)  # validate before writing anything
     d = Path(directory)
-    d.mkdir(mode=0o700, parents=True, exist_ok=True)
-    if (d / "ca.key").exists() or (d / "ca.pem").exists():
-        ca_key, ca_cert = load_ca(d)
-        log.info("reusing the CA of %s", d)
-    else:
-        ca_key, ca_cert = issue_ca()
-        _write(d / "ca.key", _key_pem(ca_key), 0o600)
-        _write(d / "ca.pem", ca_cert.public_bytes(serialization.Encoding.PEM), 0o644)
-        log.info("new CA in %s", d)
-    out = {}
-    for n in names:
-        files = identity_files(d, n)
-        key, cert = issue_certificate(ca_key, ca_cert, n, hosts, days=days)
-        _write(files.key, _key_pem(key), 0o600)
-        _write(files.certificate, cert.public_bytes(serialization.Encoding.PEM), 0o644)
-        if not files.password.exists():
-            _write(files.password, (secrets.token_urlsafe(PASSWORD_BYTES) + "\n").encode(), 0o600)
-        out[n] = files
+    dfd = _open_directory(d)
+    try:
+        if (d / "ca.key").exists() or (d / "ca.pem").exists():
+            ca_key, ca_cert = load_ca(d)
+            log.info("reusing the CA of %s", d)
+        else:
+            ca_key, ca_cert = issue_ca()
+            _write(dfd, d / "ca.key", _key_pem(ca_key), 0o600)
+            _write(dfd, d / "ca.pem", ca_cert.public_bytes(serialization.Encoding.PEM), 0o644)
+            log.info("new CA in %s", d)
+        out = {}
+        for n in names:
+            files = identity_files(d, n)
+            key, cert = issue_certificate(ca_key, ca_cert, n, hosts, days=days)
+            _write(dfd, files.key, _key_pem(key), 0o600)
+            _write(dfd, files.certificate, cert.public_bytes(serialization.Encoding.PEM), 0o644)
+            if not files.password.exists():
+                password = (secrets.token_urlsafe(PASSWORD_BYTES) + "\n").encode()
+                _write(dfd, files.password, password, 0o600)
+            out[n] = files
+    finally:
+        os.close(dfd)
     return out
