@@ -17,6 +17,7 @@ from clearmon import __version__
 #: Subcommand modules, in the order ``clearmon --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "analyze",
+    "diagnose",
     "evaluate",
     "synth",
     "physics",
@@ -24,7 +25,9 @@ COMMAND_MODULES: tuple[str, ...] = (
     "monitor",
     "replay",
     "audit",
+    "historian",
     "api",
+    "notify",
     "demo",
     "deploy",
     "bench",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
@@ -72,6 +73,81 @@ def _sensor_columns(
     return cols
 
 
+@dataclass(frozen=True)
+class SensorRecord:
+    """One sensor column of one record, with the sample rate and speed it is analysed at.
+
+    ``fs_hz``: the ``fs_hz`` override, else the file's, else the sensor's configured rate;
+    ``rpm``: the override, else the file's, else None (the machine's reference speed).
+    """
+
+    record: RawRecord
+    sensor: str
+    column: int
+    fs_hz: float
+    rpm: float | None
+
+
+def _records_columns(
+    paths: Iterable[str],
+    machine: MachineConfig,
+    *,
+    sensor: str | None = None,
+    channel: int | None = None,
+    fs_hz: float | None = None,
+    rpm: float | None = None,
+) -> Iterator[tuple[RawRecord, list[SensorRecord]]]:
+    """Every record of ``paths`` with the sensor columns to analyse in it (in file order)."""
+    if sensor is not None:
+        machine.sensor(sensor)  # KeyError early
+    for path in paths:
+        for rec in read_path(path):
+            cols = [
+                SensorRecord(
+                    rec,
+                    sid,
+                    col,
+                    float(fs_hz or rec.fs_hz or machine.sensor(sid).sample_rate_hz),
+                    rpm if rpm is not None else rec.rpm,
+                )
+                for sid, col in _sensor_columns(machine, rec, sensor, channel)
+            ]
+            yield rec, cols
+
+
+def sensor_records(
+    paths: Iterable[str],
+    machine: MachineConfig,
+    *,
+    sensor: str | None = None,
+    channel: int | None = None,
+    fs_hz: float | None = None,
+    rpm: float | None = None,
+) -> Iterator[SensorRecord]:
+    """The sensor columns of every record of ``paths``, as :func:`analyze_paths` reads them.
+
+    Parameters
+    ----------
+    paths : iterable of str
+        Files or directories (see :mod:`service.readers`).
+    machine : MachineConfig
+        The machine the recordings come from.
+    sensor, channel, fs_hz, rpm
+        As for :func:`analyze_paths`.
+
+    Raises
+    ------
+    ReaderError
+        For unreadable input.
+    KeyError
+        For an unknown sensor.
+    """
+    for _rec, cols in _records_columns(
+        paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm
+    ):
+        yield from cols
+
+
 def analyze_paths(
     paths: Iterable[str],
     machine: MachineConfig,
@@ -116,70 +192,68 @@ def analyze_paths(
     KeyError
         For an unknown sensor.
     """
-    if sensor is not None:
-        machine.sensor(sensor)  # KeyError early
     analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
     plans: dict[tuple[str, float], BearingPlan] = {}  # shared by the sensors' analyzers
     health = MachineHealth(machine, priors) if with_health else None
     clock = _RunClock()
-    for path in paths:
-        for rec in read_path(path):
-            per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
-            for sid, col in _sensor_columns(machine, rec, sensor, channel):
-                fs = fs_hz or rec.fs_hz or machine.sensor(sid).sample_rate_hz
-                key = (sid, fs)
-                if key not in analyzers:
-                    analyzers[key] = WindowAnalyzer(machine, sid, fs, plans)
-                use_rpm = rpm if rpm is not None else rec.rpm
-                results = analyze_array(
-                    rec.data[:, col],
-                    fs,
-                    machine,
-                    sid,
-                    rpm=use_rpm,
-                    start_ns=rec.start_ns,
-                    analyzer=analyzers[key],
-                )
-                per_sensor.append((sid, col, fs, results))
-            t_rec = clock.record_start_s(rec)
-            # the windows of every sensor at the same offset in the record, in time order
-            groups: dict[float, list[tuple[str, int, float, WindowResult]]] = {}
-            for sid, col, fs, results in per_sensor:
-                for w in results:
-                    groups.setdefault(round(w.window_start_s, 6), []).append((sid, col, fs, w))
-            for offset in sorted(groups):
-                members = groups[offset]
-                run_time = round(t_rec + offset, 6)
-                healths: dict[str, dict[str, Any]] = {}
-                if health is not None:
-                    faults: dict[str, str | None] = {}
-                    for sid, col, fs, w in members:
-                        i0 = round(w.window_start_s * fs)
-                        faults[sid] = signal_fault(rec.data[i0 : i0 + w.n_samples, col])
-                    for b in {b for _, _, _, w in members for b in w.bearings}:
-                        inds = {sid: w.bearings[b] for sid, _, _, w in members if b in w.bearings}
-                        watching = {s: faults[s] for s in inds}
-                        h = health.update(b, run_time, inds, watching, members[0][3].rpm)
-                        healths[b] = h.model_dump()
-                for sid, _col, _fs, w in members:
-                    row: dict[str, Any] = {
-                        "source": rec.source,
-                        "sensor": sid,
-                        "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
-                        "run_time_s": run_time,
-                        "window_s": round(w.window_s, 6),
-                        "time": iso_utc(w.start_ns),
-                        "rpm": w.rpm,
-                        "bearings": {
-                            b: {
-                                **v.model_dump(),
-                                **({"health": healths[b]} if b in healths else {}),
-                            }
-                            for b, v in w.bearings.items()
-                        },
-                    }
-                    yield row
-            clock.advance(rec, per_sensor)
+    for rec, columns in _records_columns(
+        paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm
+    ):
+        per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
+        for sc in columns:
+            sid, col, fs = sc.sensor, sc.column, sc.fs_hz
+            key = (sid, fs)
+            if key not in analyzers:
+                analyzers[key] = WindowAnalyzer(machine, sid, fs, plans)
+            results = analyze_array(
+                rec.data[:, col],
+                fs,
+                machine,
+                sid,
+                rpm=sc.rpm,
+                start_ns=rec.start_ns,
+                analyzer=analyzers[key],
+            )
+            per_sensor.append((sid, col, fs, results))
+        t_rec = clock.record_start_s(rec)
+        # the windows of every sensor at the same offset in the record, in time order
+        groups: dict[float, list[tuple[str, int, float, WindowResult]]] = {}
+        for sid, col, fs, results in per_sensor:
+            for w in results:
+                groups.setdefault(round(w.window_start_s, 6), []).append((sid, col, fs, w))
+        for offset in sorted(groups):
+            members = groups[offset]
+            run_time = round(t_rec + offset, 6)
+            healths: dict[str, dict[str, Any]] = {}
+            if health is not None:
+                faults: dict[str, str | None] = {}
+                for sid, col, fs, w in members:
+                    i0 = round(w.window_start_s * fs)
+                    faults[sid] = signal_fault(rec.data[i0 : i0 + w.n_samples, col])
+                for b in {b for _, _, _, w in members for b in w.bearings}:
+                    inds = {sid: w.bearings[b] for sid, _, _, w in members if b in w.bearings}
+                    watching = {s: faults[s] for s in inds}
+                    h = health.update(b, run_time, inds, watching, members[0][3].rpm)
+                    healths[b] = h.model_dump()
+            for sid, _col, _fs, w in members:
+                row: dict[str, Any] = {
+                    "source": rec.source,
+                    "sensor": sid,
+                    "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
+                    "run_time_s": run_time,
+                    "window_s": round(w.window_s, 6),
+                    "time": iso_utc(w.start_ns),
+                    "rpm": w.rpm,
+                    "bearings": {
+                        b: {
+                            **v.model_dump(),
+                            **({"health": healths[b]} if b in healths else {}),
+                        }
+                        for b, v in w.bearings.items()
+                    },
+                }
+                yield row
+        clock.advance(rec, per_sensor)
 
 
 class _RunClock:
