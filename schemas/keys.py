@@ -12,6 +12,12 @@
 ``clearmon/<machine>/@monitor/<monitor>/info``  queryable: the machine config (TOML) and the
                                                 monitor's algorithm parameters
 ``clearmon/<machine>/@alive/<monitor>``         liveliness token held while a monitor runs
+``clearmon/@notify/<notifier>/alarms``          queryable of a notifier: its alarms and journal
+                                                (:class:`~schemas.alarms.AlarmList`)
+``clearmon/@notify/<notifier>/ack``, ``/shelve`` queryables: an
+                                                :class:`~schemas.alarms.AlarmCommand` payload,
+                                                :class:`~schemas.alarms.AlarmCommandReply`
+``clearmon/@notify/<notifier>/@alive``          liveliness token held while a notifier runs
 ==============================================  =============================================
 
 ``clearmon/<machine>/@monitor/<monitor>/health_reset`` (:func:`health_reset`) is a queryable
@@ -60,6 +66,26 @@ def alive(machine: str = "*", monitor: str = "*") -> str:
 def health_reset(machine: str, monitor: str = "*") -> str:
     """Queryable of a monitor that restarts a bearing's health baseline (after a repair)."""
     return f"{ROOT}/{machine}/@monitor/{monitor}/health_reset"
+
+
+def notify_alarms(notifier: str = "*") -> str:
+    """Queryable of a notifier's alarms and their journal (``*``: every notifier)."""
+    return f"{ROOT}/@notify/{notifier}/alarms"
+
+
+def notify_ack(notifier: str = "*") -> str:
+    """Queryable of a notifier that acknowledges an alarm."""
+    return f"{ROOT}/@notify/{notifier}/ack"
+
+
+def notify_shelve(notifier: str = "*") -> str:
+    """Queryable of a notifier that shelves an alarm until a time."""
+    return f"{ROOT}/@notify/{notifier}/shelve"
+
+
+def notify_alive(notifier: str = "*") -> str:
+    """Key of a notifier's liveliness token."""
+    return f"{ROOT}/@notify/{notifier}/@alive"
 
 
 def split(key: str) -> list[str]:

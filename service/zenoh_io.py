@@ -350,6 +350,19 @@ class Node:
         """Hold a liveliness token on ``key_expr`` until the node closes."""
         self._keep(self._session.liveliness().declare_token(key_expr))
 
+    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> None:
+        """Call ``callback(key, alive)`` on a Zenoh thread when a liveliness token matching
+        ``key_expr`` appears (``True``; the tokens present at the call included) or is
+        withdrawn (``False``). Exceptions are logged."""
+
+        def _cb(sample: zenoh.Sample) -> None:
+            try:
+                callback(str(sample.key_expr), sample.kind != zenoh.SampleKind.DELETE)
+            except Exception:
+                log.exception("liveliness callback on %s failed", key_expr)
+
+        self._keep(self._session.liveliness().declare_subscriber(key_expr, _cb, history=True))
+
     def alive(self, key_expr: str, timeout_s: float = 2.0) -> list[str]:
         """Keys of the liveliness tokens currently matching ``key_expr``."""
         out = []
