@@ -67,6 +67,31 @@ def add_machine_argument(parser: argparse.ArgumentParser, *, required: bool = Tr
     )
 
 
+def add_max_samples_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--max-samples-gib GIB``: the largest float64 sample array read from one file."""
+    parser.add_argument(
+        "--max-samples-gib",
+        type=float,
+        default=None,
+        metavar="GIB",
+        help="largest array of samples (as float64) built from one recording file, checked "
+        "from the file's header before loading (default 4 GiB)",
+    )
+
+
+def apply_max_samples(args: Any) -> str | None:
+    """Apply ``--max-samples-gib`` (or, when absent, the default) to the readers; an error
+    message if the value is invalid."""
+    from service.readers import MAX_ARRAY_BYTES, set_max_array_bytes
+
+    gib = getattr(args, "max_samples_gib", None)
+    try:
+        set_max_array_bytes(MAX_ARRAY_BYTES if gib is None else gib * 1024**3)
+    except ValueError:
+        return f"--max-samples-gib must be positive, got {gib}"
+    return None
+
+
 def transport_options(args: Any, *, serve: bool) -> Any:
     """Shortcut to :func:`service.zenoh_io.transport_from_args` (lazy import)."""
     from service.zenoh_io import transport_from_args

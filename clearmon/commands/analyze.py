@@ -7,6 +7,7 @@ import json
 import logging
 import sys
 
+from clearmon.commands._common import add_max_samples_argument, apply_max_samples
 from schemas.errors import ConfigError
 from schemas.machine import load_machine
 from schemas.records import INDICATOR_NAMES
@@ -28,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fs", type=float, help="sample rate in Hz (overrides file and config)")
     p.add_argument("--rpm", type=float, help="reference shaft speed in rpm")
     p.add_argument("--json", action="store_true", help="one JSON object per window per line")
+    add_max_samples_argument(p)
 
 
 def _table_header(bearings: list[str]) -> str:
@@ -41,6 +43,10 @@ def run(args: argparse.Namespace) -> int:
         if v is not None and not v > 0:
             print(f"clearmon analyze: {name} must be positive, got {v}", file=sys.stderr)
             return 2
+    problem = apply_max_samples(args)
+    if problem is not None:
+        print(f"clearmon analyze: {problem}", file=sys.stderr)
+        return 2
     if args.channel is not None and args.channel < 0:
         print(f"clearmon analyze: --channel must be >= 0, got {args.channel}", file=sys.stderr)
         return 2

@@ -11,7 +11,9 @@ from pathlib import Path
 
 from clearmon.commands._common import (
     add_machine_argument,
+    add_max_samples_argument,
     add_transport_arguments,
+    apply_max_samples,
     transport_options,
 )
 
@@ -65,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NS",
         help="start time of the first record for sources without timestamps (default now)",
     )
+    add_max_samples_argument(parser)
     phys = parser.add_argument_group("physics source")
     phys.add_argument(
         "--clearance-um", type=float, default=30.0, metavar="UM", help="radial clearance (um)"
@@ -101,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
         rate = parse_rate(args.rate)
     except (SchemaError, ValueError) as exc:
         print(f"clearmon simulate: {exc}", file=sys.stderr)
+        return 2
+    problem = apply_max_samples(args)
+    if problem is not None:
+        print(f"clearmon simulate: {problem}", file=sys.stderr)
         return 2
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
