@@ -48,6 +48,49 @@ log = logging.getLogger(__name__)
 
 TABLE11 = ("msb_se", "bpfo_envelope", "rms", "kurtosis")
 
+#: Hourly records of the default demo run: ten days of the rig. The synthesis spreads the
+#: whole life's wear (20 um of clearance, ``SynthParams.wear_um``) over the run whatever its
+#: length, so the length sets only how finely the story is told: 240 windows give the
+#: baseline, the departure, the confirmation (5 windows) and the remaining life room, and
+#: stay quick to synthesize (about 0.11 s a record on 2 cores) and to replay (a 20 s record
+#: a second at 20x: 4 minutes).
+DEMO_RECORDS = 240
+#: Share of the run the baseline is learned on. The demo's bearings are new at the start and
+#: the synthesis's clearance grows along a gamma process whose mean is proportional to time
+#: (``simulator.synth.wear_paths``): over the first 10 % of the run the mean growth is 2 um,
+#: well inside the 15 um spread of C3 starting clearances of these bearings (13-28 um,
+#: paper Table 8), i.e. a bearing still as new as any fitted one. A baseline much longer
+#: would learn wear as normal; one much shorter would be too few windows for a robust scale.
+BASELINE_FRACTION = 0.1
+
+
+def demo_baseline_windows(records: int) -> int:
+    """Windows of the demo's baseline: the first :data:`BASELINE_FRACTION` of the run.
+
+    At least 5 (the machine schema's least baseline).
+
+    Examples
+    --------
+    >>> demo_baseline_windows(240), demo_baseline_windows(12)
+    (24, 5)
+    """
+    return max(5, round(BASELINE_FRACTION * records))
+
+
+def demo_synthesis() -> Any:
+    """The demo's synthesis settings: ``simulator.synth.HONEST``.
+
+    The monitor watches bearing clearance, so the demo's signal changes only with it: gears
+    that do not wear, noise of fixed level, one cage per bearing, real slip and speed wander,
+    B6 a control bearing of constant clearance and B5 replaced half-way (every value's reason
+    in ``docs/synth.md``). In the default synthesis the gear wear raises every bearing's
+    lines, a control bearing's too.
+    """
+    from simulator.synth import HONEST, SynthParams
+
+    settings: dict[str, Any] = dict(HONEST)
+    return SynthParams(**settings)
+
 
 @dataclass(frozen=True)
 class DemoOptions:
@@ -56,7 +99,7 @@ class DemoOptions:
     port: int = 8000
     data_dir: Path = Path("clearmon-data")
     machine: str = "huddersfield-2stage"
-    records: int | None = 100
+    records: int | None = DEMO_RECORDS
     seed: int = 0
     rate: str = "20"
     until_done: bool = False
@@ -147,7 +190,7 @@ def ensure_dataset(opts: DemoOptions) -> Path:
     from simulator.synth import synthesize
 
     assert opts.records is not None, "only a --dataset replay runs without a record count"
-    d = opts.data_dir / "datasets" / f"{opts.machine}-n{opts.records}-s{opts.seed}"
+    d = opts.data_dir / "datasets" / f"{opts.machine}-honest-n{opts.records}-s{opts.seed}"
     if (d / "manifest.json").is_file():
         try:
             if len(read_manifest(d).records) == opts.records:
@@ -158,11 +201,35 @@ def ensure_dataset(opts: DemoOptions) -> Path:
     tmp = d.with_name(d.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     t0 = time.monotonic()
-    synthesize(load_machine(opts.machine), tmp, opts.records, opts.seed, progress=progress)
+    synthesize(
+        load_machine(opts.machine),
+        tmp,
+        opts.records,
+        opts.seed,
+        params=demo_synthesis(),
+        progress=progress,
+    )
     shutil.rmtree(d, ignore_errors=True)
     tmp.rename(d)
     log.info("synthesized %d records in %.1f s into %s", opts.records, time.monotonic() - t0, d)
     return d
+
+
+def demo_machine(opts: DemoOptions, directory: Path) -> Path:
+    """The machine file of a synthesized demo: ``opts.machine`` with the demo's baseline.
+
+    Its ``[health] baseline_windows`` is :func:`demo_baseline_windows` of the run; everything
+    else (the id too) is the machine's. Written to ``directory/<machine>.toml``.
+    """
+    from schemas.machine import load_machine, machine_to_toml
+
+    assert opts.records is not None
+    m = load_machine(opts.machine)
+    health = m.health.model_copy(update={"baseline_windows": demo_baseline_windows(opts.records)})
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{m.machine}.toml"
+    path.write_text(machine_to_toml(m.model_copy(update={"health": health})), encoding="utf-8")
+    return path
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
@@ -231,53 +298,117 @@ def _monitor_counts(base: str, machine: str, ctx: ssl.SSLContext | None = None) 
     return {}
 
 
+def _cell(v: Any) -> str:
+    return "n/a" if v is None else f"{v:.3f}"
+
+
+def _sharing_notes(detail: dict[str, Any]) -> list[str]:
+    """Why cells of Table 11 repeat: bearings on one sensor, bearings with the same lines."""
+    notes = []
+    by_sensor: dict[str, list[str]] = {}
+    for b in detail.get("bearings", []):
+        for sensor in b.get("sensors", []):
+            by_sensor.setdefault(sensor, []).append(b["id"])
+    for sensor, ids in sorted(by_sensor.items()):
+        if len(ids) > 1:
+            notes.append(
+                f"rms, kurtosis: broadband values of sensor {sensor}, which watches "
+                f"{', '.join(ids)}: the same for each of them (they cannot say which wears)"
+            )
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for b in detail.get("bearings", []):
+        key = (b.get("shaft", ""), round(float(b["frequencies"]["bpfo_hz"]), 6))
+        groups.setdefault(key, []).append(b)
+    for (shaft, bpfo), bs in groups.items():
+        if len(bs) > 1:
+            notes.append(
+                f"{' = '.join(b['id'] for b in bs)}: the same shaft ({shaft}) and the same "
+                f"geometry (BPFO {bpfo:.2f} Hz): the same lines, so every indicator is equal"
+            )
+    return notes
+
+
 def table11(
     base: str,
     machine: str,
     truth: dict[str, list[float]] | None = None,
     ctx: ssl.SSLContext | None = None,
 ) -> str:
-    """The Table 11 comparison from the API (sign and rank methods), as text."""
+    """The Table 11 comparison from the API, headed and with its legend, as text.
+
+    Three readings of each trend: the paper's (Eq. (30) over 15 block means, the API's
+    default), Eq. (30) over every window, and ``|Spearman|`` with time.
+    """
     mono = f"{base}/api/machines/{machine}/monotonicity"
-    sign = _get(f"{mono}?method=sign", timeout=30, ctx=ctx)
-    rank = _get(f"{mono}?method=rank", timeout=30, ctx=ctx)
-    smooth = _get(f"{mono}?method=sign&smooth=5", timeout=30, ctx=ctx)
-    lines = [f"{'bearing':8} {'indicator':14} {'mon sign':>9} {'sign s5':>9} {'rank':>7} {'n':>5}"]
-    lines.append("-" * len(lines[0]))
-    by = {r["bearing"]: r["cells"] for r in rank["rows"]}
-    sm = {r["bearing"]: r["cells"] for r in smooth["rows"]}
-    for row in sign["rows"]:
+    paper = _get(mono, timeout=30, ctx=ctx)
+    every = _get(f"{mono}?method=sign&instants=0", timeout=30, ctx=ctx)
+    rank = _get(f"{mono}?method=rank&instants=0", timeout=30, ctx=ctx)
+    detail = _get(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)
+    k = paper.get("instants", 15)
+    ev = {r["bearing"]: r["cells"] for r in every["rows"]}
+    rk = {r["bearing"]: r["cells"] for r in rank["rows"]}
+    head = f"{'bearing':8} {'indicator':14} {'paper':>7} {'every':>7} {'rank':>7} {'n':>5}"
+    lines = [
+        f"Table 11: monotonicity of each indicator's trend (0: none, 1: steady), {machine}",
+        f"  paper: Eq. (30) sign monotonicity over {k} instants, each the mean of one of {k} "
+        f"equal blocks of windows (multiples of 1/{k - 1})",
+        "  every: Eq. (30) over every window; rank: |Spearman correlation| with time",
+        "  n: windows behind the value",
+        head,
+        "-" * len(head),
+    ]
+    for row in paper["rows"]:
         b = row["bearing"]
         for ind in TABLE11:
             c = row["cells"].get(ind, {})
-
-            def f(v: Any) -> str:
-                return "   n/a" if v is None else f"{v:.3f}"
-
             lines.append(
-                f"{b:8} {ind:14} {f(c.get('value')):>9} {f(sm[b][ind]['value']):>9} "
-                f"{f(by[b][ind]['value']):>7} {c.get('n', 0):5d}"
+                f"{b:8} {ind:14} {_cell(c.get('value')):>7} "
+                f"{_cell(ev[b].get(ind, {}).get('value')):>7} "
+                f"{_cell(rk[b].get(ind, {}).get('value')):>7} {c.get('n', 0):5d}"
             )
+    lines += [f"note: {n}" for n in _sharing_notes(detail)]
     return "\n".join(lines)
 
 
-def _hours(v: Any) -> str:
-    return "n/a" if v is None else f"{v / 3600.0:.2f} h"
+def _duration(v: Any) -> str:
+    """Seconds as hours below two days, else days."""
+    if v is None:
+        return "n/a"
+    return f"{v / 3600.0:.1f} h" if v < 172800 else f"{v / 86400.0:.1f} d"
 
 
 def health_summary(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
-    """Each bearing's health after the last window, from the API, as text."""
-    lines = []
+    """Each bearing's health after the last window, from the API, headed, as text."""
+    lines = [
+        f"Health after the last window, {machine} (index in robust-scale units of the "
+        "baseline; RUL median and 10-90 % band; source: prior = life distribution at this "
+        "age, model = degradation model after onset)"
+    ]
     for b in _get(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)["bearings"]:
         h = _get(f"{base}/api/machines/{machine}/bearings/{b['id']}/health", timeout=30, ctx=ctx)
         hi = h.get("health_index")
+        t = h.get("thresholds") or {}
         lines.append(
-            f"{b['id']}: {h.get('state')}  health index {'n/a' if hi is None else f'{hi:.2f}'}  "
-            f"age {_hours(h.get('age_s'))}  onset {_hours(h.get('onset_s'))}  "
-            f"RUL {_hours(h.get('rul_s'))} (10-90 %: {_hours(h.get('rul_low_s'))} to "
-            f"{_hours(h.get('rul_high_s'))}, {h.get('rul_source') or 'n/a'})"
+            f"{b['id']}: {str(h.get('state')).upper():8} index "
+            f"{'n/a' if hi is None else f'{hi:.2f}'} (watch {t.get('watch')}, alarm "
+            f"{t.get('alarm')})  age {_duration(h.get('age_s'))}  onset at age "
+            f"{_duration(h.get('onset_s'))}  RUL {_duration(h.get('rul_s'))} (10-90 %: "
+            f"{_duration(h.get('rul_low_s'))} to {_duration(h.get('rul_high_s'))}, "
+            f"{h.get('rul_source') or 'n/a'})"
         )
     return "\n".join(lines)
+
+
+def _states(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
+    """``B1 ok, B2 watch, ...`` from the API (empty when it does not answer)."""
+    try:
+        out = []
+        for b in _get(f"{base}/api/machines/{machine}", ctx=ctx)["bearings"]:
+            h = _get(f"{base}/api/machines/{machine}/bearings/{b['id']}/health", ctx=ctx)
+            out.append(f"{b['id']} {h.get('state')}")
+        return ", ".join(out)
+    except (urllib.error.URLError, OSError, ValueError, KeyError):
+        return ""
 
 
 def run_demo(opts: DemoOptions) -> int:
@@ -296,7 +427,17 @@ def run_demo(opts: DemoOptions) -> int:
         mcap_dir = mcap_dir / f"{run_name(dataset)}-{time.strftime('%Y%m%dT%H%M%S')}"
         mcap_dir.mkdir(parents=True)
     else:
+        t_synth = time.monotonic()
         dataset = ensure_dataset(DemoOptions(**{**opts.__dict__, "data_dir": data}))
+        print(
+            f"clearmon demo: dataset {dataset} ({opts.records} hourly records, ready in "
+            f"{time.monotonic() - t_synth:.1f} s); baseline "
+            f"{demo_baseline_windows(opts.records or 0)} windows",
+            flush=True,
+        )
+    machine_arg = (
+        opts.machine if opts.dataset is not None else str(demo_machine(opts, data / "run"))
+    )
     limit = [] if opts.dataset is None or opts.records is None else ["--records", str(opts.records)]
     zport = opts.zenoh_port or free_local_port()
     zep = f"tcp/127.0.0.1:{zport}"
@@ -335,7 +476,7 @@ def run_demo(opts: DemoOptions) -> int:
             [
                 "monitor",
                 "--machine",
-                opts.machine,
+                machine_arg,
                 "--log-dir",
                 str(mcap_dir),
                 "--monitor-id",
@@ -367,7 +508,7 @@ def run_demo(opts: DemoOptions) -> int:
             [
                 "simulate",
                 "--machine",
-                opts.machine,
+                machine_arg,
                 "--source",
                 "dataset",
                 "--dataset",
@@ -390,8 +531,7 @@ def run_demo(opts: DemoOptions) -> int:
         if opts.until_done and code == 0:
             if opts.dataset is None:
                 print(table11(base, machine_id, ctx=ctx), flush=True)
-            else:
-                print(health_summary(base, machine_id, ctx=ctx), flush=True)
+            print(health_summary(base, machine_id, ctx=ctx), flush=True)
     except KeyboardInterrupt:
         print("\nclearmon demo: stopping", flush=True)
     except RuntimeError as exc:
@@ -421,6 +561,7 @@ def _watch(
     tty = sys.stdout.isatty()
     t0 = time.monotonic()
     last_print = 0.0
+    last_key: tuple[Any, ...] = ()
     done_at: float | None = None
     last_windows = -1
     stall_since = time.monotonic()
@@ -437,18 +578,19 @@ def _watch(
         st = _monitor_counts(base, machine_id or opts.machine, ctx)
         windows = int(st.get("windows_computed", 0))
         dropped = sum(st.get("frames_dropped", {}).values()) if st else 0
+        published = "done" if not sim.alive() else "running"
+        frames = st.get("frames_received", 0)
+        queue = st.get("queue_depth", 0)
+        # a line only when the run moved (not for the clock or the lag alone)
+        key = (published, windows, frames, dropped, queue)
         line = (
-            f"[{time.monotonic() - t0:6.1f} s] records published "
-            f"{'done' if not sim.alive() else 'running'}  windows {windows}{of}  "
-            f"frames {st.get('frames_received', 0)}  dropped {dropped}  "
-            f"queue {st.get('queue_depth', 0)}  lag {st.get('lag_s', 0.0):.1f} s"
+            f"[{time.monotonic() - t0:6.1f} s] simulator {published}  windows {windows}{of}  "
+            f"frames {frames}  dropped {dropped}  queue {queue}  lag {st.get('lag_s', 0.0):.1f} s"
         )
         now = time.monotonic()
-        if tty:
-            print("\r" + line, end="", flush=True)
-        elif now - last_print >= opts.status_every_s:
-            print(line, flush=True)
-            last_print = now
+        if key != last_key and (tty or now - last_print >= opts.status_every_s):
+            print(("\r" + line) if tty else line, end="" if tty else "\n", flush=True)
+            last_print, last_key = now, key
         if windows != last_windows:
             last_windows, stall_since = windows, now
         if not sim.alive():
@@ -465,7 +607,16 @@ def _watch(
             if done and not announced:
                 if tty:
                     print()
-                print(f"clearmon demo: all {windows} windows computed", flush=True)
+                print(
+                    f"clearmon demo: all {windows} windows computed in {now - t0:.1f} s "
+                    f"(frames {st.get('frames_received', 0)}, dropped {dropped})",
+                    flush=True,
+                )
+                states = _states(base, machine_id or opts.machine, ctx)
+                if states:
+                    print(f"clearmon demo: health now {states}", flush=True)
+                if not opts.until_done:
+                    print("clearmon demo: the dashboard stays up; Ctrl-C to stop", flush=True)
                 announced = True
             if done and opts.until_done:
                 return 0

@@ -260,10 +260,15 @@ def monotonicity_function() -> Callable[..., float]:
     return monotonicity
 
 
-def monotonicity_of(values: list[float], method: str, smooth: int) -> float | None:
-    """Monotonicity of ``values`` (non-finite values dropped); None below 2 points."""
+def monotonicity_of(
+    values: list[float], method: str, smooth: int, instants: int | None = None
+) -> float | None:
+    """Monotonicity of ``values`` (non-finite values dropped); None below 2 points.
+
+    ``instants``: read at that many block means first (the paper's Table 11: 15).
+    """
     x = [v for v in values if math.isfinite(v)]
     if len(x) < 2:
         return None
-    value = float(monotonicity_function()(x, method=method, smooth=smooth))
+    value = float(monotonicity_function()(x, method=method, smooth=smooth, instants=instants))
     return value if math.isfinite(value) else None

@@ -31,7 +31,7 @@ import numpy as np
 from schemas.machine import MachineConfig
 from schemas.records import HEALTH_STATES, BearingIndicators
 from service.batch import analyze_paths
-from service.dsp.trend import monotonicity, prognosability, trendability
+from service.dsp.trend import PAPER_INSTANTS, monotonicity, prognosability, trendability
 from service.health import MachineHealth
 from service.prognostics.fit import RunHistory, fit_priors
 from service.prognostics.life import equivalent_ages
@@ -58,7 +58,7 @@ CHALLENGE_FRACTIONS: tuple[float, ...] = (
 EXTRA_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.9, 0.98)
 #: State to level: -1 learning, 0 ok, 1 watch, 2 alarm.
 LEVEL = {s: i - 1 for i, s in enumerate(HEALTH_STATES)}
-N_INSTANTS = 15
+N_INSTANTS = PAPER_INSTANTS
 
 
 @dataclass
@@ -275,10 +275,6 @@ def _series(run: RunData, bearing: str) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in out.items() if len(v) >= 2}
 
 
-def _blocks(y: np.ndarray, n: int = N_INSTANTS) -> np.ndarray:
-    return np.array([b.mean() for b in np.array_split(y, n) if b.size])
-
-
 def evaluate_runs(
     runs: Sequence[RunData],
     machine: MachineConfig,
@@ -329,7 +325,7 @@ def evaluate_runs(
         entry["indicators"] = {
             k: {
                 "monotonicity": monotonicity(y, "sign"),
-                "monotonicity_15": monotonicity(_blocks(y), "sign"),
+                "monotonicity_15": monotonicity(y, "sign", instants=N_INSTANTS),
                 "rank_monotonicity": monotonicity(y, "rank"),
             }
             for k, y in series[r.name].items()

@@ -29,11 +29,11 @@ from service.batch import analyze_paths
 from service.dsp.envelope import band_envelope
 from service.dsp.indicators import line_amplitudes
 from service.dsp.spectra import mean0, segment_spectra
-from service.dsp.trend import monotonicity, spearman
+from service.dsp.trend import PAPER_INSTANTS, monotonicity, spearman
 
 TABLE11_INDICATORS = ("msb_se", "bpfo_envelope", "bpfo_envelope_fair", "rms", "kurtosis")
 #: Number of time instants of the paper's Table 11 (its values are multiples of 1/14).
-INSTANTS = 15
+INSTANTS = PAPER_INSTANTS
 
 
 def with_tolerance(machine: MachineConfig, tolerance: float | None) -> MachineConfig:
@@ -118,9 +118,7 @@ def _stats(v: np.ndarray, truth: np.ndarray, smooth: int) -> dict[str, float | N
         "mon_rank": monotonicity(v, "rank"),
         "spearman_time": spearman(v, t) if v.size > 1 else math.nan,
         "spearman_clearance": rho_c,
-        "mon_sign_15": monotonicity(
-            [blk.mean() for blk in np.array_split(v, min(INSTANTS, v.size))], "sign"
-        ),
+        "mon_sign_15": monotonicity(v, "sign", instants=INSTANTS),
         "mon_sign_15pts": monotonicity(v[pts], "sign"),
         "median": float(np.median(v)),
         "median_first": float(np.median(v[: max(1, v.size // 10)])),

@@ -220,6 +220,7 @@ class TestMonotonicity:
             "indicator": "msb_se",
             "method": "sign",
             "smooth": 1,
+            "instants": 0,
             "value": 1.0,
             "n": 60,
         }
@@ -260,7 +261,7 @@ class TestMonotonicity:
         )
 
     def test_table_11(self, api: TestClient) -> None:
-        r = api.get(f"{BASE}/monotonicity")
+        r = api.get(f"{BASE}/monotonicity", params={"instants": 0})  # every window
         assert r.status_code == 200
         d = r.json()
         assert d["indicators"] == ["msb_se", "bpfo_envelope", "rms", "kurtosis"]
@@ -401,12 +402,12 @@ class TestOps:
         text = r.text
         v = series("B2", "msb_se", 7)
         assert (
-            f'clearmon_indicator{{machine="paper-spur",bearing="B2",indicator="msb_se"}} {v!r}'
+            f'clearmon_indicator{{bearing="B2",indicator="msb_se",machine="paper-spur"}} {v!r}'
             in text
         )
         # B3 sent no record: its latest values come from the trend queryable (window 59)
         assert (
-            'clearmon_indicator{machine="paper-spur",bearing="B3",indicator="msb_se"} 0.005' in text
+            'clearmon_indicator{bearing="B3",indicator="msb_se",machine="paper-spur"} 0.005' in text
         )
         assert 'clearmon_monitor_up{machine="paper-spur",monitor="fake-1"} 1' in text
         assert (
@@ -416,10 +417,12 @@ class TestOps:
         lab = 'machine="paper-spur",monitor="fake-1"'
         assert f'clearmon_monitor_frames_dropped_total{{{lab},reason="gap"}} 2' in text
         assert 'clearmon_monitor_lag_seconds{machine="paper-spur",monitor="fake-1"} 0.25' in text
+        from prometheus_client.utils import floatToGoString  # the exposition's number format
+
         t = (T0_NS + 7 * HOP_NS) / 1e9
         assert (
-            f'clearmon_indicator_window_start_seconds{{machine="paper-spur",bearing="B2"}} {t!r}'
-            in text
+            f'clearmon_indicator_window_start_seconds{{bearing="B2",machine="paper-spur"}} '
+            f"{floatToGoString(t)}" in text
         )
         assert "# TYPE clearmon_monitor_windows_computed_total counter" in text
 
@@ -446,7 +449,7 @@ class TestOps:
             "HealthOut",
             "HealthResetIn",
             "HealthResetOut",
-            "ComparisonOut",
+            "Table11Out",
             "MachineDetail",
             "MachineSummary",
         ]:

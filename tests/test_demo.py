@@ -43,11 +43,18 @@ def test_readme_starts_with_the_two_commands():
 
 
 def test_make_demo_until_done(tmp_path):
-    """``make demo`` with the venv CI built: the whole pipeline plays a run to its end."""
+    """``make demo`` with the venv CI built: the whole pipeline plays a run to its end.
+
+    A short version of the default run (20 records instead of 240, the same synthesis and
+    the same rule for the baseline: its first 10 %, at least 5 windows), seed 0. 20 records
+    (4000 frames of 0.1 s) fit the monitor's frame queue (4096): with more, the simulator at
+    --rate max can exit with frames still in flight (58 of 60 windows seen once here).
+    """
+    N = 20
     port = free_port()
     data = tmp_path / "data"
     venv = Path(sys.executable).parent.parent
-    args = f"--until-done --records 12 --port {port} --data-dir {data}"
+    args = f"--until-done --records {N} --port {port} --data-dir {data}"
     p = subprocess.run(
         ["make", "-C", str(REPO), "demo", f"VENV={venv}", f"ARGS={args}"],
         capture_output=True,
@@ -57,21 +64,35 @@ def test_make_demo_until_done(tmp_path):
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     out = p.stdout
     assert f"dashboard at http://127.0.0.1:{port}/" in out
-    assert "all 12 windows computed" in out
+    assert f"all {N} windows computed" in out
+    assert "baseline 5 windows" in out
+    # the status line: one line per change, none repeated
+    status = [line for line in out.splitlines() if line.startswith("[")]
+    assert status and len({s.split("]", 1)[1] for s in status}) == len(status)
+    assert "Table 11: monotonicity" in out and "paper: Eq. (30)" in out
     rows = [line.split() for line in out.splitlines() if re.match(r"^B\d\s+(msb_se|rms)", line)]
     assert len(rows) == 12  # 6 bearings x (msb_se, rms)
-    assert all(r[-1] == "12" for r in rows)  # n points behind every value
+    assert all(r[-1] == str(N) for r in rows)  # n points behind every value
+    assert "note: B3 = B4: the same shaft (sh2)" in out
+    assert "note: rms, kurtosis: broadband values of sensor acc1" in out
+    final = dict(re.findall(r"^(B\d): (LEARNING|OK|WATCH|ALARM) ", out, re.M))
+    assert set(final) == {f"B{i}" for i in range(1, 7)}, out[-3000:]
+    assert "LEARNING" not in final.values()  # the baseline is learned within the run
+    assert final["B6"] == "OK"  # the control bearing (constant clearance)
     recs = list(iter_records(data / "mcap"))
-    assert len({(r.bearing, r.window_start_ns) for r in recs}) == 12 * 6
+    assert len({(r.bearing, r.window_start_ns) for r in recs}) == N * 6
     assert not leftover(data)
-    # The streamed trend equals `clearmon analyze` on the same synthesized dataset, exactly.
+    # The streamed trend equals `clearmon analyze` on the same synthesized dataset, exactly,
+    # with the demo's machine file (the preset with the demo's baseline).
     from schemas.machine import load_machine
     from service.batch import analyze_paths
 
     dataset = next((data / "datasets").iterdir())
-    rows = list(analyze_paths([str(dataset)], load_machine("huddersfield-2stage")))
+    machine = load_machine(str(data / "run" / "huddersfield-2stage.toml"))
+    assert machine.health.baseline_windows == 5
+    rows = list(analyze_paths([str(dataset)], machine))
     logged = {(r.bearing, r.window_start_ns): r for r in recs}
-    assert len(rows) == 12
+    assert len(rows) == N
     for row in rows:
         t = datetime.fromisoformat(row["time"].replace("Z", "+00:00"))
         t_ns = round(t.timestamp() * 1e9)

@@ -117,7 +117,8 @@ class TestEvaluateSynthetic:
             ["evaluate", *paths, "--machine", str(machine), "--fit-priors", "--jobs", "1"]
         )
         assert code == 0
-        assert out.startswith("bearing bearing: 3 runs")
+        assert out.startswith("3 runs to failure, ")
+        assert "(the failing bearing's id: bearing)" in out.splitlines()[0]
         for name in RUNS:
             assert f"\n{name} " in out
         assert "alarm on every run: True" in out

@@ -38,8 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--records",
         type=int,
         default=None,
-        help="hourly records in the synthesized run (default 100); with --dataset, publish at "
-        "most this many records (default all)",
+        help="hourly records in the synthesized run (default 240: ten days; its baseline is "
+        "the first 10 %%); with --dataset, publish at most this many records (default all)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the synthesized run")
     p.add_argument(
@@ -51,8 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--until-done",
         action="store_true",
-        help="play the run to its end as fast as possible, print Table 11 (with --dataset: "
-        "each bearing's final health and RUL), exit",
+        help="play the run to its end as fast as possible, print Table 11 (synthesized run) "
+        "and each bearing's final health and RUL, exit",
     )
     p.add_argument(
         "--secure",
@@ -64,7 +64,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate the flags and run the demo."""
-    from clearmon.demo import DemoOptions, run_demo
+    from clearmon.demo import DEMO_RECORDS, DemoOptions, run_demo
     from schemas.errors import SchemaError
     from schemas.machine import load_machine
 
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"clearmon demo: --port must be 1..65535, got {args.port}", file=sys.stderr)
         return 2
     replay = args.dataset is not None
-    records = args.records if args.records is not None or replay else 100
+    records = args.records if args.records is not None or replay else DEMO_RECORDS
     if records is not None and records < (1 if replay else 2):
         least = 1 if replay else 2
         print(f"clearmon demo: --records must be >= {least}, got {records}", file=sys.stderr)

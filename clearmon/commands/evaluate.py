@@ -146,7 +146,10 @@ def _fmt(v: Any, spec: str = ".1f") -> str:
 def print_table(rep: dict[str, Any], out: Any) -> None:
     """The report for people."""
     s = rep["summary"]
-    out.write(f"bearing {rep['bearing']}: {s['runs']} runs, {s['hours']:.1f} h monitored\n\n")
+    out.write(
+        f"{s['runs']} runs to failure, {s['hours']:.1f} h monitored "
+        f"(the failing bearing's id: {rep['bearing']})\n\n"
+    )
     out.write(f"{'run':<14}{'hours':>7}{'alarm lead %':>14}{'lead h':>8}{'watch lead %':>14}"
               f"{'nuis. alarm':>12}{'nuis. watch':>12}  HI monot. (all / 15)\n")  # fmt: skip
     for e in rep["runs"]:
@@ -221,14 +224,14 @@ def print_clearance(name: str, per: dict[str, Any], out: Any) -> None:
     out.write(f"\n{name}: health against the true clearance (ground truth)\n")
     out.write(
         f"{'bearing':<8}{'role':<10}{'growth um':>10}{'at watch':>10}{'at alarm':>10}"
-        f"{'watch ep.':>10}{'alarm ep.':>10}{'final':>8}  Spearman HI / MSB-SE / env\n"
+        f"{'watch ep.':>10}{'alarm ep.':>10}{'final':>10}  Spearman HI / MSB-SE / env\n"
     )
     for b, e in per.items():
         c = e["spearman_with_clearance"]
         out.write(
             f"{b:<8}{e['role']:<10}{e['clearance_growth_um']:>10.1f}"
             f"{_fmt(e['growth_at_first_watch_um']):>10}{_fmt(e['growth_at_first_alarm_um']):>10}"
-            f"{e['watch_episodes']:>10}{e['alarm_episodes']:>10}{e['final_state']:>8}  "
+            f"{e['watch_episodes']:>10}{e['alarm_episodes']:>10}{e['final_state']:>10}  "
             + " / ".join(_fmt(c[k], ".2f") for k in ("health_index", "msb_se", "bpfo_envelope"))
             + "\n"
         )

@@ -4,19 +4,30 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable
 
 from fastapi import APIRouter, Depends
 from fastapi.responses import JSONResponse, PlainTextResponse
+from prometheus_client import CollectorRegistry, generate_latest
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
+from prometheus_client.registry import Collector
 
 from dashboard_api.deps import ClientDep, SettingsDep, require_token
 from dashboard_api.errors import ApiError
 from dashboard_api.models import Healthz, Readyz
 from dashboard_api.queries import parse_machine_toml, trend_page
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError
-from schemas.records import INDICATOR_NAMES, IndicatorRecord
+from schemas.records import (
+    HEALTH_SERIES,
+    HEALTH_STATES,
+    INDICATOR_NAMES,
+    BearingHealth,
+    IndicatorRecord,
+)
 
 router = APIRouter(tags=["operations"])
 
+#: The text format ``prometheus_client.generate_latest`` writes (exposition format 0.0.4).
 PROMETHEUS_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 
 
@@ -59,25 +70,12 @@ def readyz(client: ClientDep, settings: SettingsDep) -> JSONResponse:
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if body.ready else 503)
 
 
-def _label(value: str) -> str:
-    return str(value).replace("\\", "\\\\").replace("\n", "\\n").replace('"', '\\"')
-
-
-def _labels(**kv: str) -> str:
-    return "{" + ",".join(f'{k}="{_label(v)}"' for k, v in kv.items()) + "}"
-
-
-def _num(x: float) -> str:
-    x = float(x)
-    if math.isnan(x):
-        return "NaN"
-    if math.isinf(x):
-        return "+Inf" if x > 0 else "-Inf"
-    return repr(x)
-
-
-def _latest_from_queries(client: MonitorClient, machine: str, bearing: str) -> dict[str, float]:
+def _latest_from_queries(
+    client: MonitorClient, machine: str, bearing: str
+) -> tuple[dict[str, float], BearingHealth | None]:
+    """A bearing's latest indicator values and health from its monitor's trend queryable."""
     out: dict[str, float] = {}
+    health: BearingHealth | None = None
     for ind in INDICATOR_NAMES:
         try:
             head = trend_page(client, machine, bearing, ind, None, None, 1, 0)
@@ -88,15 +86,45 @@ def _latest_from_queries(client: MonitorClient, machine: str, bearing: str) -> d
             continue
         if tail.points and math.isfinite(tail.points[-1].value):  # NaN: no value (velocity)
             out[ind] = tail.points[-1].value
-    return out
+    try:
+        rep = trend_page(client, machine, bearing, HEALTH_SERIES[0], None, None, 1, 0)
+        health = rep.latest.health if rep.latest is not None else None
+    except (ApiError, MonitorReplyError):
+        pass
+    return out, health
+
+
+def _gauge(name: str, doc: str, labels: list[str]) -> GaugeMetricFamily:
+    return GaugeMetricFamily(name, doc, labels=labels)
+
+
+class _Snapshot(Collector):
+    """One scrape: the families built from what the monitors said last."""
+
+    def __init__(self, families: list[Metric]):
+        self.families = families
+
+    def collect(self) -> Iterable[Metric]:
+        return self.families
 
 
 def render_metrics(client: MonitorClient) -> str:
-    """The Prometheus text exposition of the latest indicators and the monitors' counters."""
+    """The Prometheus text exposition (``prometheus_client``) of the latest indicators, each
+    bearing's health and the monitors' counters.
+
+    Health, per machine and bearing: ``clearmon_bearing_state{state}`` (1 for the current
+    state, 0 for the others of ``learning, ok, watch, alarm``), ``clearmon_bearing_health_index``
+    (robust-scale units), ``clearmon_bearing_rul_seconds`` (median) with
+    ``clearmon_bearing_rul_low_seconds`` and ``clearmon_bearing_rul_high_seconds`` (10 and
+    90 % quantiles), ``clearmon_bearing_age_seconds``; a value the health does not have yet
+    (learning) is left out.
+    """
     latest: dict[tuple[str, str], dict[str, float]] = {}
+    health: dict[tuple[str, str], BearingHealth | None] = {}
     recs: dict[tuple[str, str], IndicatorRecord] = client.latest_records()
     for ident, rec in recs.items():
         latest[ident] = {k: v for k, v in rec.indicators.model_dump().items() if v is not None}
+        health[ident] = rec.health
     # bearings with no record seen since the API started: ask their monitor for the last point
     for info in client.monitor_infos("*"):
         text = info.data.get("machine_toml")
@@ -105,66 +133,105 @@ def render_metrics(client: MonitorClient) -> str:
             continue
         for b in cfg.bearings:
             if (info.machine, b.id) not in latest:
-                values = _latest_from_queries(client, info.machine, b.id)
+                values, h = _latest_from_queries(client, info.machine, b.id)
                 if values:
                     latest[(info.machine, b.id)] = values
-    lines = [
-        "# HELP clearmon_indicator Latest indicator value of a bearing (sensor units).",
-        "# TYPE clearmon_indicator gauge",
-    ]
+                if h is not None:
+                    health[(info.machine, b.id)] = h
+    mb = ["machine", "bearing"]
+    ind = _gauge(
+        "clearmon_indicator",
+        "Latest indicator value of a bearing (sensor units).",
+        [*mb, "indicator"],
+    )
     for (machine, bearing), values in sorted(latest.items()):
-        for ind, v in values.items():
-            lines.append(
-                f"clearmon_indicator{_labels(machine=machine, bearing=bearing, indicator=ind)} "
-                f"{_num(v)}"
-            )
-    lines += [
-        "# HELP clearmon_indicator_window_start_seconds Start of the latest window seen.",
-        "# TYPE clearmon_indicator_window_start_seconds gauge",
-    ]
+        for name, v in values.items():
+            ind.add_metric([machine, bearing, name], float(v))
+    start = _gauge(
+        "clearmon_indicator_window_start_seconds", "Start of the latest window seen.", mb
+    )
     for (machine, bearing), rec in sorted(recs.items()):
-        lines.append(
-            f"clearmon_indicator_window_start_seconds{_labels(machine=machine, bearing=bearing)} "
-            f"{_num(rec.window_start_ns / 1e9)}"
-        )
+        start.add_metric([machine, bearing], rec.window_start_ns / 1e9)
+    state = _gauge(
+        "clearmon_bearing_state",
+        "1 for the bearing's current health state, 0 for the others (learning, ok, watch, alarm).",
+        [*mb, "state"],
+    )
+    index = _gauge(
+        "clearmon_bearing_health_index",
+        "Fused health index of the bearing (robust-scale units of its baseline).",
+        mb,
+    )
+    quantities = {
+        "rul_s": _gauge(
+            "clearmon_bearing_rul_seconds", "Median remaining useful life of the bearing.", mb
+        ),
+        "rul_low_s": _gauge(
+            "clearmon_bearing_rul_low_seconds", "10 % quantile of the remaining useful life.", mb
+        ),
+        "rul_high_s": _gauge(
+            "clearmon_bearing_rul_high_seconds", "90 % quantile of the remaining useful life.", mb
+        ),
+        "age_s": _gauge(
+            "clearmon_bearing_age_seconds", "Age of the bearing at its latest window.", mb
+        ),
+    }
+    for (machine, bearing), h in sorted(health.items()):
+        if h is None:
+            continue
+        for s in HEALTH_STATES:
+            state.add_metric([machine, bearing, s], float(h.state == s))
+        if h.health_index is not None:
+            index.add_metric([machine, bearing], h.health_index)
+        for field, family in quantities.items():
+            v = getattr(h, field)
+            if v is not None:
+                family.add_metric([machine, bearing], float(v))
     statuses = client.statuses()
     alive = client.alive()
     now = time.monotonic()
-    metrics: list[tuple[str, str, str]] = [
-        ("clearmon_monitor_up", "gauge", "1 while the monitor holds its liveliness token"),
-        ("clearmon_monitor_status_age_seconds", "gauge", "age of the latest status message"),
-        ("clearmon_monitor_frames_received_total", "counter", "frames received"),
-        ("clearmon_monitor_frames_dropped_total", "counter", "frames dropped, by reason"),
-        ("clearmon_monitor_windows_computed_total", "counter", "windows analysed"),
-        ("clearmon_monitor_windows_skipped_total", "counter", "windows skipped, by reason"),
-        ("clearmon_monitor_queue_depth", "gauge", "frames waiting for analysis"),
-        ("clearmon_monitor_lag_seconds", "gauge", "processing lag behind the stream"),
-        ("clearmon_monitor_storage_ok", "gauge", "1 while the monitor's storage works"),
-    ]
-    rows: dict[str, list[str]] = {name: [] for name, _, _ in metrics}
+    mm = ["machine", "monitor"]
+    up = _gauge("clearmon_monitor_up", "1 while the monitor holds its liveliness token", mm)
+    age = _gauge("clearmon_monitor_status_age_seconds", "age of the latest status message", mm)
+    received = CounterMetricFamily(
+        "clearmon_monitor_frames_received_total", "frames received", labels=mm
+    )
+    dropped = CounterMetricFamily(
+        "clearmon_monitor_frames_dropped_total", "frames dropped, by reason", labels=[*mm, "reason"]
+    )
+    computed = CounterMetricFamily(
+        "clearmon_monitor_windows_computed_total", "windows analysed", labels=mm
+    )
+    skipped = CounterMetricFamily(
+        "clearmon_monitor_windows_skipped_total",
+        "windows skipped, by reason",
+        labels=[*mm, "reason"],
+    )
+    queue = _gauge("clearmon_monitor_queue_depth", "frames waiting for analysis", mm)
+    lag = _gauge("clearmon_monitor_lag_seconds", "processing lag behind the stream", mm)
+    storage = _gauge("clearmon_monitor_storage_ok", "1 while the monitor's storage works", mm)
     for machine, monitor in sorted(set(statuses) | alive):
-        lab = _labels(machine=machine, monitor=monitor)
-        rows["clearmon_monitor_up"].append(f"{lab} {int((machine, monitor) in alive)}")
+        lab = [machine, monitor]
+        up.add_metric(lab, float((machine, monitor) in alive))
         cached = statuses.get((machine, monitor))
         if cached is None:
             continue
         st = cached.status
-        rows["clearmon_monitor_status_age_seconds"].append(f"{lab} {_num(now - cached.received)}")
-        rows["clearmon_monitor_frames_received_total"].append(f"{lab} {st.frames_received}")
+        age.add_metric(lab, now - cached.received)
+        received.add_metric(lab, st.frames_received)
         for reason, n in sorted(st.frames_dropped.items()):
-            lab_r = _labels(machine=machine, monitor=monitor, reason=reason)
-            rows["clearmon_monitor_frames_dropped_total"].append(f"{lab_r} {n}")
-        rows["clearmon_monitor_windows_computed_total"].append(f"{lab} {st.windows_computed}")
+            dropped.add_metric([*lab, reason], n)
+        computed.add_metric(lab, st.windows_computed)
         for reason, n in sorted(st.windows_skipped.items()):
-            lab_r = _labels(machine=machine, monitor=monitor, reason=reason)
-            rows["clearmon_monitor_windows_skipped_total"].append(f"{lab_r} {n}")
-        rows["clearmon_monitor_queue_depth"].append(f"{lab} {st.queue_depth}")
-        rows["clearmon_monitor_lag_seconds"].append(f"{lab} {_num(st.lag_s)}")
-        rows["clearmon_monitor_storage_ok"].append(f"{lab} {int(st.storage_ok)}")
-    for name, kind, doc in metrics:
-        lines += [f"# HELP {name} {doc}", f"# TYPE {name} {kind}"]
-        lines += [f"{name}{row}" for row in rows[name]]
-    return "\n".join(lines) + "\n"
+            skipped.add_metric([*lab, reason], n)
+        queue.add_metric(lab, st.queue_depth)
+        lag.add_metric(lab, st.lag_s)
+        storage.add_metric(lab, float(st.storage_ok))
+    families: list[Metric] = [ind, start, state, index, *quantities.values()]
+    families += [up, age, received, dropped, computed, skipped, queue, lag, storage]
+    registry = CollectorRegistry(auto_describe=False)
+    registry.register(_Snapshot(families))
+    return generate_latest(registry).decode("utf-8")
 
 
 @router.get(

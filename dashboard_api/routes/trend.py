@@ -6,6 +6,7 @@ from datetime import UTC, datetime, timedelta
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, Response
+from pydantic import ConfigDict, Field
 
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
@@ -26,6 +27,7 @@ from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE, Settings
 from dashboard_api.zenoh_client import MonitorClient
 from schemas.ids import PART_ID_PATTERN
 from schemas.records import HEALTH_SERIES
+from service.dsp.trend import PAPER_INSTANTS
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
 
@@ -50,6 +52,57 @@ Method = Annotated[
 Smooth = Annotated[
     int, Query(ge=1, le=1000, description="trailing moving average (points) applied first")
 ]
+Instants = Annotated[
+    int,
+    Query(
+        ge=0,
+        le=100_000,
+        description="read the series at this many instants first, each the mean of one of as "
+        "many equal consecutive blocks of windows (the paper's Table 11: 15); 0: every window",
+    ),
+]
+
+
+class BearingMonotonicityOut(MonotonicityOut):
+    """Monotonicity of one indicator's trend, with the instants it was read at."""
+
+    instants: int = Field(
+        description="block means the series was read at (0: every window); the value is a "
+        "multiple of 1 / (instants - 1) for method=sign"
+    )
+
+
+class Table11Out(ComparisonOut):
+    """Table 11: the monotonicity of every bearing x indicator, and how it was read."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "machine": "paper-spur",
+                    "method": "sign",
+                    "smooth": 1,
+                    "instants": 15,
+                    "indicators": ["msb_se", "bpfo_envelope", "rms", "kurtosis"],
+                    "rows": [
+                        {
+                            "bearing": "B1",
+                            "cells": {
+                                "msb_se": {"value": 0.857, "n": 240},
+                                "bpfo_envelope": {"value": 0.429, "n": 240},
+                                "rms": {"value": 0.143, "n": 240},
+                                "kurtosis": {"value": 0.0, "n": 240},
+                            },
+                        }
+                    ],
+                }
+            ]
+        }
+    )
+
+    instants: int = Field(
+        description="block means each series was read at (0: every window); the paper: 15"
+    )
 
 
 def to_ns(dt: datetime, name: str) -> int:
@@ -169,7 +222,7 @@ def _trend(
 
 @router.get(
     "/bearings/{bearing}/monotonicity",
-    response_model=MonotonicityOut,
+    response_model=BearingMonotonicityOut,
     responses=_ERRORS,
     summary="Monotonicity of a bearing's indicator trend",
 )
@@ -182,14 +235,16 @@ async def get_monotonicity(
     indicator: Indicator = "msb_se",
     method: Method = "sign",
     smooth: Smooth = 1,
+    instants: Instants = 0,
 ) -> Response:
-    """Monotonicity (0..1) over the trend's latest ``max_series`` points (default 50 000)."""
+    """Monotonicity (0..1) over the trend's latest ``max_series`` points (default 50 000);
+    ``instants=15`` reads it as the paper's Table 11 does (block means)."""
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine, bearing),
         lambda: json_response(
-            _monotonicity(client, settings, machine, bearing, indicator, method, smooth)
+            _monotonicity(client, settings, machine, bearing, indicator, method, smooth, instants)
         ),
     )
 
@@ -202,26 +257,28 @@ def _monotonicity(
     indicator: str,
     method: Literal["sign", "rank"],
     smooth: int,
-) -> MonotonicityOut:
+    instants: int = 0,
+) -> BearingMonotonicityOut:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     view.check_indicator(indicator)
     points, _ = fetch_series(client, settings, machine, bearing, indicator)
     values = [p.value for p in points]
-    return MonotonicityOut(
+    return BearingMonotonicityOut(
         machine=machine,
         bearing=bearing,
         indicator=indicator,
         method=method,
         smooth=smooth,
-        value=monotonicity_of(values, method, smooth),
+        instants=instants,
+        value=monotonicity_of(values, method, smooth, instants or None),
         n=sum(1 for v in values if finite(v) is not None),
     )
 
 
 @router.get(
     "/monotonicity",
-    response_model=ComparisonOut,
+    response_model=Table11Out,
     responses={404: _ERRORS[404]},
     summary="Table 11: monotonicity of every bearing x indicator",
 )
@@ -232,13 +289,19 @@ async def get_comparison(
     settings: SettingsDep,
     method: Method = "sign",
     smooth: Smooth = 1,
+    instants: Instants = PAPER_INSTANTS,
 ) -> Response:
-    """MSB-SE, envelope BPFO, RMS and kurtosis monotonicity of every bearing (Table 11)."""
+    """MSB-SE, envelope BPFO, RMS and kurtosis monotonicity of every bearing (Table 11).
+
+    By default the paper's method: Eq. (30) over 15 instants, each the mean of one of 15
+    equal consecutive blocks of windows (``service.dsp.trend.block_means``, the
+    ``mon15blk`` of ``clearmon synth --evaluate``); ``instants=0`` over every window.
+    """
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine),
-        lambda: json_response(_comparison(client, settings, machine, method, smooth)),
+        lambda: json_response(_comparison(client, settings, machine, method, smooth, instants)),
     )
 
 
@@ -248,7 +311,8 @@ def _comparison(
     machine: str,
     method: Literal["sign", "rank"],
     smooth: int,
-) -> ComparisonOut:
+    instants: int = PAPER_INSTANTS,
+) -> Table11Out:
     view = machine_view(client, machine)
     indicators = [i for i in COMPARED_INDICATORS if i in view.indicators]
     rows = []
@@ -258,10 +322,15 @@ def _comparison(
             points, _ = fetch_series(client, settings, machine, b.id, ind)
             values = [p.value for p in points]
             cells[ind] = CellOut(
-                value=monotonicity_of(values, method, smooth),
+                value=monotonicity_of(values, method, smooth, instants or None),
                 n=sum(1 for v in values if finite(v) is not None),
             )
         rows.append(ComparisonRow(bearing=b.id, cells=cells))
-    return ComparisonOut(
-        machine=machine, method=method, smooth=smooth, indicators=indicators, rows=rows
+    return Table11Out(
+        machine=machine,
+        method=method,
+        smooth=smooth,
+        instants=instants,
+        indicators=indicators,
+        rows=rows,
     )

@@ -14,9 +14,55 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
 
-__all__ = ["monotonicity", "moving_average", "prognosability", "spearman", "trendability"]
+__all__ = [
+    "block_means",
+    "monotonicity",
+    "moving_average",
+    "prognosability",
+    "spearman",
+    "trendability",
+]
 
 METHODS = ("sign", "rank")
+#: Number of time instants of the paper's Table 11 (its values are multiples of 1/14).
+PAPER_INSTANTS = 15
+
+
+def block_means(x: ArrayLike, blocks: int = PAPER_INSTANTS) -> np.ndarray:
+    """Means of ``blocks`` equal consecutive blocks of a series (the paper's instants).
+
+    Table 11 of the paper reads each indicator at 15 instants of the run; an instant here is
+    the mean of one of 15 consecutive blocks of windows (``numpy.array_split``: block sizes
+    differ by at most one). A series shorter than ``blocks`` keeps one point per block.
+
+    Parameters
+    ----------
+    x : array_like
+        Indicator values in time order (sensor units).
+    blocks : int
+        Number of blocks (>= 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``min(blocks, len(x))`` block means (sensor units).
+
+    Raises
+    ------
+    ValueError
+        If ``blocks < 1``.
+
+    Examples
+    --------
+    >>> block_means([1.0, 3.0, 2.0, 4.0, 6.0, 8.0], 3).tolist()
+    [2.0, 3.0, 7.0]
+    """
+    if blocks < 1:
+        raise ValueError(f"blocks must be >= 1, got {blocks}")
+    v = np.asarray(x, dtype=np.float64)
+    if v.size == 0:
+        return v
+    return np.array([blk.mean() for blk in np.array_split(v, min(blocks, v.size))])
 
 
 def moving_average(x: ArrayLike, window: int = 1) -> np.ndarray:
@@ -50,7 +96,9 @@ def spearman(x: ArrayLike, y: ArrayLike) -> float:
     return float(stats.spearmanr(x, y).statistic)
 
 
-def monotonicity(x: ArrayLike, method: str = "sign", smooth: int = 1) -> float:
+def monotonicity(
+    x: ArrayLike, method: str = "sign", smooth: int = 1, instants: int | None = None
+) -> float:
     """Monotonicity of a trend, 0 (none) to 1 (strictly monotonic).
 
     Parameters
@@ -62,6 +110,10 @@ def monotonicity(x: ArrayLike, method: str = "sign", smooth: int = 1) -> float:
         Spearman correlation of the values with time.
     smooth : int
         Trailing moving average applied first (points; 1 = none).
+    instants : int, optional
+        Read the (smoothed) series at this many instants first, each the mean of one block
+        (:func:`block_means`; the paper's Table 11: :data:`PAPER_INSTANTS` = 15). None: every
+        point.
 
     Returns
     -------
@@ -83,10 +135,14 @@ def monotonicity(x: ArrayLike, method: str = "sign", smooth: int = 1) -> float:
     1.0
     >>> monotonicity([1, 3, 2, 4, 3])
     0.0
+    >>> monotonicity([1, 3, 2, 4, 3, 5], instants=3)
+    1.0
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     y = moving_average(x, smooth)
+    if instants is not None:
+        y = block_means(y, instants)
     if y.size < 2:
         return float("nan")
     if method == "sign":
