@@ -442,8 +442,33 @@ class HealthResetIn(BaseModel):
     )
 
 
+class AlarmAckIn(BaseModel):
+    """Body of an alarm's acknowledgement: who, and a comment."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"by": "j.doe", "comment": "replacement ordered"}]},
+    )
+    by: str = Field(min_length=1, max_length=200, description="who, as the caller says")
+    comment: str = Field(default="", max_length=2000)
+
+
+class AlarmShelveIn(AlarmAckIn):
+    """Body of an alarm's shelving: who, why, and until when nothing of it is sent."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"by": "j.doe", "comment": "stop planned", "until": "2024-05-02T06:00:00Z"}
+            ]
+        },
+    )
+    until: datetime = Field(description="ISO 8601 (naive = UTC), in the future")
+
+
 #: Request bodies that routes read after authentication (:func:`parse_body`).
-READ_BODIES: tuple[type[BaseModel], ...] = (HealthResetIn,)
+READ_BODIES: tuple[type[BaseModel], ...] = (HealthResetIn, AlarmAckIn, AlarmShelveIn)
 
 
 class HealthResetOut(BaseModel):

@@ -21,6 +21,7 @@ import zenoh
 from pydantic import ValidationError
 
 from schemas import keys
+from schemas.alarms import AlarmCommand, AlarmCommandReply, AlarmList
 from schemas.ids import is_machine_id, is_part_id
 from schemas.records import (
     RESET_REFUSED,
@@ -435,3 +436,43 @@ def _best_trend(replies: list[tuple[str, bytes | None, str | None]]) -> TrendRep
     if best is None and errors:
         raise MonitorReplyError("; ".join(errors))
     return best
+
+
+# ---- notifiers (``clearmon notify``): alarms, acknowledgement, shelving ------------------------
+def notifier_alarms(
+    client: MonitorClient, params: Mapping[str, object], timeout_s: float | None = None
+) -> tuple[list[AlarmList], list[str]]:
+    """Ask every notifier for its alarms (``params``: the filters of
+    :class:`schemas.alarms.AlarmList`); the valid answers and the error messages."""
+    key = keys.notify_alarms()
+    out: list[AlarmList] = []
+    errors: list[str] = []
+    for rkey, payload, err in client._collect(key, client._ask(key, params, timeout_s)):
+        if err is not None or payload is None:
+            errors.append(err or "empty reply")
+            continue
+        try:
+            out.append(AlarmList.model_validate_json(payload))
+        except (ValidationError, ValueError):
+            errors.append(f"malformed alarm list on {rkey}")
+    return sorted(out, key=lambda r: r.notifier), errors
+
+
+def notifier_command(
+    client: MonitorClient, command: AlarmCommand, timeout_s: float | None = None
+) -> tuple[list[AlarmCommandReply], list[str]]:
+    """Send an acknowledgement or shelving to every notifier (the JSON as the payload); the
+    notifiers that hold the alarm answer it, the others answer an error."""
+    key = keys.notify_ack() if command.action == "ack" else keys.notify_shelve()
+    body = command.model_dump_json().encode()
+    out: list[AlarmCommandReply] = []
+    errors: list[str] = []
+    for rkey, payload, err in client._collect(key, client._ask(key, None, timeout_s, body)):
+        if err is not None or payload is None:
+            errors.append(err or "empty reply")
+            continue
+        try:
+            out.append(AlarmCommandReply.model_validate_json(payload))
+        except (ValidationError, ValueError):
+            errors.append(f"malformed alarm command reply on {rkey}")
+    return out, errors

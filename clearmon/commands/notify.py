@@ -39,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the configuration (exit 2 on errors) and run the notifier until SIGTERM/SIGINT."""
+    import logging
+
     from schemas.errors import ConfigError
     from service.notify.config import load_notify_config
     from service.notify.notifier import run_notifier
@@ -60,4 +62,5 @@ def run(args: argparse.Namespace) -> int:
         update["notifier"] = args.notifier_id
     if update:
         cfg = cfg.model_copy(update=update)
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one INFO line per request
     return run_notifier(cfg, transport_options(args, serve=False))
