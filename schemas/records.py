@@ -56,6 +56,17 @@ HEALTH_SERIES: tuple[str, ...] = ("health_index", "rul_s", "rul_low_s", "rul_hig
 #: Health states, from least to most severe (``learning``: baseline incomplete).
 HEALTH_STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
 
+#: Sources of a RUL answer (``BearingHealth.rul_source``), in code order.
+RUL_SOURCES: tuple[str, ...] = ("prior", "model")
+
+#: Coded health series served by the trend queryable besides :data:`HEALTH_SERIES`: one point
+#: per bearing and window whose value is a code, not a quantity. ``state``: the index of the
+#: bearing's state in :data:`HEALTH_STATES` (0 learning, 1 ok, 2 watch, 3 alarm; ``null`` for
+#: a record without health); ``rul_source``: the index of the RUL's source in
+#: :data:`RUL_SOURCES` (0 prior, 1 model; ``null`` without a RUL). Kept apart from
+#: :data:`HEALTH_SERIES`, whose quantities the historian stores as columns.
+HEALTH_CODED_SERIES: tuple[str, ...] = ("state", "rul_source")
+
 
 class BearingHealth(BaseModel):
     """A bearing's health after one window, as the monitor (and ``clearmon analyze``) computed it.

@@ -7,7 +7,9 @@
   stored once);
 - one health series (:data:`~schemas.records.HEALTH_SERIES`: health index, median RUL and its
   10-90 % band) with one point per window, from the records' ``health`` (every record of a
-  window carries the same health, so the first one of the window is kept);
+  window carries the same health, so the first one of the window is kept), and with it the
+  coded series of :data:`~schemas.records.HEALTH_CODED_SERIES` (the state and the RUL's
+  source as codes, one byte each);
 - the bearing's latest record (the current health, served with the health series),
 
 sorted by window start, and answers trend queries: one series, a half-open time range
@@ -27,10 +29,14 @@ import threading
 from array import array
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from schemas.records import (
+    HEALTH_CODED_SERIES,
     HEALTH_SERIES,
+    HEALTH_STATES,
     INDICATOR_NAMES,
+    RUL_SOURCES,
     IndicatorRecord,
     TrendPoint,
     TrendReply,
@@ -44,8 +50,12 @@ MAX_LIMIT = 1_000_000
 #: Parameters a trend query may carry.
 TREND_PARAMS: tuple[str, ...] = ("indicator", "start_ns", "end_ns", "limit", "offset", "sensor")
 _I64 = 2**63
-#: Series a trend query may name: the indicators (per sensor), then the health series.
-TREND_SERIES: tuple[str, ...] = INDICATOR_NAMES + HEALTH_SERIES
+#: Series a trend query may name: the indicators (per sensor), then the health series and the
+#: coded health series (one per bearing).
+TREND_SERIES: tuple[str, ...] = INDICATOR_NAMES + HEALTH_SERIES + HEALTH_CODED_SERIES
+#: The series of one point per bearing and window (no sensor).
+BEARING_SERIES: tuple[str, ...] = HEALTH_SERIES + HEALTH_CODED_SERIES
+_NO_CODE = -1  # a coded value that is absent (no RUL: no source)
 
 
 class TrendQueryError(ValueError):
@@ -83,10 +93,10 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
     Parameters
     ----------
     params : mapping of str to str
-        ``indicator`` (default ``msb_se``, one of :data:`TREND_SERIES`: an indicator or a
-        health series), ``start_ns`` and ``end_ns`` (integers, ns since the epoch, half-open
-        range), ``limit`` (1..1 000 000, default 10 000), ``offset`` (>= 0), ``sensor``
-        (optional, indicators only).
+        ``indicator`` (default ``msb_se``, one of :data:`TREND_SERIES`: an indicator, a
+        health series or a coded health series), ``start_ns`` and ``end_ns`` (integers, ns
+        since the epoch, half-open range), ``limit`` (1..1 000 000, default 10 000),
+        ``offset`` (>= 0), ``sensor`` (optional, indicators only).
 
     Raises
     ------
@@ -111,7 +121,7 @@ def parse_trend_query(params: Mapping[str, str]) -> TrendQuery:
     limit = _int_param(params, "limit", 1, MAX_LIMIT)
     offset = _int_param(params, "offset", 0, _I64 - 1)
     sensor = params.get("sensor") or None
-    if sensor is not None and indicator in HEALTH_SERIES:
+    if sensor is not None and indicator in BEARING_SERIES:
         raise TrendQueryError(
             f"{indicator} is one series per bearing (every sensor's record of a window carries "
             "the same health): give no sensor"
@@ -133,9 +143,11 @@ class _Columns:
     eight indicators, against ~400 as tuples of Python floats.
     """
 
-    def __init__(self, n_cols: int) -> None:
+    def __init__(self, n_cols: int, n_codes: int = 0) -> None:
         self.t = array("q")
-        self.cols = [array("d") for _ in range(n_cols)]
+        # values, then small integer codes (state, RUL source): one byte a point, -1 absent
+        self.cols: list[array[Any]] = [array("d") for _ in range(n_cols)]
+        self.cols += [array("b") for _ in range(n_codes)]
 
     def __len__(self) -> int:
         return len(self.t)
@@ -170,7 +182,7 @@ class _Bearing:
 
     def __init__(self) -> None:
         self.sensors: dict[str, _Columns] = {}
-        self.health = _Columns(len(HEALTH_SERIES))
+        self.health = _Columns(len(HEALTH_SERIES), len(HEALTH_CODED_SERIES))
         self.latest: IndicatorRecord | None = None
 
     def __len__(self) -> int:
@@ -189,6 +201,8 @@ class _Bearing:
                     _value(h.rul_s),
                     _value(h.rul_low_s),
                     _value(h.rul_high_s),
+                    HEALTH_STATES.index(h.state),
+                    _NO_CODE if h.rul_source is None else RUL_SOURCES.index(h.rul_source),
                 ],
             )
         series = self.sensors.get(rec.sensor)
@@ -315,9 +329,9 @@ class TrendHistory:
             if b is None:
                 return 0, [], None, [], None
             sensors = list(b.sensors)
-            if q.indicator in HEALTH_SERIES:
+            if q.indicator in BEARING_SERIES:
                 series: _Columns | None = b.health
-                col = HEALTH_SERIES.index(q.indicator)
+                col = BEARING_SERIES.index(q.indicator)
                 sensor, latest = None, b.latest
             else:
                 sensor = q.sensor if q.sensor is not None else (sensors[0] if sensors else None)
@@ -333,9 +347,12 @@ class TrendHistory:
             total = max(hi - lo, 0)
             a = lo + min(q.offset, total)
             b_end = min(hi, a + q.limit)
+            vals: list[float] = values[a:b_end].tolist()
+            if values.typecode == "b":  # a code: a number, NaN (null) when absent
+                vals = [float(v) if v >= 0 else _NAN for v in vals]
             return (
                 total,
-                list(zip(t[a:b_end], values[a:b_end], strict=True)),
+                list(zip(t[a:b_end], vals, strict=True)),
                 sensor,
                 sensors,
                 latest,

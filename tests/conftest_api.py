@@ -22,8 +22,11 @@ from _util import free_port
 from schemas import keys
 from schemas.machine import MachineConfig, load_machine, machine_to_toml
 from schemas.records import (
+    HEALTH_CODED_SERIES,
     HEALTH_SERIES,
+    HEALTH_STATES,
     INDICATOR_NAMES,
+    RUL_SOURCES,
     BearingHealth,
     BearingIndicators,
     HealthReset,
@@ -152,9 +155,14 @@ def fake_health(bearing: str, k: int) -> BearingHealth | None:
 
 
 def health_value(bearing: str, series_name: str, k: int) -> float:
-    """Window ``k``'s point of a health series (NaN where the value is not known)."""
+    """Window ``k``'s point of a health series or a coded health series (``state``: the index
+    in ``HEALTH_STATES``, ``rul_source``: in ``RUL_SOURCES``), NaN where there is no value."""
     h = fake_health(bearing, k)
     v = getattr(h, series_name) if h else None
+    if series_name == "state" and v is not None:
+        return float(HEALTH_STATES.index(v))
+    if series_name == "rul_source" and v is not None:
+        return float(RUL_SOURCES.index(v))
     return math.nan if v is None else float(v)
 
 
@@ -227,12 +235,17 @@ class FakeMonitor:
             return
         p = query.parameters
         indicator = p.get("indicator") or "msb_se"
-        known = INDICATOR_NAMES + HEALTH_SERIES + tuple(self.extra_info.get("indicators", ()))
+        known = (
+            INDICATOR_NAMES
+            + HEALTH_SERIES
+            + HEALTH_CODED_SERIES
+            + tuple(self.extra_info.get("indicators", ()))
+        )
         if indicator not in known:
             query.reply_err(f"unknown indicator {indicator!r}".encode())
             return
         sensor = p.get("sensor") or None
-        is_health = indicator in HEALTH_SERIES
+        is_health = indicator in HEALTH_SERIES or indicator in HEALTH_CODED_SERIES
         if is_health and sensor is not None:
             query.reply_err(b"health series are one per bearing: give no sensor")
             return

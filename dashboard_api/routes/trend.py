@@ -26,7 +26,7 @@ from dashboard_api.queries import fetch_series, machine_view, monotonicity_of, t
 from dashboard_api.settings import COMPARED_INDICATORS, HARD_MAX_PAGE, Settings
 from dashboard_api.zenoh_client import MonitorClient
 from schemas.ids import PART_ID_PATTERN
-from schemas.records import HEALTH_SERIES
+from schemas.records import HEALTH_CODED_SERIES, HEALTH_SERIES
 from service.dsp.trend import PAPER_INSTANTS
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
@@ -42,7 +42,8 @@ Indicator = Annotated[
     str,
     Query(
         description="indicator name, e.g. msb_se, bpfo_envelope, rms, kurtosis, or a health "
-        "series: health_index, rul_s, rul_low_s, rul_high_s"
+        "series: health_index, rul_s, rul_low_s, rul_high_s, or a coded health series: state "
+        "(0 learning, 1 ok, 2 watch, 3 alarm), rul_source (0 prior, 1 model)"
     ),
 ]
 Method = Annotated[
@@ -152,9 +153,11 @@ async def get_trend(
 
     Indicators have one series per sensor that watches the bearing (``sensor``); the health
     series (``health_index``, ``rul_s``, ``rul_low_s``, ``rul_high_s``) one per bearing, with
-    ``null`` while the value is not known (e.g. no RUL while learning). Pages hold at most
-    ``limit`` points (default 1000, at most 5000); ``next`` is the cursor of the following
-    page, ``null`` on the last one. When both ends are given the range is at most
+    ``null`` while the value is not known (e.g. no RUL while learning), and so are the coded
+    health series: ``state`` (the bearing's state after each window: 0 learning, 1 ok,
+    2 watch, 3 alarm) and ``rul_source`` (0 prior, 1 model, ``null`` without a RUL). Pages
+    hold at most ``limit`` points (default 1000, at most 5000); ``next`` is the cursor of the
+    following page, ``null`` on the last one. When both ends are given the range is at most
     ``max_range_days`` (default 3660 days).
     """
     return await cached_answer(
@@ -181,9 +184,11 @@ def _trend(
 ) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
-    view.check_indicator(indicator)
+    per_bearing = indicator in HEALTH_SERIES or indicator in HEALTH_CODED_SERIES
+    if indicator not in HEALTH_CODED_SERIES:  # codes are no indicator (no monotonicity)
+        view.check_indicator(indicator)
     if sensor is not None:
-        if indicator in HEALTH_SERIES:
+        if per_bearing:
             raise BadParameter(
                 f"{indicator} is one series per bearing (the same health on every sensor's "
                 "record of a window): give no sensor"
@@ -214,7 +219,7 @@ def _trend(
             ],
             "total": rep.total,
             "next": str(after) if points and after < rep.total else None,
-            "sensor": rep.sensor if indicator not in HEALTH_SERIES else None,
+            "sensor": None if per_bearing else rep.sensor,
             "sensors": rep.sensors,
         }
     )
