@@ -255,8 +255,8 @@ def test_demo_plays_a_femto_run_to_its_end(tmp_path: Path, shared_data: Path):
     assert f"all {n * len(SENSORS)} windows computed" in out
     # the final health, from the API: learned over 100 windows, then ok with the prior's RUL
     (line,) = [ln for ln in out.splitlines() if ln.startswith(f"{BEARING}: ")]
-    assert line.startswith(f"{BEARING}: ok  health index ")
-    assert "age 0.41 h" in line and line.endswith(", prior)")
+    assert line.startswith(f"{BEARING}: OK       index ")
+    assert "age 0.4 h" in line and line.endswith(", prior)")
     # a fresh log folder for the run, holding every window of both sensors
     (logs,) = (data / "mcap").glob("Bearing3_1-*")
     recs = list(iter_records(logs))
