@@ -108,6 +108,19 @@ class TestConfig:
         p = write_config(tmp_path, "http://127.0.0.1:9/hook")
         assert load_notify_config(p).database == str(tmp_path / "notify.sqlite")
 
+    @pytest.mark.parametrize("where", ["docs/notify.md", "service/notify/config.py"])
+    def test_documented_example_loads(self, where: str):
+        import re
+        import tomllib
+
+        text = (Path(__file__).resolve().parents[1] / where).read_text()
+        block = re.search(r"```toml\n(.*?)```", text, re.S)
+        assert block, where
+        env = {"CLEARMON_HOOK_SECRET": "x" * 20}
+        cfg = notify_config_from_dict(tomllib.loads(block.group(1)), where, env)
+        assert cfg.channels() == ["maintenance", "shift-mail", "ops-chat"]
+        assert cfg.channels_for("any", "B7", "health", "critical") == ["maintenance", "shift-mail"]
+
     def test_cli_exit_2_names_file(self, tmp_path: Path):
         from clearmon.cli import main
 

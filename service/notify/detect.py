@@ -201,10 +201,10 @@ class Detector:
                     subject_kind="bearing",
                 )  # fmt: skip
                 self._set(out, key, SubjectState(h.state, w))
-            elif prev is None or prev.state != h.state:
-                self._set(out, key, SubjectState(h.state, w))
             else:
-                self.states[key] = SubjectState(h.state, w)  # persisted with the next change
+                # same level (ok and learning are one): kept in memory, persisted with the
+                # next change (a restarted notifier without it judges against ok, the same)
+                self.states[key] = SubjectState(h.state, w)
         # sensor faults: the record's sensor and every sensor the health names
         for sensor in dict.fromkeys([rec.sensor, *h.sensor_faults]):
             skey = (rec.machine, "sensor", sensor)

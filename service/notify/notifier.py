@@ -56,6 +56,8 @@ SENDERS = 4
 #: Largest message accepted from the network (bytes).
 MAX_MESSAGE_BYTES = 1 << 20
 TICK_S = 0.5
+#: Most queued messages whose changes are written in one transaction.
+BATCH = 500
 
 
 def backoff_s(attempts: int, first_s: float, max_s: float) -> float:
@@ -286,14 +288,25 @@ class Notifier:
                 item = None
             try:
                 if item is not None:
-                    try:
-                        det = self._detect(*item)
-                    except (ValidationError, ValueError) as exc:
-                        self._count("malformed")
-                        log.warning("ignoring a malformed %s on %s: %s", item[0], item[1], exc)
-                        det = None
-                    if det is not None:
-                        self._write(det)
+                    # what is queued now goes into one transaction (bursts: one commit)
+                    items = [item]
+                    while len(items) < BATCH:
+                        try:
+                            items.append(self._queue.get_nowait())
+                        except queue.Empty:
+                            break
+                    batch = Detection()
+                    for it in items:
+                        try:
+                            det = self._detect(*it)
+                        except (ValidationError, ValueError) as exc:
+                            self._count("malformed")
+                            log.warning("ignoring a malformed %s on %s: %s", it[0], it[1], exc)
+                            continue
+                        if det is not None:
+                            batch.changes.extend(det.changes)
+                            batch.states.update(det.states)
+                    self._write(batch)
                 if time.monotonic() >= next_tick:
                     next_tick = time.monotonic() + TICK_S
                     self._tick()
