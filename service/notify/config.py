@@ -109,9 +109,7 @@ class RuleConfig(_Strict):
     bearing: str = Field(
         default="*", min_length=1, max_length=200, description="glob over bearing/sensor/monitor"
     )
-    kinds: list[ChangeKind] = Field(
-        default_factory=lambda: list(CHANGE_KINDS), min_length=1
-    )
+    kinds: list[ChangeKind] = Field(default_factory=lambda: list(CHANGE_KINDS), min_length=1)
     min_severity: Literal["info", "warning", "critical"] = "warning"
     channels: list[PartId] = Field(min_length=1)
 
