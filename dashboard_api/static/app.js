@@ -1,29 +1,49 @@
-// clearmon dashboard: machines and bearings with their health (state, health index with its
-// thresholds and onset, remaining useful life with its band, as the monitors computed them),
-// trend plots of MSB-SE beside envelope BPFO, RMS and kurtosis with their monotonicity, the
-// Table 11 comparison, and live updates from the API's Server-Sent Events. No build step, no
-// external resources.
+// clearmon dashboard: machines and bearings with their health as the monitors computed it:
+// the bearing's state with its confirmation rule, a band of the state over time under the
+// health index (thresholds, onset), the remaining useful life in the unit of its answer with
+// its 10-90 % band and its source per point, per-indicator deviations marked as information,
+// trend plots of MSB-SE beside envelope BPFO, RMS and kurtosis in the sensor's units, the
+// Table 11 comparison (the paper's method or rank, ties and shared sensors shown), a time range
+// and a state filter, and live updates from the API's Server-Sent Events. No build step, no
+// external resources, nothing the Content-Security-Policy forbids (no inline code, no eval).
 "use strict";
 
+// [name, label, how its unit follows from the sensor's unit]
 const INDICATORS = [
-  ["msb_se", "MSB-SE"],
-  ["bpfo_envelope", "Envelope at BPFO"],
-  ["rms", "RMS"],
-  ["kurtosis", "Kurtosis"],
+  ["msb_se", "MSB-SE", "squared"],
+  ["bpfo_envelope", "Envelope at BPFO", "unit"],
+  ["rms", "RMS", "unit"],
+  ["kurtosis", "Kurtosis", "none"],
 ];
-const HEALTH_SERIES = ["health_index", "rul_s", "rul_low_s", "rul_high_s"];
+const VELOCITY = ["velocity_rms", "Velocity RMS 10-1000 Hz (ISO 10816-3)", "mm/s"];
+const HEALTH_SERIES = ["health_index", "rul_s", "rul_low_s", "rul_high_s", "state", "rul_source"];
+const STATES = ["learning", "ok", "watch", "alarm"]; // codes of the state series
+const SOURCES = ["prior", "model"]; // codes of the rul_source series
+const COLORS = { learning: "#9e9e9e", ok: "#2e7d32", watch: "#ef8f00", alarm: "#c62828" };
+const SOURCE_COLORS = { prior: "#78909c", model: "#6a1b9a" };
+const ACCELERATION = ["g", "m/s^2", "mm/s^2"];
 const PAGE = 5000;
 const MAX_PAGES = 20;
 const REFRESH_MS = 15000;
+const EMPTY_HINT_MS = 3000; // no monitor for this long: show what to run
+const EMPTY_POLL_MS = 3000;
+const MARGIN = { l: 62, r: 12, t: 30, b: 38 };
+const CONFIG = { displaylogo: false, responsive: true };
 
 const state = {
   machine: null,
   detail: null,
   source: null,
   comparison: null,
+  method: "sign",
   pending: false,
   names: null,
-  health: {},
+  health: {}, // bearing -> latest health answer
+  hseries: {}, // bearing -> {x, health_index, rul_s, rul_low_s, rul_high_s, state, rul_source}
+  states: {}, // bearing -> state shown
+  range: "all",
+  started: Date.now(),
+  emptyTimer: null,
 };
 
 function el(tag, attrs = {}, text = null) {
@@ -38,19 +58,50 @@ function badge(s) {
 }
 
 function fmt(v, digits = 3) {
-  if (v === null || v === undefined) return "n/a";
+  if (v === null || v === undefined || Number.isNaN(v)) return "n/a";
   const a = Math.abs(v);
   return a !== 0 && (a < 1e-2 || a >= 1e4) ? v.toExponential(2) : v.toFixed(digits);
 }
 
-function duration(s) {
-  if (s === null || s === undefined) return "n/a";
-  if (s < 120) return `${s.toFixed(0)} s`;
-  if (s < 7200) return `${(s / 60).toFixed(1)} min`;
-  if (s < 172800) return `${(s / 3600).toFixed(1)} h`;
-  return `${(s / 86400).toFixed(1)} d`;
+// A level of the [health] section, as written in the config (2, 0.7 x 4 = 2.8).
+function lvl(v) {
+  return String(Math.round(v * 1000) / 1000);
 }
 
+// ---- units -------------------------------------------------------------------------------
+function pretty(unit) {
+  return unit.replace(/\^2\b/g, "²").replace(/\^3\b/g, "³");
+}
+
+function indicatorUnit(kind, sensorUnit) {
+  if (kind === "none") return "dimensionless";
+  if (kind === "mm/s") return "mm/s";
+  const u = pretty(sensorUnit || "g");
+  if (kind === "squared") return /[/^²³ ]/.test(u) ? `(${u})²` : `${u}²`;
+  return u;
+}
+
+function sensorUnit(sensor) {
+  const s = (state.detail?.sensors || []).find((x) => x.id === sensor);
+  return s ? s.unit || "g" : "g";
+}
+
+// The unit of a remaining life: the one the text uses, chosen by the median's size.
+const RUL_UNITS = [["s", 1, 120], ["min", 60, 7200], ["h", 3600, 172800], ["d", 86400, Infinity]];
+
+function rulUnit(seconds) {
+  const s = seconds === null || seconds === undefined ? 172800 : seconds;
+  const [name, div] = RUL_UNITS.find(([, , below]) => s < below);
+  return { name, div };
+}
+
+function num(v) {
+  if (v === null || v === undefined) return "n/a";
+  const a = Math.abs(v);
+  return a >= 100 ? v.toFixed(0) : a >= 10 ? v.toFixed(1) : v.toFixed(2);
+}
+
+// ---- plumbing ----------------------------------------------------------------------------
 function notice(text) {
   const n = document.getElementById("notice");
   n.textContent = text;
@@ -71,6 +122,17 @@ function api(...parts) {
   return "/api/machines/" + parts.map(encodeURIComponent).join("/");
 }
 
+const hasPlotly = () => typeof Plotly !== "undefined";
+
+// Plotly reads date strings as wall-clock times: the API's times are UTC, so are these.
+function plotDate(ms) {
+  return new Date(ms).toISOString().replace("T", " ").replace("Z", "");
+}
+
+function dateAxis(extra = {}) {
+  return { type: "date", title: { text: "window start (UTC)", font: { size: 11 } }, ...extra };
+}
+
 // ---- machines list -------------------------------------------------------------------------
 async function loadMachines() {
   const nav = document.getElementById("machines");
@@ -87,14 +149,17 @@ async function loadMachines() {
       const p = document.getElementById(`alive-${m.machine}`);
       if (p) p.textContent = aliveText(m);
     }
+    if (machines.length === 0) scheduleEmpty();
     return;
   }
   state.names = names;
   nav.replaceChildren();
   if (machines.length === 0) {
     nav.append(el("p", { class: "muted" }, "No monitor answers yet."));
+    scheduleEmpty();
     return;
   }
+  document.getElementById("empty").hidden = true;
   for (const m of machines) {
     const h = el("h3", { "data-machine": m.machine }, m.machine);
     if (m.machine === state.machine) h.classList.add("selected");
@@ -104,6 +169,20 @@ async function loadMachines() {
   }
   const keep = machines.some((m) => m.machine === state.machine);
   await selectMachine(keep ? state.machine : machines[0].machine);
+}
+
+// No monitor: after EMPTY_HINT_MS since the page opened, say what to run; look again soon.
+function scheduleEmpty() {
+  const wait = Math.max(0, state.started + EMPTY_HINT_MS - Date.now());
+  setTimeout(() => {
+    if (state.names === "") document.getElementById("empty").hidden = false;
+  }, wait);
+  if (!state.emptyTimer) {
+    state.emptyTimer = setTimeout(async () => {
+      state.emptyTimer = null;
+      await loadMachines();
+    }, EMPTY_POLL_MS);
+  }
 }
 
 function aliveText(m) {
@@ -125,12 +204,17 @@ async function selectMachine(machine) {
     return;
   }
   state.detail = detail;
+  state.health = {};
+  state.hseries = {};
+  state.states = {};
   const head = document.getElementById("machine-head");
   head.replaceChildren(
     el("h2", {}, `${detail.machine}`),
     el("p", { class: "muted" },
-      `${detail.description} | speed ${fmt(detail.speed_rpm, 1)} rpm (${detail.speed_source})`),
+      `${detail.description} | speed ${fmt(detail.speed_rpm, 1)} rpm (${detail.speed_source}) | ` +
+      `sensors: ${detail.sensors.map((s) => `${s.id} (${pretty(s.unit || "g")})`).join(", ")}`),
   );
+  document.getElementById("controls").hidden = false;
   const box = document.getElementById("bearings");
   box.replaceChildren();
   const ul = document.getElementById(`nav-${machine}`);
@@ -148,117 +232,323 @@ async function selectMachine(machine) {
   await Promise.all(detail.bearings.map((b) => loadBearing(machine, b.id)));
   await Promise.all([loadComparison(machine), loadHealth(machine)]);
   await Promise.all(detail.bearings.map((b) => loadHealthTrend(machine, b.id)));
+  await loadHealth(machine); // the rule's counts read the state series just loaded
+  applyRange();
+  applyFilter();
   connectEvents(machine);
   stamp();
 }
 
 function bearingCard(b) {
-  const card = el("article", { class: "bearing", id: `bearing-${b.id}` });
+  const card = el("article", { class: "bearing", id: `bearing-${b.id}`, "data-state": "learning" });
   const h = el("h2", {});
   h.append(el("span", {}, `Bearing ${b.id}`), badge("learning"));
   h.lastChild.id = `state-${b.id}`;
   const f = b.frequencies;
   const facts = el("p", { class: "facts" },
-    `${b.designation || ""} on shaft ${b.shaft} | BPFO ${fmt(f.bpfo_hz, 2)} Hz, ` +
-    `BPFI ${fmt(f.bpfi_hz, 2)} Hz, BSF ${fmt(f.bsf_hz, 2)} Hz, FTF ${fmt(f.ftf_hz, 2)} Hz`);
-  const change = el("p", { class: "facts", id: `change-${b.id}` }, "");
+    `${b.designation || ""} on shaft ${b.shaft}, heard by ${b.sensors.join(", ") || "no sensor"} | ` +
+    `BPFO ${fmt(f.bpfo_hz, 2)} Hz, BPFI ${fmt(f.bpfi_hz, 2)} Hz, BSF ${fmt(f.bsf_hz, 2)} Hz, ` +
+    `FTF ${fmt(f.ftf_hz, 2)} Hz`);
   const panel = el("div", { class: "health", id: `health-${b.id}` });
   panel.append(
-    el("p", { class: "summary", id: `hsum-${b.id}` }, "Health: waiting for the monitor"),
+    el("p", { class: "rule", id: `rule-${b.id}` }, "Bearing state: waiting for the monitor"),
+    el("p", { class: "summary", id: `hsum-${b.id}` }, ""),
     el("div", { class: "hplots" }),
+    stateLegend(),
   );
-  panel.lastChild.append(
+  panel.children[2].append(
     el("div", { class: "hplot", id: `hi-${b.id}` }),
     el("div", { class: "hplot", id: `rul-${b.id}` }),
   );
-  const plots = el("div", { class: "plots" });
+  const per = el("div", { class: "perind", id: `perind-${b.id}` });
+  const iso = el("p", { class: "facts iso", id: `iso-${b.id}` }, "");
+  const plots = el("div", { class: "plots", id: `plots-${b.id}` });
   for (const [ind] of INDICATORS) plots.append(el("div", { class: "plot", id: `plot-${b.id}-${ind}` }));
-  card.append(h, facts, panel, change, plots);
+  card.append(h, facts, panel, per, iso, plots);
   return card;
+}
+
+function stateLegend() {
+  const p = el("p", { class: "legend muted" }, "Band under the index: the bearing's state per window: ");
+  for (const s of STATES) {
+    const k = el("span", { class: "key" });
+    k.append(el("i", { class: `sw ${s}` }), document.createTextNode(s));
+    p.append(k);
+  }
+  return p;
 }
 
 async function fetchTrend(machine, bearing, indicator) {
   const x = [];
   const y = [];
   let cursor = null;
+  let sensor = null;
   for (let i = 0; i < MAX_PAGES; i++) {
     const q = new URLSearchParams({ indicator, limit: String(PAGE) });
     if (cursor) q.set("cursor", cursor);
     const page = await getJSON(`${api(machine, "bearings", bearing, "trend")}?${q}`);
     for (const p of page.points) { x.push(p.time); y.push(p.value); }
+    sensor = page.sensor;
     cursor = page.next;
     if (!cursor) break;
   }
-  return { x, y };
+  return { x, y, sensor };
+}
+
+function indicatorDef(ind) {
+  return INDICATORS.find((x) => x[0] === ind) || (ind === VELOCITY[0] ? VELOCITY : [ind, ind, "unit"]);
+}
+
+async function loadIndicator(machine, bearing, ind, shapes = []) {
+  const [, label, kind] = indicatorDef(ind);
+  const div = document.getElementById(`plot-${bearing}-${ind}`);
+  let data;
+  try {
+    data = await fetchTrend(machine, bearing, ind);
+  } catch (e) {
+    div.textContent = e.message;
+    return;
+  }
+  if (!hasPlotly()) {
+    div.textContent = `${label}: ${data.y.length} points (chart library unavailable)`;
+    return;
+  }
+  const unit = indicatorUnit(kind, sensorUnit(data.sensor));
+  div.dataset.unit = unit;
+  div.dataset.label = label;
+  div.dataset.sensor = data.sensor || "";
+  const layout = {
+    title: { text: plotTitle(div), font: { size: 13 } },
+    margin: MARGIN,
+    xaxis: dateAxis(),
+    yaxis: { exponentformat: "power", title: { text: unit, font: { size: 11 } } },
+    showlegend: false,
+    shapes,
+  };
+  await Plotly.newPlot(div, [{ x: data.x, y: data.y, mode: "lines", name: ind,
+    line: { color: "#1565c0", width: 1.5 } }], layout, CONFIG);
+  div.dataset.points = String(data.y.length);
+}
+
+function plotTitle(div) {
+  const sensor = div.dataset.sensor ? `, ${div.dataset.sensor}` : "";
+  const mono = div.dataset.mono ? `  (monotonicity ${div.dataset.mono})` : "";
+  return `${div.dataset.label}${sensor}${mono}`;
 }
 
 async function loadBearing(machine, bearing) {
-  await Promise.all(INDICATORS.map(async ([ind, label]) => {
-    const div = document.getElementById(`plot-${bearing}-${ind}`);
-    let data;
-    try {
-      data = await fetchTrend(machine, bearing, ind);
-    } catch (e) {
-      div.textContent = e.message;
-      return;
-    }
-    if (typeof Plotly === "undefined") {
-      div.textContent = `${label}: ${data.y.length} points (chart library unavailable)`;
-      return;
-    }
-    const layout = {
-      title: { text: label, font: { size: 13 } },
-      margin: { l: 55, r: 10, t: 30, b: 35 },
-      xaxis: { type: "date" },
-      yaxis: { exponentformat: "e" },
-      showlegend: false,
-    };
-    await Plotly.newPlot(div, [{ x: data.x, y: data.y, mode: "lines", name: ind }], layout,
-      { displaylogo: false, responsive: true });
-    div.dataset.points = String(data.y.length);
-  }));
+  await Promise.all(INDICATORS.map(([ind]) => loadIndicator(machine, bearing, ind)));
 }
 
-// ---- Table 11 and health -------------------------------------------------------------------
+// The velocity RMS, once the bearing's record carries one, with its ISO 10816-3 boundaries.
+async function ensureVelocityPlot(machine, bearing, iso) {
+  const id = `plot-${bearing}-${VELOCITY[0]}`;
+  if (document.getElementById(id) || !iso) return;
+  const plots = document.getElementById(`plots-${bearing}`);
+  if (!plots) return;
+  plots.append(el("div", { class: "plot vplot", id }));
+  const names = ["A/B", "B/C", "C/D"];
+  const shapes = iso.limits_mm_s.map((y, i) => ({
+    type: "line", xref: "paper", x0: 0, x1: 1, y0: y, y1: y,
+    line: { color: ["#2e7d32", "#ef8f00", "#c62828"][i], width: 1, dash: "dot" }, name: names[i],
+  }));
+  await loadIndicator(machine, bearing, VELOCITY[0], shapes);
+  const div = document.getElementById(id);
+  if (div.data) {
+    Plotly.relayout(div, { annotations: iso.limits_mm_s.map((y, i) => ({
+      xref: "paper", x: 1, y, xanchor: "right", yanchor: "bottom", showarrow: false,
+      font: { size: 10, color: "#555" }, text: `zone ${names[i]} ${y} mm/s` })) });
+  }
+  applyRange();
+}
+
+// ---- Table 11 ------------------------------------------------------------------------------
+function comparisonQuery(method) {
+  // the paper's method: Eq. (30) over 15 block means (the API's default); rank over every window
+  return method === "rank" ? "method=rank&instants=0" : "method=sign";
+}
+
+function methodText(cmp) {
+  const over = cmp.instants ? `${cmp.instants} instants, each the mean of one of ${cmp.instants} ` +
+    "equal consecutive blocks of windows" : "every window";
+  if (cmp.method === "sign") {
+    return `Paper's method: sign monotonicity, Eq. (30) |#(dx > 0) - #(dx < 0)| / (K - 1), over ${over}; ` +
+      "0 (none) to 1 (steady growth). Bold: the row's highest value at the precision shown; " +
+      "several bold cells in a row (a green edge) are tied.";
+  }
+  return `Rank: |Spearman correlation| of the values with time, over ${over}; 0 to 1. ` +
+    "Bold: the row's highest value at the precision shown; several bold cells are tied.";
+}
+
 async function loadComparison(machine) {
   let cmp;
   try {
-    cmp = await getJSON(`${api(machine, "monotonicity")}?method=sign`);
+    cmp = await getJSON(`${api(machine, "monotonicity")}?${comparisonQuery(state.method)}`);
   } catch (e) {
     notice(e.message);
     return;
   }
+  if (cmp.method !== state.method) return; // a switch happened meanwhile
   state.comparison = cmp;
   const table = document.getElementById("comparison");
+  table.dataset.method = cmp.method;
+  table.dataset.instants = String(cmp.instants);
+  document.getElementById("comparison-method").textContent = methodText(cmp);
   const head = el("tr", {});
   head.append(el("th", {}, "bearing"));
-  for (const ind of cmp.indicators) {
-    head.append(el("th", {}, (INDICATORS.find((x) => x[0] === ind) || [ind, ind])[1]));
-  }
+  for (const ind of cmp.indicators) head.append(el("th", {}, indicatorDef(ind)[1]));
+  head.append(el("th", {}, "windows"));
   const rows = [head];
   for (const row of cmp.rows) {
     const tr = el("tr", { "data-bearing": row.bearing });
     tr.append(el("td", {}, row.bearing));
-    const vals = cmp.indicators.map((i) => row.cells[i] ? row.cells[i].value : null);
-    const best = Math.max(...vals.map((v) => (v === null ? -1 : v)));
+    const vals = cmp.indicators.map((i) => (row.cells[i] ? row.cells[i].value : null));
+    const shown = vals.map((v) => (v === null ? null : Number(v.toFixed(3))));
+    const best = Math.max(...shown.map((v) => (v === null ? -1 : v)));
+    const ties = shown.filter((v) => v !== null && v === best).length;
     cmp.indicators.forEach((ind, j) => {
       const c = row.cells[ind];
-      const td = el("td", { title: c ? `${c.n} points` : "" }, fmt(vals[j], 3));
-      if (vals[j] !== null && vals[j] === best) td.classList.add("best");
+      const td = el("td", { "data-indicator": ind, title: c ? `${c.n} points` : "" },
+        vals[j] === null ? "n/a" : vals[j].toFixed(3));
+      if (shown[j] !== null && shown[j] === best && best > 0) {
+        td.classList.add("best");
+        if (ties > 1) { td.classList.add("tie"); td.title += ", tied for the row's best"; }
+      }
       tr.append(td);
-      updateTitle(row.bearing, ind, vals[j]);
+      updateTitle(row.bearing, ind, vals[j], cmp);
     });
+    const n = Math.max(0, ...Object.values(row.cells).map((c) => c.n));
+    tr.append(el("td", { class: "n" }, String(n)));
     rows.push(tr);
   }
   table.replaceChildren(...rows);
+  showSharing(cmp);
   document.getElementById("comparison-section").hidden = false;
 }
 
-function updateTitle(bearing, ind, value) {
+// Which cells must repeat, from the machine's configuration: broadband values are a sensor's,
+// and bearings of one shaft with the same lines on one sensor are one signal to it.
+function sharing() {
+  const bearings = state.detail ? state.detail.bearings : [];
+  const first = (b) => [...b.sensors].sort()[0] || "";
+  const groups = (key) => {
+    const m = new Map();
+    for (const b of bearings) {
+      const k = key(b);
+      if (k === null) continue;
+      if (!m.has(k)) m.set(k, []);
+      m.get(k).push(b);
+    }
+    return [...m.values()].filter((g) => g.length > 1);
+  };
+  const round = (v) => (v === null ? "n/a" : v.toPrecision(9));
+  const broadband = groups((b) => first(b) || null);
+  const lines = groups((b) => {
+    const f = b.frequencies;
+    if (!first(b) || f.bpfo_hz === null) return null;
+    return [b.shaft, first(b), round(f.bpfo_hz), round(f.bpfi_hz), round(f.bsf_hz),
+      round(f.ftf_hz), b.carrier_hz.map(round).join("/")].join("|");
+  });
+  return { broadband, lines, first };
+}
+
+function showSharing(cmp) {
+  const ul = document.getElementById("comparison-notes");
+  const { broadband, lines, first } = sharing();
+  const items = [];
+  const ids = (g) => g.map((b) => b.id).join(", ");
+  const broad = cmp.indicators.filter((i) => i === "rms" || i === "kurtosis")
+    .map((i) => indicatorDef(i)[1]).join(" and ");
+  for (const g of broadband) {
+    if (!broad) break;
+    items.push(el("li", { "data-share": "sensor", "data-bearings": ids(g) },
+      `${broad} are broadband values of sensor ${first(g[0])}: one series for ${ids(g)}, ` +
+      "identical in every row (they cannot tell these bearings apart)."));
+  }
+  for (const g of lines) {
+    const b = g[0];
+    items.push(el("li", { "data-share": "lines", "data-bearings": ids(g) },
+      `${ids(g)}: the same shaft (${b.shaft}) and the same fault frequencies (BPFO ` +
+      `${fmt(b.frequencies.bpfo_hz, 2)} Hz) on sensor ${first(b)}: identical lines, so every ` +
+      "indicator, and every cell, is the same for them; the monitor cannot say which one wears."));
+  }
+  ul.replaceChildren(...items);
+}
+
+function updateTitle(bearing, ind, value, cmp) {
   const div = document.getElementById(`plot-${bearing}-${ind}`);
-  if (!div || typeof Plotly === "undefined" || !div.data) return;
-  const label = (INDICATORS.find((x) => x[0] === ind) || [ind, ind])[1];
-  Plotly.relayout(div, { "title.text": `${label}  (monotonicity ${fmt(value, 2)})` });
+  if (!div || !hasPlotly() || !div.data) return;
+  const how = cmp.method === "sign" ? "sign" : "rank";
+  div.dataset.mono = `${how} ${fmt(value, 2)}`;
+  Plotly.relayout(div, { "title.text": plotTitle(div) });
+}
+
+// ---- health --------------------------------------------------------------------------------
+const LEVELS = ["ok", "watch", "alarm"];
+
+function levelOf(v, t) {
+  return v > t.alarm ? 2 : v > t.watch ? 1 : 0;
+}
+
+// Trailing windows since the last change of state that satisfy `test`, from the plotted series.
+function trailing(bearing, test) {
+  const s = state.hseries[bearing];
+  if (!s) return null;
+  let n = 0;
+  const last = s.state.length ? s.state[s.state.length - 1] : null;
+  for (let i = s.x.length - 1; i >= 0; i--) {
+    if (s.state[i] !== last) break;
+    const v = s.health_index[i];
+    if (v === null) continue; // no index in the window (e.g. a sensor fault)
+    if (!test(v)) break;
+    n += 1;
+  }
+  return n;
+}
+
+function ruleText(bearing, h) {
+  const t = h.thresholds;
+  const hy = t.hysteresis;
+  const rule = `Rule: rises to a level after ${t.confirm} consecutive windows above it ` +
+    `(watch > ${lvl(t.watch)}, alarm > ${lvl(t.alarm)}); falls one level after ${t.clear} ` +
+    `consecutive windows below ${lvl(hy)} x its level (watch < ${lvl(hy * t.watch)}, ` +
+    `alarm < ${lvl(hy * t.alarm)}).`;
+  if (h.state === "learning") {
+    const why = h.note || `learning the baseline: ${h.baseline_windows}/${t.baseline_windows} ` +
+      "windows; no state before it is complete";
+    return [`${why}.`, rule, ""];
+  }
+  const level = LEVELS.indexOf(h.state);
+  const now = [];
+  if (level < 2) {
+    const next = level === 0 ? t.watch : t.alarm;
+    const up = trailing(bearing, (v) => levelOf(v, t) > level);
+    if (up !== null) {
+      now.push(`${up} of ${t.confirm} windows above ${lvl(next)} (to rise to ` +
+        `${LEVELS[level + 1]})`);
+    }
+  }
+  if (level > 0) {
+    const floor = hy * (level === 2 ? t.alarm : t.watch);
+    const down = trailing(bearing, (v) => v < floor);
+    if (down !== null) {
+      now.push(`${down} of ${t.clear} windows below ${lvl(floor)} (to fall to ` +
+        `${LEVELS[level - 1]})`);
+    }
+  }
+  const counts = now.length ? `Now, in the plotted index: ${now.join("; ")}.` : "";
+  return [`from the fused health index ${fmt(h.health_index, 2)}.`, rule, counts];
+}
+
+function rulText(h) {
+  if (h.rul_s === null) return null;
+  const u = rulUnit(h.rul_s);
+  return {
+    text: `RUL ${num(h.rul_s / u.div)} ${u.name} (10-90 %: ${num(h.rul_low_s / u.div)} - ` +
+      `${num(h.rul_high_s / u.div)} ${u.name}, ${h.rul_source})`,
+    value: h.rul_s / u.div,
+    unit: u.name,
+  };
 }
 
 async function loadHealth(machine) {
@@ -273,43 +563,105 @@ async function loadHealth(machine) {
     state.health[b.id] = h;
     showState(machine, b.id, h.state);
     const t = h.thresholds;
+    const [what, rule, counts] = ruleText(b.id, h);
+    const r = document.getElementById(`rule-${b.id}`);
+    r.replaceChildren(
+      el("strong", {}, `Bearing state ${h.state.toUpperCase()}`),
+      document.createTextNode(` ${what} `),
+      el("span", { class: "muted" }, rule),
+      document.createTextNode(counts ? ` ${counts}` : ""),
+    );
+    r.dataset.state = h.state;
     const parts = [`Health index ${fmt(h.health_index, 2)} (watch ${t.watch}, alarm ${t.alarm}, ` +
-      `failure ${t.failure_health_index})`];
-    if (h.state === "learning") {
-      parts.push(h.note || `learning the baseline: ${h.baseline_windows}/${t.baseline_windows} windows`);
-    }
-    if (h.onset_time) parts.push(`onset ${new Date(h.onset_time).toLocaleString()}`);
-    if (h.rul_s !== null) {
-      parts.push(`RUL ${duration(h.rul_s)} (10-90 %: ${duration(h.rul_low_s)} - ` +
-        `${duration(h.rul_high_s)}, ${h.rul_source})`);
-    }
+      `failure ${t.failure_health_index}; dimensionless: robust-scale units of the baseline)`];
+    if (h.onset_time) parts.push(`onset ${new Date(h.onset_time).toISOString().slice(0, 16).replace("T", " ")} UTC`);
+    const rul = rulText(h);
+    if (rul) parts.push(rul.text);
     const faults = Object.entries(h.sensor_faults).map(([s, f]) => `${s} ${f}`);
     if (faults.length) parts.push(`sensor faults: ${faults.join(", ")}`);
     const sum = document.getElementById(`hsum-${b.id}`);
     sum.textContent = parts.join(" | ");
     sum.dataset.state = h.state;
-    let text = h.indicators.map((i) =>
-      `${i.indicator} ${i.deviation === null ? "n/a" : fmt(i.deviation, 2)}` +
-      (i.state ? ` (${i.state})` : "")).join(", ");
-    text = text ? `Deviation from baseline (robust-scale units): ${text}` : "";
-    if (h.iso10816) text += `${text ? " | " : ""}ISO 10816-3 zone ${h.iso10816.zone}`;
-    document.getElementById(`change-${b.id}`).textContent = text;
+    if (rul) { sum.dataset.rul = String(rul.value); sum.dataset.rulUnit = rul.unit; }
+    showIndicators(b.id, h);
+    showIso(b.id, h);
+    await ensureVelocityPlot(machine, b.id, h.iso10816);
     markHealth(b.id, h);
+    const rdiv = document.getElementById(`rul-${b.id}`);
+    if (rul && rdiv && state.hseries[b.id] && rdiv.dataset.unit && rdiv.dataset.unit !== rul.unit) {
+      await drawRul(b.id); // the text's unit changed: the chart follows it
+    }
   }));
+  applyFilter();
+}
+
+// Per-indicator deviations and states: information, with their own reading of the rule.
+function showIndicators(bearing, h) {
+  const box = document.getElementById(`perind-${bearing}`);
+  if (!h.indicators.length) { box.replaceChildren(); return; }
+  const t = h.thresholds;
+  const unitOf = (ind) => indicatorUnit(indicatorDef(ind)[2], sensorUnit(h.sensor));
+  const cap = el("caption", {},
+    "Per indicator (information only: each fused indicator's own deviation from its baseline, " +
+    `judged alone by the same levels and rule; the bearing's state above follows the fused index)`);
+  const head = el("tr", {});
+  for (const c of ["indicator", "latest", "deviation", `own state (watch > ${lvl(t.watch)}, alarm > ${lvl(t.alarm)})`, "why"]) {
+    head.append(el("th", {}, c));
+  }
+  const rows = [cap, head];
+  for (const i of h.indicators) {
+    const tr = el("tr", { "data-indicator": i.indicator });
+    const own = i.state ? LEVELS.indexOf(i.state) : -1;
+    const alone = i.deviation === null ? -1 : levelOf(i.deviation, t);
+    let why = "";
+    if (own >= 0 && alone >= 0 && own > alone) {
+      const floor = t.hysteresis * (own === 2 ? t.alarm : t.watch);
+      why = `held by hysteresis: falls after ${t.clear} windows below ${lvl(floor)}`;
+    } else if (own >= 0 && alone > own) {
+      why = `confirming: rises after ${t.confirm} windows above ${lvl(alone === 2 ? t.alarm : t.watch)}`;
+    }
+    const st = el("td", {});
+    if (i.state) st.append(el("span", { class: `pill ${i.state}` }, i.state));
+    tr.append(
+      el("td", {}, indicatorDef(i.indicator)[1]),
+      el("td", {}, i.latest === null ? "n/a" : `${fmt(i.latest, 3)} ${unitOf(i.indicator)}`),
+      el("td", {}, i.deviation === null ? "n/a" : fmt(i.deviation, 2)),
+      st,
+      el("td", { class: "why" }, why),
+    );
+    rows.push(tr);
+  }
+  const table = el("table", { class: "indicators" });
+  table.replaceChildren(...rows);
+  box.replaceChildren(table);
+}
+
+function showIso(bearing, h) {
+  const p = document.getElementById(`iso-${bearing}`);
+  const z = h.iso10816;
+  if (!z) { p.textContent = ""; return; }
+  const [ab, bc, cd] = z.limits_mm_s;
+  p.textContent = `ISO 10816-3: velocity RMS ${fmt(z.velocity_mm_s, 2)} mm/s, zone ${z.zone} ` +
+    `(group ${z.group}, ${z.foundation} foundation; A/B ${ab}, B/C ${bc}, C/D ${cd} mm/s): ` +
+    "information beside the bearing's state.";
+  p.dataset.zone = z.zone;
 }
 
 function showState(machine, bearing, s) {
+  state.states[bearing] = s;
   const el0 = document.getElementById(`state-${bearing}`);
   if (el0) el0.replaceWith(Object.assign(badge(s), { id: `state-${bearing}` }));
+  const card = document.getElementById(`bearing-${bearing}`);
+  if (card) card.dataset.state = s;
   const li = document.getElementById(`nav-${machine}-${bearing}`);
-  if (li) li.replaceChildren(el("span", {}, `${bearing} `), badge(s));
+  if (li) { li.replaceChildren(el("span", {}, `${bearing} `), badge(s)); li.dataset.state = s; }
 }
 
 // The thresholds as horizontal lines and the onset as a vertical line on the health index plot.
 function healthShapes(h) {
-  const line = (y, color) => ({ type: "line", xref: "paper", x0: 0, x1: 1, y0: y, y1: y,
+  const line = (y, color) => ({ type: "line", xref: "paper", yref: "y", x0: 0, x1: 1, y0: y, y1: y,
     line: { color, width: 1, dash: "dash" } });
-  const shapes = [line(h.thresholds.watch, "#ef8f00"), line(h.thresholds.alarm, "#c62828")];
+  const shapes = [line(h.thresholds.watch, COLORS.watch), line(h.thresholds.alarm, COLORS.alarm)];
   if (h.onset_time) {
     shapes.push({ type: "line", yref: "paper", y0: 0, y1: 1, x0: h.onset_time, x1: h.onset_time,
       line: { color: "#6a1b9a", width: 2 }, name: "onset" });
@@ -319,14 +671,13 @@ function healthShapes(h) {
 
 function markHealth(bearing, h) {
   const div = document.getElementById(`hi-${bearing}`);
-  if (!div || typeof Plotly === "undefined" || !div.data) return;
+  if (!div || !hasPlotly() || !div.data) return;
   Plotly.relayout(div, { shapes: healthShapes(h) });
   div.dataset.onset = h.onset_time || "";
 }
 
 async function loadHealthTrend(machine, bearing) {
   const hi = document.getElementById(`hi-${bearing}`);
-  const rul = document.getElementById(`rul-${bearing}`);
   let data;
   try {
     data = await Promise.all(HEALTH_SERIES.map((s) => fetchTrend(machine, bearing, s)));
@@ -334,52 +685,198 @@ async function loadHealthTrend(machine, bearing) {
     hi.textContent = e.message;
     return;
   }
-  const [idx, med, low, high] = data;
-  if (typeof Plotly === "undefined") {
-    hi.textContent = `health index: ${idx.y.length} points (chart library unavailable)`;
+  const s = { x: data[0].x };
+  HEALTH_SERIES.forEach((name, i) => { s[name] = data[i].y; });
+  state.hseries[bearing] = s;
+  if (!hasPlotly()) {
+    hi.textContent = `health index: ${s.x.length} points (chart library unavailable)`;
     return;
   }
-  const h = state.health[bearing];
-  const margin = { l: 55, r: 10, t: 30, b: 35 };
-  await Plotly.newPlot(hi, [{ x: idx.x, y: idx.y, mode: "lines", name: "health index" }], {
-    title: { text: "Health index (watch, alarm; onset)", font: { size: 13 } },
-    margin, xaxis: { type: "date" }, showlegend: false, shapes: h ? healthShapes(h) : [],
-  }, { displaylogo: false, responsive: true });
-  hi.dataset.points = String(idx.y.length);
-  hi.dataset.onset = h && h.onset_time ? h.onset_time : "";
-  const hours = (ys) => ys.map((v) => (v === null ? null : v / 3600));
-  await Plotly.newPlot(rul, [
-    { x: low.x, y: hours(low.y), mode: "lines", line: { width: 0 }, name: "10 %" },
-    { x: high.x, y: hours(high.y), mode: "lines", line: { width: 0 }, fill: "tonexty",
-      fillcolor: "rgba(33, 150, 243, 0.2)", name: "90 %" },
-    { x: med.x, y: hours(med.y), mode: "lines", line: { color: "#1565c0" }, name: "median" },
-  ], {
-    title: { text: "Remaining useful life (h), median and 10-90 % band", font: { size: 13 } },
-    margin, xaxis: { type: "date" }, showlegend: false,
-  }, { displaylogo: false, responsive: true });
-  rul.dataset.points = String(med.y.length);
+  await drawHi(bearing);
+  await drawRul(bearing);
 }
 
-function extendHealth(rec) {
-  const h = rec.health;
-  if (!h || typeof Plotly === "undefined") return;
-  const hi = document.getElementById(`hi-${rec.bearing}`);
-  if (!hi || !hi.data) return;
-  const n = hi.data[0].x.length;
-  if (n && hi.data[0].x[n - 1] === rec.time) return; // the other sensor's record of the window
-  Plotly.extendTraces(hi, { x: [[rec.time]], y: [[h.health_index]] }, [0]);
-  hi.dataset.points = String(hi.data[0].x.length);
-  const rul = document.getElementById(`rul-${rec.bearing}`);
-  if (!rul || !rul.data) return;
-  const hours = (v) => (v === null || v === undefined ? null : v / 3600);
-  Plotly.extendTraces(rul, {
-    x: [[rec.time], [rec.time], [rec.time]],
-    y: [[hours(h.rul_low_s)], [hours(h.rul_high_s)], [hours(h.rul_s)]],
-  }, [0, 1, 2]);
-  rul.dataset.points = String(rul.data[2].x.length);
+function hopMs(x) {
+  if (x.length < 2) return 1000;
+  const d = [];
+  for (let i = Math.max(1, x.length - 50); i < x.length; i++) d.push(Date.parse(x[i]) - Date.parse(x[i - 1]));
+  d.sort((a, b) => a - b);
+  return d[Math.floor(d.length / 2)] || 1000;
+}
+
+async function drawHi(bearing) {
+  const hi = document.getElementById(`hi-${bearing}`);
+  const s = state.hseries[bearing];
+  const h = state.health[bearing];
+  const names = s.state.map((c) => (c === null ? "no health" : STATES[c]));
+  const traces = [
+    { x: s.x, y: s.health_index, mode: "lines", name: "health index",
+      line: { color: "#1565c0", width: 1.5 }, yaxis: "y" },
+    { type: "bar", x: s.x, y: s.x.map(() => 1), yaxis: "y2", name: "state", width: hopMs(s.x),
+      marker: { color: names.map((n) => COLORS[n] || "#eeeeee"), line: { width: 0 } },
+      customdata: s.state, text: names, hovertemplate: "%{x}: %{text}<extra></extra>" },
+  ];
+  await Plotly.react(hi, traces, {
+    title: { text: "Health index (dashed: watch, alarm; purple: onset)", font: { size: 13 } },
+    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis({ anchor: "y2" }), showlegend: false, bargap: 0,
+    yaxis: { domain: [0.2, 1], title: { text: "index (dimensionless)", font: { size: 11 } },
+      rangemode: "tozero" },
+    yaxis2: { domain: [0, 0.12], range: [0, 1], showticklabels: false, fixedrange: true,
+      title: { text: "state", font: { size: 10 } } },
+    shapes: h ? healthShapes(h) : [],
+  }, CONFIG);
+  hi.dataset.points = String(s.health_index.length);
+  hi.dataset.onset = h && h.onset_time ? h.onset_time : "";
+  fitY(hi);
+}
+
+// The RUL in the unit of the text's answer, the median coloured by its source, the y range
+// on the band of the recent answers (an older answer far above, e.g. the prior's years, is
+// noted instead of squashing the rest).
+async function drawRul(bearing) {
+  const rul = document.getElementById(`rul-${bearing}`);
+  const s = state.hseries[bearing];
+  const h = state.health[bearing];
+  const u = rulUnit(h ? h.rul_s : null);
+  const conv = (ys) => ys.map((v) => (v === null ? null : v / u.div));
+  const med = conv(s.rul_s);
+  const bySource = (k) => med.map((v, i) => (s.rul_source[i] === k ? v : null));
+  const traces = [
+    { x: s.x, y: conv(s.rul_low_s), mode: "lines", line: { width: 0 }, name: "10 %",
+      showlegend: false, hoverinfo: "skip" },
+    { x: s.x, y: conv(s.rul_high_s), mode: "lines", line: { width: 0 }, fill: "tonexty",
+      fillcolor: "rgba(33, 150, 243, 0.18)", name: "10-90 % band" },
+    { x: s.x, y: bySource(0), mode: "lines+markers", name: "median: life prior",
+      line: { color: SOURCE_COLORS.prior, width: 1.5 }, marker: { size: 4 } },
+    { x: s.x, y: bySource(1), mode: "lines+markers", name: "median: degradation model",
+      line: { color: SOURCE_COLORS.model, width: 1.5 }, marker: { size: 4, symbol: "diamond" } },
+  ];
+  await Plotly.react(rul, traces, {
+    title: { text: `Remaining useful life (${u.name}): median by source, 10-90 % band`,
+      font: { size: 13 } },
+    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis(),
+    yaxis: { title: { text: `RUL (${u.name})`, font: { size: 11 } }, rangemode: "tozero" },
+    showlegend: true, legend: { orientation: "h", x: 0, y: -0.32, yanchor: "top", font: { size: 10 } },
+  }, CONFIG);
+  rul.dataset.unit = u.name;
+  rul.dataset.div = String(u.div);
+  rul.dataset.points = String(med.length);
+  fitRul(rul);
+}
+
+// ---- time range and filter -----------------------------------------------------------------
+function latestMs() {
+  let end = -Infinity;
+  for (const div of document.querySelectorAll(".plot, .hplot")) {
+    if (!div.data) continue;
+    for (const tr of div.data) {
+      const n = tr.x ? tr.x.length : 0;
+      if (n) end = Math.max(end, Date.parse(tr.x[n - 1]));
+    }
+  }
+  return Number.isFinite(end) ? end : null;
+}
+
+function visible(div) {
+  const r = div.dataset.from ? [Number(div.dataset.from), Number(div.dataset.to)] : null;
+  return (x) => !r || (Date.parse(x) >= r[0] && Date.parse(x) <= r[1]);
+}
+
+// The y range of a plot over its visible points (its x range), padded.
+function fitY(div) {
+  if (!div.data || !div.data.length) return;
+  const inside = visible(div);
+  const tr = div.data[0];
+  const ys = tr.y.filter((v, i) => v !== null && Number.isFinite(v) && inside(tr.x[i]));
+  if (!ys.length || !div.dataset.from) {
+    Plotly.relayout(div, { "yaxis.autorange": true });
+    return;
+  }
+  let lo = Math.min(...ys);
+  let hi = Math.max(...ys);
+  const pad = (hi - lo) * 0.08 || Math.abs(hi) * 0.05 || 1;
+  lo = div.id.startsWith("hi-") ? Math.min(0, lo - pad) : lo - pad;
+  Plotly.relayout(div, { "yaxis.range": [lo, hi + pad] });
+}
+
+function fitRul(div) {
+  if (!div.data) return;
+  const inside = visible(div);
+  const high = div.data[1];
+  const xs = high.x.map((x, i) => [x, i]).filter(([x, i]) => inside(x) && high.y[i] !== null);
+  const recent = xs.slice(-Math.max(10, Math.ceil(xs.length / 10)));
+  const top = Math.max(0, ...recent.map(([, i]) => high.y[i]));
+  const ann = [];
+  if (top > 0) {
+    const older = Math.max(0, ...xs.map(([, i]) => high.y[i]));
+    if (older > top * 1.15) {
+      const sec = older * Number(div.dataset.div);
+      const u = rulUnit(sec);
+      ann.push({ xref: "paper", yref: "paper", x: 1, y: 1, xanchor: "right", yanchor: "top",
+        showarrow: false, font: { size: 10, color: "#555" },
+        text: `earlier answers above the scale (band up to ${num(sec / u.div)} ${u.name})` });
+    }
+    Plotly.relayout(div, { "yaxis.range": [0, top * 1.15], annotations: ann });
+  } else {
+    Plotly.relayout(div, { "yaxis.autorange": true, annotations: ann });
+  }
+  div.dataset.ymax = String(top * 1.15);
+}
+
+function applyRange() {
+  if (!hasPlotly()) return;
+  const span = state.range === "all" ? null : Number(state.range) * 1000;
+  const end = latestMs();
+  for (const div of document.querySelectorAll(".plot, .hplot")) {
+    if (!div.data) continue;
+    if (span === null || end === null) {
+      delete div.dataset.from;
+      delete div.dataset.to;
+      Plotly.relayout(div, { "xaxis.autorange": true });
+    } else {
+      div.dataset.from = String(end - span);
+      div.dataset.to = String(end);
+      Plotly.relayout(div, { "xaxis.range": [plotDate(end - span), plotDate(end)] });
+    }
+    if (div.id.startsWith("rul-")) fitRul(div); else fitY(div);
+  }
+  document.getElementById("range").dataset.end = end === null ? "" : String(end);
+}
+
+function applyFilter() {
+  const shown = new Set([...document.querySelectorAll("#state-filter input:checked")].map((i) => i.value));
+  let n = 0;
+  const cards = document.querySelectorAll("#bearings .bearing");
+  for (const card of cards) {
+    const s = card.dataset.state || "learning";
+    card.hidden = !shown.has(s);
+    if (!card.hidden) n += 1;
+    const li = document.getElementById(`nav-${state.machine}-${card.id.slice(8)}`);
+    if (li) li.classList.toggle("filtered", card.hidden);
+  }
+  document.getElementById("filter-note").textContent =
+    `showing ${n} of ${cards.length} bearings` + (n < cards.length ? " (the others are filtered out)" : "");
 }
 
 // ---- live updates --------------------------------------------------------------------------
+function extendHealth(rec) {
+  const h = rec.health;
+  const s = state.hseries[rec.bearing];
+  if (!h || !s) return;
+  const n = s.x.length;
+  if (n && s.x[n - 1] === rec.time) return; // the other sensor's record of the window
+  const put = (v) => (v === null || v === undefined ? null : v);
+  s.x.push(rec.time);
+  s.health_index.push(put(h.health_index));
+  s.rul_s.push(put(h.rul_s));
+  s.rul_low_s.push(put(h.rul_low_s));
+  s.rul_high_s.push(put(h.rul_high_s));
+  s.state.push(STATES.indexOf(h.state));
+  s.rul_source.push(h.rul_source ? SOURCES.indexOf(h.rul_source) : null);
+  state.dirty = state.dirty || new Set();
+  state.dirty.add(rec.bearing);
+}
+
 function connectEvents(machine) {
   if (state.source) state.source.close();
   const live = document.getElementById("live");
@@ -389,10 +886,10 @@ function connectEvents(machine) {
   src.onerror = () => { live.textContent = "reconnecting"; live.className = "live off"; };
   src.addEventListener("indicators", (ev) => {
     const rec = JSON.parse(ev.data);
-    if (rec.machine !== state.machine || typeof Plotly === "undefined") return;
-    for (const [ind] of INDICATORS) {
+    if (rec.machine !== state.machine || !hasPlotly()) return;
+    for (const ind of [...INDICATORS.map((x) => x[0]), VELOCITY[0]]) {
       const div = document.getElementById(`plot-${rec.bearing}-${ind}`);
-      if (!div || !div.data) continue;
+      if (!div || !div.data || div.dataset.sensor !== rec.sensor) continue;
       Plotly.extendTraces(div, { x: [[rec.time]], y: [[rec.indicators[ind]]] }, [0]);
       div.dataset.points = String(div.data[0].x.length);
     }
@@ -404,16 +901,29 @@ function connectEvents(machine) {
     const change = JSON.parse(ev.data);
     if (change.machine !== state.machine) return;
     showState(change.machine, change.bearing, change.state);
+    applyFilter();
     stamp();
   });
 }
 
+// After records arrive: redraw the health plots that grew, then the answers and the table.
 function scheduleRefresh() {
   if (state.pending) return;
   state.pending = true;
   setTimeout(async () => {
     state.pending = false;
-    if (state.machine) await Promise.all([loadHealth(state.machine), loadComparison(state.machine)]);
+    if (!state.machine) return;
+    const dirty = [...(state.dirty || [])];
+    state.dirty = new Set();
+    await loadHealth(state.machine);
+    for (const b of dirty) {
+      if (!state.hseries[b]) continue;
+      await drawHi(b);
+      await drawRul(b);
+    }
+    await loadHealth(state.machine); // counts of the rule over the grown series
+    await loadComparison(state.machine);
+    applyRange();
   }, 2000);
 }
 
@@ -422,7 +932,20 @@ function stamp() {
 }
 
 window.addEventListener("load", async () => {
-  if (typeof Plotly === "undefined") notice("The chart library is not installed (pip install plotly).");
+  if (!hasPlotly()) notice("The chart library is not installed (pip install plotly).");
+  document.getElementById("range").addEventListener("change", (ev) => {
+    state.range = ev.target.value;
+    applyRange();
+  });
+  for (const box of document.querySelectorAll("#state-filter input")) {
+    box.addEventListener("change", applyFilter);
+  }
+  for (const radio of document.querySelectorAll("#method-switch input")) {
+    radio.addEventListener("change", async (ev) => {
+      state.method = ev.target.value;
+      if (state.machine) await loadComparison(state.machine);
+    });
+  }
   await loadMachines();
   setInterval(loadMachines, REFRESH_MS * 4);
   setInterval(() => state.machine && loadHealth(state.machine), REFRESH_MS);
