@@ -1,0 +1,53 @@
+"""The monitor: frames from Zenoh in, indicator records, trends, status and MCAP logs out.
+
+Rooms, in the order a frame meets them:
+
+- :mod:`~service.monitor.settings`: :class:`MonitorSettings` (ids, intervals, queue, storage)
+  and :func:`default_monitor_id`.
+- :mod:`~service.monitor.node`: :class:`Monitor`, the Zenoh node (subscriber, publishers,
+  queryables, liveliness, the worker thread), and :func:`run_monitor`, what
+  ``clearmon monitor`` runs.
+- :mod:`~service.monitor.queue`: :class:`FrameQueue`, the bounded queue between the Zenoh
+  callback and the worker.
+- :mod:`~service.monitor.core`: :class:`MonitorCore` (no transport, no threads): validation,
+  the sensors' streams, windows to records with health (:mod:`service.pipeline`).
+- :mod:`~service.monitor.counters`: :class:`Counters`, thread-safe, one method per thing
+  counted.
+- :mod:`~service.monitor.persistence`: the :class:`Storage` protocol, :class:`NullStorage`,
+  :func:`open_storage`, and what a monitor reads back at start (:func:`resume_health`,
+  :func:`load_logged_history`).
+
+Malformed frames are counted per reason and dropped (a warning per reason per status
+interval); nothing a peer sends can stop the worker. A storage failure is reported in the
+status (``storage_ok``/``storage_error``) and the monitor keeps serving from memory.
+"""
+
+from service.monitor.core import MAX_ANALYZERS_PER_SENSOR, MonitorCore
+from service.monitor.counters import Counters
+from service.monitor.node import Monitor, run_monitor
+from service.monitor.persistence import (
+    NullStorage,
+    Storage,
+    load_logged_history,
+    open_storage,
+    resume_health,
+)
+from service.monitor.queue import FrameQueue
+from service.monitor.settings import DEFAULT_HISTORY_POINTS, MonitorSettings, default_monitor_id
+
+__all__ = [
+    "DEFAULT_HISTORY_POINTS",
+    "MAX_ANALYZERS_PER_SENSOR",
+    "Counters",
+    "FrameQueue",
+    "Monitor",
+    "MonitorCore",
+    "MonitorSettings",
+    "NullStorage",
+    "Storage",
+    "default_monitor_id",
+    "load_logged_history",
+    "open_storage",
+    "resume_health",
+    "run_monitor",
+]

@@ -1,0 +1,382 @@
+"""The monitor's core: raw frames in, indicator records with health out (no transport, no
+threads).
+
+:class:`MonitorCore` decodes and validates a raw frame, checks that machine and sensor are
+known, feeds the sensor's :class:`~service.windows.SensorStream` (reordering, gap detection,
+window grid) and turns every complete window into :class:`~schemas.records.IndicatorRecord`\\ s
+with :class:`service.analysis.WindowAnalyzer`, joined over the sensors of each bearing and
+given the bearing's health. It keeps the :class:`~service.monitor.counters.Counters`. Unit
+tests drive it directly.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from schemas import keys
+from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
+from schemas.machine import MachineConfig
+from schemas.records import (
+    BearingIndicators,
+    HealthReset,
+    HealthResetReply,
+    IndicatorRecord,
+)
+from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
+from service.health import MachineHealth, WindowJoin
+from service.monitor.counters import Counters
+from service.prognostics.signal_check import signal_fault
+from service.windows import (
+    DEFAULT_HORIZON,
+    DEFAULT_REORDER_TIMEOUT_S,
+    TIME_TOLERANCE_NS,
+    FrameDropped,
+    GapDetected,
+    SensorStream,
+    WindowReady,
+    WindowSizes,
+    WindowSkipped,
+)
+
+log = logging.getLogger(__name__)
+#: Analyzers (one per sample rate) cached per sensor; least recently used ones are rebuilt.
+MAX_ANALYZERS_PER_SENSOR = 4
+
+
+class MonitorCore:
+    """Raw frames in, indicator records out: validation, streams, windows and analysis.
+
+    Parameters
+    ----------
+    machine : MachineConfig
+        The machine this monitor watches; frames of other machines or unknown sensors are
+        dropped (``unknown_machine``, ``unknown_sensor``).
+    monitor_id : str
+        Copied into every record.
+    horizon : int
+        Reorder horizon per sensor (frames).
+    reorder_timeout_s : float
+        Longest wait for a missing frame (s).
+    max_frame_bytes : int
+        Size limit of a frame.
+    compute_indicators : bool
+        False: windows are cut and counted (``windows_skipped["not_computed"]``) but not
+        analysed (benchmarks of the ingest path, capture-only monitors).
+    """
+
+    def __init__(
+        self,
+        machine: MachineConfig,
+        monitor_id: str = "monitor",
+        *,
+        horizon: int = DEFAULT_HORIZON,
+        reorder_timeout_s: float = DEFAULT_REORDER_TIMEOUT_S,
+        max_frame_bytes: int = MAX_FRAME_BYTES,
+        compute_indicators: bool = True,
+    ):
+        self.machine = machine
+        self.monitor_id = monitor_id
+        self.compute_indicators = compute_indicators
+        self.horizon = horizon
+        self.reorder_timeout_s = reorder_timeout_s
+        self.max_frame_bytes = max_frame_bytes
+        self.counters = Counters()
+        self._sensor_ids = {s.id for s in machine.sensors}
+        self._streams: dict[str, SensorStream] = {}
+        # bounded: a peer cycling through sample rates must not grow them without end
+        self._analyzers: OrderedDict[tuple[str, float], WindowAnalyzer] = OrderedDict()
+        self._bad_rates: OrderedDict[tuple[str, float], str] = OrderedDict()
+        # (bearing, fs) -> plan, shared by the analyzers of all sensors
+        self._plans: dict[tuple[str, float], BearingPlan] = {}
+        self._key_ids: dict[str, tuple[str, str]] = {}  # keys seen to match their frames
+        self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
+        #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
+        self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
+        #: Bearing health (baseline, state, RUL), fused over the sensors of each window.
+        self.health = MachineHealth(machine)
+        hop_ns = round(machine.indicator.hop_s * 1e9)
+        self._joins: dict[str, WindowJoin[tuple[IndicatorRecord, str | None]]] = {
+            b: WindowJoin(sensors, tolerance_ns=max(1, hop_ns // 2))
+            for b, sensors in self.health.sensors_of.items()
+        }
+        self._resets: list[HealthReset] = []
+        self._resets_lock = threading.Lock()
+        self._resumed: set[str] = set()
+        #: Called with each reset applied (the monitor logs it).
+        self.on_reset: Callable[[HealthReset], None] = lambda req: None
+
+    @property
+    def sensors_seen(self) -> list[str]:
+        """Sensors that sent at least one valid frame."""
+        return sorted(self._streams)
+
+    def analyzer(self, sensor: str, fs_hz: float) -> WindowAnalyzer:
+        """The (cached) analyzer of a sensor at a sample rate.
+
+        Raises
+        ------
+        AnalysisError
+            If the machine cannot be analysed at that rate.
+        """
+        key = (sensor, fs_hz)
+        an = self._analyzers.get(key)
+        if an is None:
+            if key in self._bad_rates:
+                raise AnalysisError(self._bad_rates[key])
+            try:
+                if len(self._plans) > 64 * max(1, len(self.machine.bearings)):
+                    self._plans.clear()  # a peer cycling through sample rates
+                an = WindowAnalyzer(self.machine, sensor, fs_hz, self._plans)
+            except AnalysisError as exc:
+                self._bad_rates[key] = str(exc)
+                if len(self._bad_rates) > self._max_analyzers:
+                    self._bad_rates.popitem(last=False)
+                raise
+            self._analyzers[key] = an
+            if len(self._analyzers) > self._max_analyzers:
+                self._analyzers.popitem(last=False)  # least recently used
+        else:
+            self._analyzers.move_to_end(key)
+        return an
+
+    def _sizes(self, sensor: str) -> Callable[[float], WindowSizes]:
+        def sizes(fs: float) -> WindowSizes:
+            an = self.analyzer(sensor, fs)
+            return WindowSizes(an.window_samples, an.hop_samples, MIN_WINDOW_SAMPLES)
+
+        return sizes
+
+    def _drop(self, reason: str, msg: str) -> None:
+        self.counters.drop(reason)
+        self.on_problem(reason, msg)
+
+    def handle(
+        self, raw: bytes, key: str | None = None, now: float | None = None
+    ) -> tuple[Frame | None, list[IndicatorRecord]]:
+        """Process one raw frame.
+
+        Parameters
+        ----------
+        raw : bytes
+            The payload as received.
+        key : str, optional
+            The key it arrived on; when it is a ``clearmon/<machine>/<sensor>/frames`` key,
+            it must name the frame's own machine and sensor (else ``key_mismatch``).
+        now : float, optional
+            Monotonic time (s), for the reorder timeout.
+
+        Returns
+        -------
+        frame : Frame or None
+            The frame when it was accepted (valid, known machine and sensor), else None.
+        records : list of IndicatorRecord
+            Records of the windows this frame completed.
+        """
+        self.counters.received()
+        try:
+            frame = decode_frame(raw, max_bytes=self.max_frame_bytes)
+        except FrameError as exc:
+            self._drop(exc.reason, str(exc))
+            return None, []
+        if frame.machine != self.machine.machine:
+            self._drop("unknown_machine", f"frame of machine {frame.machine!r}")
+            return None, []
+        if frame.sensor not in self._sensor_ids:
+            self._drop("unknown_sensor", f"frame of unknown sensor {frame.sensor!r}")
+            return None, []
+        if key is not None and self._key_ids.get(key) != (frame.machine, frame.sensor):
+            parts = keys.split(key)
+            if (
+                len(parts) == 4
+                and parts[0] == keys.ROOT
+                and parts[3] == "frames"
+                and (parts[1], parts[2]) != (frame.machine, frame.sensor)
+            ):
+                self._drop("key_mismatch", f"frame of {frame.sensor!r} arrived on {key}")
+                return None, []
+            if len(self._key_ids) >= 4 * self._max_analyzers:
+                self._key_ids.clear()
+            self._key_ids[key] = (frame.machine, frame.sensor)
+        if (frame.sensor, frame.sample_rate_hz) not in self._analyzers:
+            try:
+                self.analyzer(frame.sensor, frame.sample_rate_hz)
+            except AnalysisError as exc:
+                self._drop("unanalysable_rate", str(exc))
+                return None, []
+        self.counters.accepted()
+        stream = self._streams.get(frame.sensor)
+        if stream is None:
+            stream = SensorStream(
+                frame.sensor, self._sizes(frame.sensor), self.horizon, self.reorder_timeout_s
+            )
+            self._streams[frame.sensor] = stream
+        return frame, self._events(stream.push(frame, now))
+
+    def flush_stale(self, now: float | None = None) -> list[IndicatorRecord]:
+        """Release frames that waited too long for a missing predecessor."""
+        out: list[IndicatorRecord] = []
+        for stream in self._streams.values():
+            out.extend(self._events(stream.flush_stale(now)))
+        return out
+
+    def close(self) -> list[IndicatorRecord]:
+        """Release every held frame (at shutdown)."""
+        out: list[IndicatorRecord] = []
+        for stream in self._streams.values():
+            out.extend(self._events(stream.close()))
+        for b, join in self._joins.items():
+            for start_ns, group in join.flush():
+                out.extend(self._with_health(b, start_ns, group))
+        return out
+
+    def request_reset(self, req: HealthReset) -> HealthResetReply:
+        """Queue a health reset of a bearing; it applies before the next window (any thread)."""
+        if req.machine != self.machine.machine or req.bearing not in self.health.trackers:
+            return HealthResetReply(
+                monitor=self.monitor_id,
+                machine=req.machine,
+                bearing=req.bearing,
+                applied=False,
+                message=f"monitor {self.monitor_id} has no bearing {req.bearing!r} of machine "
+                f"{req.machine!r}",
+            )
+        with self._resets_lock:
+            self._resets.append(req)
+        return HealthResetReply(
+            monitor=self.monitor_id,
+            machine=req.machine,
+            bearing=req.bearing,
+            applied=True,
+            message="baseline, state and age restart from the next window",
+        )
+
+    def _apply_resets(self) -> None:
+        with self._resets_lock:
+            todo, self._resets = self._resets, []
+        for req in todo:
+            self.health.reset(req.bearing, req.age_at_start_h * 3600.0)
+            log.warning(
+                "health of bearing %s reset (by %s, as claimed): %s",
+                req.bearing,
+                req.by,
+                req.reason,
+            )
+            self.on_reset(req)
+
+    def resume(self, health: MachineHealth) -> None:
+        """Continue from a health state read back from the logs."""
+        self.health = health
+        self._resumed = set(health.last_t)
+
+    def _with_health(
+        self, bearing: str, start_ns: int, group: dict[str, tuple[IndicatorRecord, str | None]]
+    ) -> list[IndicatorRecord]:
+        t = start_ns / 1e9
+        if t <= self.health.last_t.get(bearing, -math.inf):
+            if bearing in self._resumed:
+                # data older than the resumed state: another run replayed, not a continuation
+                log.warning(
+                    "bearing %s: window at %.3f s precedes the resumed health state (%.3f s): "
+                    "health restarts from a new baseline",
+                    bearing,
+                    t,
+                    self.health.last_t[bearing],
+                )
+                self.health.reset(bearing)
+                self.health.last_t.pop(bearing, None)
+            else:
+                # a window released after a later one (a lagging sensor): logged without
+                # health rather than feeding the tracker time backwards
+                self.counters.skip("health_out_of_order")
+                self._resumed.discard(bearing)
+                return [rec for rec, _ in group.values()]
+        self._resumed.discard(bearing)
+        h = self.health.update(
+            bearing,
+            start_ns / 1e9,
+            {s: rec.indicators for s, (rec, _) in group.items()},
+            {s: fault for s, (_, fault) in group.items()},
+            next(iter(group.values()))[0].rpm,
+        )
+        return [rec.model_copy(update={"health": h}) for rec, _ in group.values()]
+
+    def _events(self, events: Iterable[object]) -> list[IndicatorRecord]:
+        out: list[IndicatorRecord] = []
+        c = self.counters
+        for ev in events:
+            if isinstance(ev, WindowReady):
+                out.extend(self._analyze(ev))
+            elif isinstance(ev, WindowSkipped):
+                c.skip(ev.reason, ev.count)
+            elif isinstance(ev, FrameDropped):
+                self._drop(ev.reason, f"sensor {ev.sensor}: frame {ev.seq} {ev.reason}")
+            elif isinstance(ev, GapDetected):
+                c.gap(ev.reason, ev.missing)
+                self.on_problem(
+                    f"gap:{ev.reason}",
+                    f"sensor {ev.sensor}: {ev.reason} before frame {ev.seq}"
+                    + (f" ({ev.missing} frames missing)" if ev.missing else ""),
+                )
+        return out
+
+    def _analyze(self, w: WindowReady) -> list[IndicatorRecord]:
+        c = self.counters
+        if not self.compute_indicators:
+            c.skip("not_computed")
+            return []
+        try:
+            result: dict[str, BearingIndicators] = self.analyzer(w.sensor, w.fs_hz).analyze(
+                w.x, w.rpm
+            )
+        except (AnalysisError, ValueError, FloatingPointError) as exc:
+            c.skip("analysis_error")
+            self.on_problem("analysis_error", f"sensor {w.sensor}: {exc}")
+            return []
+        rpm = w.rpm if w.rpm is not None else self.machine.reference_speed_rpm
+        if self._resets:
+            self._apply_resets()
+        fault = signal_fault(w.x)
+        partial = [
+            IndicatorRecord(
+                machine=self.machine.machine,
+                sensor=w.sensor,
+                bearing=bearing,
+                window_start_ns=w.start_ns,
+                window_s=w.x.shape[0] / w.fs_hz,
+                rpm=rpm,
+                first_seq=w.first_seq,
+                last_seq=w.last_seq,
+                monitor=self.monitor_id,
+                indicators=ind,
+            )
+            for bearing, ind in result.items()
+        ]
+        recs: list[IndicatorRecord] = []
+        for rec in partial:
+            for start_ns, group in self._joins[rec.bearing].add(w.sensor, w.start_ns, (rec, fault)):
+                recs.extend(self._with_health(rec.bearing, start_ns, group))
+        c.computed(w.start_ns, len(recs))
+        return recs
+
+    def params(self) -> dict[str, Any]:
+        """Algorithm parameters in force (for the info queryable and MCAP metadata)."""
+        analyzers: dict[str, Any] = {}
+        for s in self.machine.sensors:
+            try:
+                analyzers[s.id] = self.analyzer(s.id, s.sample_rate_hz).params()
+            except AnalysisError as exc:
+                analyzers[s.id] = {"error": str(exc)}
+        return {
+            "indicator": self.machine.indicator.model_dump(mode="json"),
+            "reorder_horizon_frames": self.horizon,
+            "reorder_timeout_s": self.reorder_timeout_s,
+            "gap_tolerance": f"half a sample period + {TIME_TOLERANCE_NS} ns",
+            "short_window_min_samples": MIN_WINDOW_SAMPLES,
+            "max_frame_bytes": self.max_frame_bytes,
+            "analyzers": analyzers,
+        }

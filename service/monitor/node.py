@@ -1,0 +1,439 @@
+"""The monitor on Zenoh: :class:`Monitor` (one node, a worker thread) and :func:`run_monitor`.
+
+:class:`Monitor` is one Zenoh node (:mod:`service.zenoh_io`), a subscriber whose callback only
+puts ``(receipt time, key, bytes)`` on a bounded :class:`~service.monitor.queue.FrameQueue`
+(waiting up to ``queue_block_s`` when it is full, then dropping as ``queue_full``), one worker
+thread that runs the :class:`~service.monitor.core.MonitorCore`, publishes each record on
+``clearmon/<machine>/<bearing>/indicators``, stores it in a
+:class:`~service.history.TrendHistory` served by one queryable per bearing, writes frames and
+records to MCAP (:mod:`service.monitor.persistence`), and publishes :class:`MonitorStatus`
+every status interval. It also serves an info queryable, a health-reset queryable and holds a
+liveliness token (keys in :mod:`schemas.keys`). At start it rebuilds the trend history and the
+health state from its MCAP logs.
+
+:func:`run_monitor` is what ``clearmon monitor`` calls: it runs until SIGTERM/SIGINT or a stop
+event, and always closes the MCAP files and the Zenoh session.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from schemas import keys
+from schemas.machine import MachineConfig, machine_to_toml
+from schemas.records import (
+    RESET_REFUSED,
+    HealthReset,
+    IndicatorRecord,
+    MonitorStatus,
+)
+from schemas.version import software_version
+from service.health import META_HEALTH, META_HEALTH_RESET
+from service.history import TrendHistory, TrendQueryError, parse_trend_query
+from service.monitor.core import MonitorCore
+from service.monitor.persistence import (
+    NullStorage,
+    Storage,
+    load_logged_history,
+    open_storage,
+    resume_health,
+)
+from service.monitor.queue import FrameQueue
+from service.monitor.settings import MonitorSettings
+from service.zenoh_io import Node, QueryRequest, TransportOptions
+
+log = logging.getLogger(__name__)
+
+
+class Monitor:
+    """A running monitor: Zenoh in and out, a worker thread, trend history and MCAP logs.
+
+    Parameters
+    ----------
+    machine : MachineConfig
+        The machine to watch.
+    transport : TransportOptions
+        How to join Zenoh (``serve=True`` for the default listener).
+    settings : MonitorSettings
+        Ids, intervals, queue, storage.
+
+    Examples
+    --------
+    ``with Monitor(machine, opts, MonitorSettings(monitor_id="m1")) as mon: ...`` starts it and
+    always stops it.
+    """
+
+    def __init__(
+        self,
+        machine: MachineConfig,
+        transport: TransportOptions,
+        settings: MonitorSettings | None = None,
+    ):
+        self.machine = machine
+        self.transport = transport
+        self.settings = settings or MonitorSettings()
+        s = self.settings
+        self.core = MonitorCore(
+            machine,
+            s.monitor_id,
+            horizon=s.horizon,
+            reorder_timeout_s=s.reorder_timeout_s,
+            max_frame_bytes=s.max_frame_bytes,
+            compute_indicators=s.compute_indicators,
+        )
+        self.core.on_problem = self._problem
+        self.history = TrendHistory(machine.machine, s.history_max_points)
+        self.started_ns = time.time_ns()
+        self._queue = FrameQueue(s.queue_size)
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._node: Node | None = None
+        self._info_bytes: bytes | None = None
+        self._storage: Storage = NullStorage()
+        self._ind_pubs: dict[str, Any] = {}
+        self._status_pub: Any = None
+        #: Problem reasons already logged this interval; the Zenoh callback thread and the
+        #: worker both report problems, so every access holds ``_logged_lock``.
+        self._logged: set[str] = set()
+        self._logged_lock = threading.Lock()
+        self._lag_s = 0.0
+        self._busy = False
+        self._params: dict[str, Any] = {}
+        self._stopped = False
+        self._drain_deadline = 0.0
+        self._storage_error: str | None = None
+        #: Monotonic time of the first frame received (None before), for benchmarks.
+        self.first_frame_at: float | None = None
+        #: Monotonic time the worker last finished a frame.
+        self.last_done_at: float | None = None
+
+    # -- lifecycle
+    def __enter__(self) -> Monitor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Rebuild history, open logs and the Zenoh node, declare everything, start the worker."""
+        s, m = self.settings, self.machine
+        self._params = self.core.params()
+        if s.log_dir is not None and s.load_history:
+            t0 = time.monotonic()
+            recs = load_logged_history(s.log_dir, m.machine)
+            n = self.history.extend(recs)
+            log.info(
+                "trend history rebuilt from %s: %d records (%d new) in %.2f s",
+                s.log_dir,
+                len(recs),
+                n,
+                time.monotonic() - t0,
+            )
+        if s.log_dir is not None and s.load_history:
+            resumed = resume_health(s.log_dir, m)
+            if resumed is not None:
+                self.core.resume(resumed)
+        self._storage = open_storage(
+            s.log_dir,
+            m,
+            self._info_params(),
+            s,
+            extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
+        )
+        self.core.on_reset = self._log_reset
+        try:
+            node = Node(self.transport)
+        except BaseException:  # interrupted while waiting for a router, or cannot connect
+            self._storage.close()
+            raise
+        self._node = node
+        try:
+            for b in m.bearings:
+                self._ind_pubs[b.id] = node.publisher(keys.indicators(m.machine, b.id), block=False)
+                node.queryable(keys.trend(m.machine, b.id), self._trend_handler(b.id))
+            self._status_pub = node.publisher(keys.status(m.machine, s.monitor_id), block=False)
+            node.queryable(keys.monitor_info(m.machine, s.monitor_id), self._info_handler)
+            node.queryable(keys.health_reset(m.machine, s.monitor_id), self._reset_handler)
+            node.liveliness_token(keys.alive(m.machine, s.monitor_id))
+            self._worker = threading.Thread(target=self._run, name="monitor-worker", daemon=True)
+            self._worker.start()
+            node.subscribe(s.frames_key(m.machine), self._on_frame)
+        except BaseException:
+            self._stop.set()
+            node.close()
+            self._storage.close()
+            raise
+        log.info(
+            "monitor %s watching %s on %s (log dir %s)",
+            s.monitor_id,
+            m.machine,
+            s.frames_key(m.machine),
+            s.log_dir,
+        )
+
+    def stop(self, drain_s: float = 10.0) -> None:
+        """Stop receiving, finish the queued frames (up to ``drain_s``), close logs and node."""
+        if self._stopped:
+            return
+        self._stopped = True
+        self._drain_deadline = time.monotonic() + drain_s
+        self._stop.set()
+        if self._worker is not None:
+            self._worker.join(timeout=drain_s + 5.0)
+        try:
+            self._publish_status()
+        except Exception:
+            log.debug("final status not published", exc_info=True)
+        try:
+            self._storage.close()
+        except Exception as exc:
+            log.error("closing the MCAP logs failed: %s", exc)
+        if self._node is not None:
+            self._node.close()
+        log.info("monitor %s stopped: %s", self.settings.monitor_id, self._counter_line())
+
+    # -- callback (Zenoh thread): no work here
+    def _on_frame(self, key: str, payload: bytes) -> None:
+        if self._stop.is_set():
+            return
+        t = time.monotonic()
+        if self.first_frame_at is None:
+            self.first_frame_at = t
+        if not self._queue.put((t, key, payload), self.settings.queue_block_s):
+            self.core.counters.received()
+            self.core.counters.drop("queue_full")
+            self._problem("queue_full", f"queue full ({self._queue.maxsize}): frame on {key}")
+
+    # -- worker
+    def _run(self) -> None:
+        s = self.settings
+        next_status = time.monotonic() + s.status_interval_s
+        next_stale = time.monotonic() + 0.2
+        self._publish_status()
+        while True:
+            stopping = self._stop.is_set()
+            if stopping and (self._queue.empty() or time.monotonic() > self._drain_deadline):
+                break
+            item = self._queue.get(0.1)
+            if item is not None:
+                t_recv, key, raw = item
+                self._busy = True
+                try:
+                    self._process(raw, key)
+                except Exception:  # never let one frame stop the monitor
+                    log.exception("processing a frame failed")
+                    self.core.counters.drop("internal_error")
+                now = self.last_done_at = time.monotonic()
+                self._lag_s = now - t_recv
+                self._busy = False
+            else:
+                now = time.monotonic()
+            if now >= next_stale:
+                next_stale = now + 0.2
+                self._emit(self.core.flush_stale(now))
+                self._storage_call(self._storage.maybe_flush)
+            if now >= next_status:
+                next_status = now + s.status_interval_s
+                self._periodic()
+        self._emit(self.core.close())
+
+    def _process(self, raw: bytes, key: str) -> None:
+        frame, records = self.core.handle(raw, key)
+        if frame is not None and not isinstance(self._storage, NullStorage):
+            self._storage_call(self._storage.write_frame, raw, frame)
+        if records:
+            self._emit(records)
+
+    def _emit(self, records: list[IndicatorRecord]) -> None:
+        for rec in records:
+            self.history.add(rec)
+            self._storage_call(self._storage.write_record, rec)
+            pub = self._ind_pubs.get(rec.bearing)
+            if pub is not None:
+                try:
+                    pub.put(rec.model_dump_json().encode())
+                except Exception:
+                    log.warning("publishing a record failed", exc_info=True)
+
+    def _storage_call(self, fn: Callable[..., object], *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception as exc:  # a writer must not raise, but never crash on it
+            if not isinstance(self._storage, NullStorage):
+                log.error("storage error: %s", exc)
+            self._storage_error = str(exc)
+
+    def _periodic(self) -> None:
+        with self._logged_lock:
+            self._logged.clear()
+        log.info("counters: %s", self._counter_line())
+        self._publish_status()
+
+    def _counter_line(self) -> str:
+        c = self.core.counters.snapshot()
+        return (
+            f"frames received {c['frames_received']} accepted {c['frames_accepted']} "
+            f"dropped {c['frames_dropped']} windows {c['windows_computed']} "
+            f"skipped {c['windows_skipped']} gaps {c['gaps']} missing {c['frames_missing']} "
+            f"queue {self._queue.qsize()} lag {self._lag_s:.3f}s "
+            f"history {self.history.count()} storage {'ok' if self.storage_ok else 'ERROR'}"
+        )
+
+    def _problem(self, reason: str, msg: str) -> None:
+        with self._logged_lock:
+            first = reason not in self._logged
+            self._logged.add(reason)
+        if first:
+            log.warning("%s (further %s are counted, not logged, this interval)", msg, reason)
+
+    # -- status and queries
+    @property
+    def storage_ok(self) -> bool:
+        """Whether the log writer works."""
+        return bool(getattr(self._storage, "ok", True)) and self._storage_error is None
+
+    def status(self) -> MonitorStatus:
+        """The current status (what is published on the status key)."""
+        c = self.core.counters.snapshot()
+        err = getattr(self._storage, "error", None) or self._storage_error
+        return MonitorStatus(
+            monitor=self.settings.monitor_id,
+            machine=self.machine.machine,
+            started_ns=self.started_ns,
+            updated_ns=time.time_ns(),
+            sensors=self.core.sensors_seen,
+            bearings=[b.id for b in self.machine.bearings],
+            frames_received=c["frames_received"],
+            frames_dropped=c["frames_dropped"],
+            windows_computed=c["windows_computed"],
+            windows_skipped=c["windows_skipped"],
+            queue_depth=self._queue.qsize(),
+            lag_s=self._lag_s if (self._busy or not self._queue.empty()) else 0.0,
+            storage_ok=self.storage_ok,
+            storage_error=err,
+            last_window_ns=c["last_window_ns"],
+        )
+
+    def _publish_status(self) -> None:
+        if self._status_pub is not None:
+            self._status_pub.put(self.status().model_dump_json().encode())
+
+    def idle(self) -> bool:
+        """Whether every received frame has been processed."""
+        return self._queue.empty() and not self._busy
+
+    def _info_params(self) -> dict[str, Any]:
+        return {"software_version": software_version(), **self._params}
+
+    def info(self) -> dict[str, Any]:
+        """What the info queryable replies (JSON-able)."""
+        return {
+            "monitor": self.settings.monitor_id,
+            "machine": self.machine.machine,
+            "software_version": software_version(),
+            "started_ns": self.started_ns,
+            "frames_key": self.settings.frames_key(self.machine.machine),
+            "machine_toml": machine_to_toml(self.machine),
+            "params": self._params,
+        }
+
+    def _reset_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
+        """A :class:`HealthReset` as the query's JSON payload; refused without ``allow_reset``."""
+        if not self.settings.allow_reset:
+            return False, (
+                f"{RESET_REFUSED}: monitor {self.settings.monitor_id} does not accept health "
+                "resets (start it with --allow-reset)"
+            )
+        if not req.payload or len(req.payload) > 65536:
+            return False, "a health reset needs a HealthReset JSON payload (at most 64 KiB)"
+        try:
+            reset = HealthReset.model_validate_json(req.payload)
+        except ValueError as exc:
+            return False, f"bad health reset: {exc}"
+        return True, self.core.request_reset(reset).model_dump_json()
+
+    def _log_reset(self, req: HealthReset) -> None:
+        """Worker thread: write the reset into the log, which then starts a new file.
+
+        ``by`` is logged as ``by_claimed``: it is what the caller wrote, and Zenoh gives the
+        monitor no authenticated identity of the querier to check it against.
+        """
+        data = {k: str(v) for k, v in req.model_dump().items()}
+        data["by_claimed"] = data.pop("by")
+        data["monitor"] = self.settings.monitor_id
+        data["applied_ns"] = str(time.time_ns())
+        try:
+            self._storage.write_event(META_HEALTH_RESET, data)
+        except Exception as exc:
+            log.error("health reset not logged: %s", exc)
+
+    def _info_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
+        if self._info_bytes is None:  # the info never changes while a monitor runs
+            self._info_bytes = json.dumps(self.info()).encode()
+        return True, self._info_bytes
+
+    def _trend_handler(self, bearing: str) -> Callable[[QueryRequest], tuple[bool, bytes | str]]:
+        def handler(req: QueryRequest) -> tuple[bool, bytes | str]:
+            try:
+                q = parse_trend_query(req.as_dict())
+            except TrendQueryError as exc:
+                return False, str(exc)
+            return True, self.history.query_json(bearing, q)
+
+        return handler
+
+
+def run_monitor(
+    machine: MachineConfig,
+    transport: TransportOptions,
+    settings: MonitorSettings,
+    stop_event: threading.Event | None = None,
+) -> int:
+    """Run a monitor until SIGTERM/SIGINT (or ``stop_event``); return the exit code.
+
+    Parameters
+    ----------
+    machine : MachineConfig
+    transport : TransportOptions
+    settings : MonitorSettings
+    stop_event : threading.Event, optional
+        Set it to stop (in-process use); signals are handled only in the main thread.
+    """
+    stop = stop_event or threading.Event()
+    previous: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        started = threading.Event()
+
+        def _handler(signum: int, _frame: Any) -> None:
+            log.info("signal %d: stopping", signum)
+            stop.set()
+            if not started.is_set():  # still joining the network: abandon the start
+                raise KeyboardInterrupt
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, _handler)
+    try:
+        mon = Monitor(machine, transport, settings)
+        try:
+            mon.start()
+        except KeyboardInterrupt:
+            log.info("stopped while joining the Zenoh network")
+            return 0
+        if previous:
+            started.set()
+        try:
+            while not stop.wait(0.5):
+                pass
+        finally:
+            mon.stop()
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+    return 0
