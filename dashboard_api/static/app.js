@@ -17,6 +17,7 @@ const INDICATORS = [
 ];
 const VELOCITY = ["velocity_rms", "Velocity RMS 10-1000 Hz (ISO 10816-3)", "mm/s"];
 const HEALTH_SERIES = ["health_index", "rul_s", "rul_low_s", "rul_high_s", "state", "rul_source"];
+const CODED = ["state", "rul_source"];
 const STATES = ["learning", "ok", "watch", "alarm"]; // codes of the state series
 const SOURCES = ["prior", "model"]; // codes of the rul_source series
 const COLORS = { learning: "#9e9e9e", ok: "#2e7d32", watch: "#ef8f00", alarm: "#c62828" };
@@ -680,7 +681,11 @@ async function loadHealthTrend(machine, bearing) {
   const hi = document.getElementById(`hi-${bearing}`);
   let data;
   try {
-    data = await Promise.all(HEALTH_SERIES.map((s) => fetchTrend(machine, bearing, s)));
+    data = await Promise.all(HEALTH_SERIES.map((s) => fetchTrend(machine, bearing, s)
+      // a monitor older than the coded series (state, rul_source): drawn without them
+      .catch((e) => { if (CODED.includes(s)) return null; throw e; })));
+    const x = data[0].x;
+    data = data.map((d) => d || { x, y: x.map(() => null) });
   } catch (e) {
     hi.textContent = e.message;
     return;
@@ -751,6 +756,11 @@ async function drawRul(bearing) {
     { x: s.x, y: bySource(1), mode: "lines+markers", name: "median: degradation model",
       line: { color: SOURCE_COLORS.model, width: 1.5 }, marker: { size: 4, symbol: "diamond" } },
   ];
+  const unknown = bySource(null);
+  if (unknown.some((v) => v !== null)) { // a monitor that serves no rul_source series
+    traces.push({ x: s.x, y: unknown, mode: "lines", name: "median (source not served)",
+      line: { color: "#1565c0", width: 1.5 } });
+  }
   await Plotly.react(rul, traces, {
     title: { text: `Remaining useful life (${u.name}): median by source, 10-90 % band`,
       font: { size: 13 } },
