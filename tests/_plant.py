@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -15,11 +15,12 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from _util import wait_for
+from _util import free_port, wait_for
 
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
 from schemas.machine import MachineConfig, machine_from_dict
 from service.analysis import analyze_array
+from service.security.identities import Identity
 
 REPO = Path(__file__).resolve().parents[1]
 ROUTER_CONFIG = REPO / "docker" / "zenoh-router.json5"
@@ -219,3 +220,47 @@ def assert_plant_trends(
             assert got.keys() == want.keys()
             for k, v in want.items():
                 assert got[k] == pytest.approx(v, rel=1e-12, abs=0.0), (name, k)
+
+
+def deploy_secured(
+    tmp: Path, identities: Sequence[Identity], listener: str
+) -> tuple[dict[str, Path], int]:
+    """A secured plant's files, made as an operator makes them: credentials by ``clearmon
+    deploy certs``, every process's Zenoh config by ``clearmon deploy config``.
+
+    Parameters
+    ----------
+    tmp : Path
+        Where the credentials (``creds/``), the identities file and the configs go.
+    identities : sequence of Identity
+        Every process but the router.
+    listener : str
+        ``"router"`` (a ``zenohd`` listens; its config is made too) or the name of the
+        identity that listens (e.g. a monitor, as ``clearmon demo --secure`` does).
+
+    Returns
+    -------
+    (dict, int)
+        Each process's config file by name, and the listener's free loopback port.
+    """
+    from clearmon.cli import main
+    from service.security.identities import identities_to_toml
+
+    creds, users = tmp / "creds", tmp / "plant.toml"
+    port = free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    users.write_text(identities_to_toml([i for i in identities if i.name != listener]))
+    names = ",".join(["router", *(i.name for i in identities)])
+    assert main(["deploy", "certs", "--out", str(creds), "--names", names]) == 0
+    common = ["deploy", "config", "--certs", str(creds)]
+    everyone: list[tuple[str, str, str | None]] = [(i.name, i.role, i.machine) for i in identities]
+    if listener == "router":
+        everyone.insert(0, ("router", "router", None))
+    configs = {}
+    for name, role, machine in everyone:
+        configs[name] = tmp / f"{name}.json5"
+        argv = [*common, "--role", role, "--name", name, "--out", str(configs[name])]
+        argv += ["--machine", machine] if machine else []
+        here = ["--listen", ep, "--users", str(users)] if name == listener else ["--connect", ep]
+        assert main([*argv, *here]) == 0
+    return configs, port

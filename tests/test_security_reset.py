@@ -22,12 +22,12 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
-from _plant import bearing_signal, one_stage_machine
+from _plant import bearing_signal, deploy_secured, one_stage_machine
 from _util import free_port, wait_for
 from _zenohd import run_zenohd, zenohd_or_skip
 from fastapi.testclient import TestClient
 
-from clearmon.cli import build_parser, main
+from clearmon.cli import build_parser
 from dashboard_api import build_settings, create_app
 from dashboard_api.zenoh_client import MonitorClient
 from schemas import keys
@@ -37,7 +37,7 @@ from schemas.records import RESET_REFUSED, HealthReset
 from service.health import META_HEALTH_RESET
 from service.monitor import Monitor, MonitorSettings
 from service.security.acl import grants
-from service.security.identities import Identity, identities_to_toml, make_identity
+from service.security.identities import Identity, make_identity
 from service.storage.reader import read_metadata
 from service.zenoh_io import Node, TransportOptions, build_config, loopback_options, open_node
 
@@ -68,29 +68,9 @@ def frames(first: int, last: int) -> list[bytes]:
 
 
 def deploy(tmp: Path, topology: str) -> tuple[dict[str, Path], int]:
-    """Credentials by ``clearmon deploy certs``, every process's config by ``clearmon deploy
-    config``: the router (``zenohd``) or the monitor (``p2p``) listens on a free loopback port
-    (returned) and holds the access control of the identities that connect to it."""
-    creds, users = tmp / "creds", tmp / "plant.toml"
-    port = free_port()
-    ep = f"tls/127.0.0.1:{port}"
-    listener = "router" if topology == "zenohd" else "mon-r"
-    admitted = [i for i in IDENTITIES if i.name != listener]
-    users.write_text(identities_to_toml(admitted))
-    names = ",".join(["router", *(i.name for i in IDENTITIES)])
-    assert main(["deploy", "certs", "--out", str(creds), "--names", names]) == 0
-    common = ["deploy", "config", "--certs", str(creds)]
-    configs = {}
-    everyone: list[tuple[str, str, str | None]] = [(i.name, i.role, i.machine) for i in IDENTITIES]
-    if topology == "zenohd":
-        everyone.insert(0, ("router", "router", None))
-    for name, role, machine in everyone:
-        configs[name] = tmp / f"{name}.json5"
-        argv = [*common, "--role", role, "--name", name, "--out", str(configs[name])]
-        argv += ["--machine", machine] if machine else []
-        here = ["--listen", ep, "--users", str(users)] if name == listener else ["--connect", ep]
-        assert main([*argv, *here]) == 0
-    return configs, port
+    """The plant's files (:func:`_plant.deploy_secured`): the router (``zenohd``) or the
+    monitor (``p2p``) listens."""
+    return deploy_secured(tmp, IDENTITIES, "router" if topology == "zenohd" else "mon-r")
 
 
 def from_file(path: Path) -> TransportOptions:

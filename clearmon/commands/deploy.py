@@ -54,7 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "and password, and for a listener the identities that may connect with the "
         "deny-by-default access control of their roles.",
     )
-    g.add_argument("--role", required=True, choices=["router", "sensor", "monitor", "api"])
+    g.add_argument(
+        "--role", required=True, choices=["router", "sensor", "monitor", "api", "notifier"]
+    )
     g.add_argument("--name", required=True, help="the process's identity (a monitor's id)")
     g.add_argument("--certs", type=Path, required=True, metavar="DIR", help="credentials directory")
     g.add_argument("--machine", default=None, help="machine id (sensor and monitor roles)")

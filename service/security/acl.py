@@ -35,11 +35,25 @@ api        in           declare_subscriber               ``clearmon/*/*/indicato
 api        out          put                              the same
 api        in           query                            ``clearmon/*/*/trend``,
                                                          ``clearmon/*/@monitor/*/info``,
-                                                         ``clearmon/*/@monitor/*/health_reset``
+                                                         ``clearmon/*/@monitor/*/health_reset``,
+                                                         ``clearmon/@notify/*/alarms``,
+                                                         ``.../ack``, ``.../shelve``
 api        out          reply, declare_queryable         the same
 api        in           declare_liveliness_subscriber,   ``clearmon/*/@alive/*``
                         liveliness_query
 api        out          liveliness_token                 ``clearmon/*/@alive/*``
+notifier   in           declare_subscriber               ``clearmon/*/*/indicators``,
+                                                         ``clearmon/*/@status/*``
+notifier   out          put                              the same
+notifier   in           declare_liveliness_subscriber,   ``clearmon/*/@alive/*``
+                        liveliness_query
+notifier   out          liveliness_token                 ``clearmon/*/@alive/*``
+notifier   in           declare_queryable, reply         ``clearmon/@notify/N/alarms``,
+                                                         ``.../ack``, ``.../shelve``
+notifier   out          query                            ``clearmon/@notify/*/alarms``,
+                                                         ``.../ack``, ``.../shelve`` (the
+                                                         API's wildcard queries)
+notifier   in           liveliness_token                 ``clearmon/@notify/N/@alive``
 router     both         everything                       ``clearmon/**`` (routers of one
                                                          plant trust each other)
 =========  ===========  ===============================  ==================================
@@ -49,7 +63,9 @@ and Zenoh routes the wildcard query as asked); they can answer only on their own
 health reset is the one command: only the API may send it (``clearmon/M/@monitor/*/health_reset``,
 the key of :func:`schemas.keys.health_reset`), a monitor receives it for its own machine only and
 serves and answers it on its own key only; no other role may query it. A monitor still refuses it
-unless started with ``--allow-reset``.
+unless started with ``--allow-reset``. The notifier (``clearmon notify``) reads what the API
+reads and serves its alarm journal on its own keys; only the API may query them (acknowledge,
+shelve).
 
 References
 ----------
@@ -118,15 +134,27 @@ def grants(ident: Identity) -> list[Grant]:
             ("ingress", ("liveliness_token",), (keys.alive(m, n),)),
             ("egress", ("declare_subscriber",), api_subs),
         ]
+    alive = (keys.alive("*", "*"),)
+    journal = (keys.notify_alarms("*"), keys.notify_ack("*"), keys.notify_shelve("*"))
     if ident.role == "api":
-        alive = (keys.alive("*", "*"),)
         return [
             ("ingress", ("declare_subscriber",), api_subs),
             ("egress", ("put",), api_subs),
-            ("ingress", ("query",), (*queries, *resets)),
-            ("egress", ("reply", "declare_queryable"), (*queries, *resets)),
+            ("ingress", ("query",), (*queries, *resets, *journal)),
+            ("egress", ("reply", "declare_queryable"), (*queries, *resets, *journal)),
             ("ingress", ("declare_liveliness_subscriber", "liveliness_query"), alive),
             ("egress", ("liveliness_token",), alive),
+        ]
+    if ident.role == "notifier":
+        own = (keys.notify_alarms(n), keys.notify_ack(n), keys.notify_shelve(n))
+        return [
+            ("ingress", ("declare_subscriber",), api_subs),
+            ("egress", ("put",), api_subs),
+            ("ingress", ("declare_liveliness_subscriber", "liveliness_query"), alive),
+            ("egress", ("liveliness_token",), alive),
+            ("ingress", ("declare_queryable", "reply"), own),
+            ("egress", ("query",), journal),  # queries arrive as the API asks: wildcards
+            ("ingress", ("liveliness_token",), (keys.notify_alive(n),)),
         ]
     if ident.role == "router":
         everything = (f"{keys.ROOT}/**",)

@@ -6,7 +6,7 @@ of a plant, or a monitor that sensors and an API connect to directly::
 
     [[identity]]
     name = "sim-gearbox"              # certificate CN and Zenoh user name
-    role = "sensor"                   # sensor | monitor | api | router
+    role = "sensor"                   # sensor | monitor | api | notifier | router
     machine = "huddersfield-2stage"   # sensor and monitor: the machine they belong to
     sensors = ["acc1"]                # sensor: sensors it may publish (default: every sensor)
 
@@ -35,7 +35,7 @@ from schemas.ids import MACHINE_ID_PATTERN, PART_ID_RULE, is_part_id
 from service.security.certs import NAME_RE
 
 #: Roles of a plant's processes.
-ROLES: tuple[str, ...] = ("router", "sensor", "monitor", "api")
+ROLES: tuple[str, ...] = ("router", "sensor", "monitor", "api", "notifier")
 #: Largest identities file read (bytes).
 MAX_FILE_BYTES = 1 << 20
 
@@ -51,7 +51,7 @@ class Identity(BaseModel):
     ----------
     name : str
         Certificate common name and Zenoh user name; for a monitor, its ``--monitor-id``.
-    role : {"router", "sensor", "monitor", "api"}
+    role : {"router", "sensor", "monitor", "api", "notifier"}
     machine : str, optional
         Required for sensors and monitors; refused for the API and routers (they see all).
     sensors : tuple of str
@@ -61,7 +61,7 @@ class Identity(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     name: str = Field(pattern=NAME_RE.pattern)
-    role: Literal["router", "sensor", "monitor", "api"]
+    role: Literal["router", "sensor", "monitor", "api", "notifier"]
     machine: str | None = Field(default=None, pattern=MACHINE_ID_PATTERN)
     sensors: tuple[str, ...] = ()
 
@@ -69,7 +69,7 @@ class Identity(BaseModel):
     def _scope(self) -> Identity:
         if self.role in ("sensor", "monitor") and self.machine is None:
             raise ValueError(f"a {self.role} identity needs a machine")
-        if self.role in ("api", "router") and self.machine is not None:
+        if self.role in ("api", "router", "notifier") and self.machine is not None:
             raise ValueError(f"a {self.role} identity covers every machine: remove 'machine'")
         if self.sensors and self.role != "sensor":
             raise ValueError("only a sensor identity has 'sensors'")

@@ -42,7 +42,7 @@ class ProcessSpec:
 
     Attributes
     ----------
-    role : {"router", "sensor", "monitor", "api"}
+    role : {"router", "sensor", "monitor", "api", "notifier"}
     name : str
         The process's identity (its files in ``credentials``; a monitor's ``--monitor-id``).
     credentials : Path
