@@ -107,7 +107,7 @@ def test_alarm_delivered_listed_and_acknowledged_through_zenohd(plant) -> None:
         return any(r.body["state"] == "alarm" for r in rx.received)
 
     assert wait_for(alarm_arrived, 20.0, step=0.5), rx.ids()
-    alarm = [r.body for r in rx.received if r.body["state"] == "alarm"][0]
+    alarm = next(r.body for r in rx.received if r.body["state"] == "alarm")
     assert (alarm["machine"], alarm["bearing"], alarm["severity"]) == (
         MACHINE_ID,
         "B1",
