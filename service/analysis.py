@@ -29,11 +29,21 @@ from service.dsp.indicators import (
 from service.dsp.segments import blocked_pairs, choose_segment_s
 from service.dsp.spectra import mean0, segment_spectra
 from service.dsp.velocity import ISO10816_BAND_HZ, unit_to_m_s2, velocity_rms_mm_s
+from service.pipeline.sizes import MIN_WINDOW_SAMPLES, window_sizes
 
 log = logging.getLogger(__name__)
 
-#: Fewest samples a window may have to be analysed at all.
-MIN_WINDOW_SAMPLES = 64
+__all__ = [
+    "DECIMATIONS",
+    "MIN_WINDOW_SAMPLES",
+    "AnalysisError",
+    "BearingPlan",
+    "WindowAnalyzer",
+    "WindowResult",
+    "analyze_array",
+    "window_starts",
+]
+
 #: Decimation factors tried before segmenting (5-smooth, so FFT sizes stay fast).
 DECIMATIONS = (2, 4, 5, 8, 10, 16, 20, 32)
 
@@ -107,9 +117,12 @@ class WindowAnalyzer:
         self.machine = machine
         self.sensor_id = sensor_id
         self.fs_hz = float(fs_hz)
-        ind = machine.indicator
-        self.window_samples = round(ind.window_s * self.fs_hz)
-        self.hop_samples = max(1, round(ind.hop_s * self.fs_hz))
+        try:
+            sizes = window_sizes(machine.indicator, self.fs_hz)
+        except ValueError as exc:  # a rate too low for even one sample a window
+            raise AnalysisError(f"sensor {sensor_id} at {self.fs_hz:g} Hz: {exc}") from None
+        self.window_samples = sizes.window
+        self.hop_samples = sizes.hop
         self.bearing_ids = machine.sensor_bearings(sensor_id)
         #: Size of the sensor's unit in m/s^2 (None: not an acceleration, no velocity RMS).
         self.unit_m_s2 = unit_to_m_s2(machine.sensor(sensor_id).unit)

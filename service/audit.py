@@ -37,8 +37,9 @@ from schemas.errors import SchemaError
 from schemas.frames import FrameError, decode_frame
 from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES, IndicatorRecord
-from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
+from service.analysis import AnalysisError, WindowAnalyzer
 from service.health import health_from_metadata
+from service.pipeline.analyzers import AnalyzerCache, sensor_stream
 from service.storage.errors import LogReadError
 from service.storage.frame_codec import decode_frame_message
 from service.storage.layout import (
@@ -62,7 +63,6 @@ from service.windows import (
     DEFAULT_REORDER_TIMEOUT_S,
     SensorStream,
     WindowReady,
-    WindowSizes,
 )
 
 logger = logging.getLogger(__name__)
@@ -276,31 +276,25 @@ class _Session:
         self.horizon = int(params.get("reorder_horizon_frames", DEFAULT_HORIZON))
         self.timeout_s = float(params.get("reorder_timeout_s", DEFAULT_REORDER_TIMEOUT_S))
         self.streams: dict[str, SensorStream] = {}
-        self.analyzers: dict[tuple[str, float], WindowAnalyzer | None] = {}
-        self._plans: dict[tuple[str, float], BearingPlan] = {}
+        self.analyzers = AnalyzerCache(machine)
+        self._unanalysable: set[tuple[str, float]] = set()
         self.next_stale = -math.inf
 
     def analyzer(self, sensor: str, fs: float) -> WindowAnalyzer | None:
-        key = (sensor, fs)
-        if key not in self.analyzers:
-            try:
-                self.analyzers[key] = WindowAnalyzer(self.machine, sensor, fs, self._plans)
-            except (AnalysisError, KeyError) as exc:
+        try:
+            return self.analyzers.get(sensor, fs)
+        except AnalysisError as exc:
+            if (sensor, fs) not in self._unanalysable:
+                self._unanalysable.add((sensor, fs))
                 logger.warning("sensor %s at %g Hz cannot be analysed: %s", sensor, fs, exc)
-                self.analyzers[key] = None
-        return self.analyzers[key]
+            return None
 
     def stream(self, sensor: str) -> SensorStream:
         st = self.streams.get(sensor)
         if st is None:
-
-            def sizes(fs: float) -> WindowSizes:
-                an = self.analyzer(sensor, fs)
-                assert an is not None
-                return WindowSizes(an.window_samples, an.hop_samples, MIN_WINDOW_SAMPLES)
-
-            st = SensorStream(sensor, sizes, self.horizon, self.timeout_s)
-            self.streams[sensor] = st
+            st = self.streams[sensor] = sensor_stream(
+                self.machine, sensor, self.horizon, self.timeout_s
+            )
         return st
 
 

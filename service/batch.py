@@ -13,8 +13,10 @@ from datetime import UTC, datetime
 from typing import Any
 
 from schemas.machine import MachineConfig
-from service.analysis import BearingPlan, WindowAnalyzer, WindowResult, analyze_array
+from service.analysis import WindowResult, analyze_array
 from service.health import MachineHealth
+from service.pipeline.analyzers import AnalyzerCache
+from service.pipeline.join import WindowJoin
 from service.prognostics.params import Priors
 from service.prognostics.signal_check import signal_fault
 from service.readers import RawRecord, ReaderError, read_path
@@ -192,9 +194,9 @@ def analyze_paths(
     KeyError
         For an unknown sensor.
     """
-    analyzers: dict[tuple[str, float], WindowAnalyzer] = {}
-    plans: dict[tuple[str, float], BearingPlan] = {}  # shared by the sensors' analyzers
+    analyzers = AnalyzerCache(machine)
     health = MachineHealth(machine, priors) if with_health else None
+    tolerance_ns = max(1, round(machine.indicator.hop_s * 1e9) // 2)
     clock = _RunClock()
     for rec, columns in _records_columns(
         paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm
@@ -202,9 +204,6 @@ def analyze_paths(
         per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
         for sc in columns:
             sid, col, fs = sc.sensor, sc.column, sc.fs_hz
-            key = (sid, fs)
-            if key not in analyzers:
-                analyzers[key] = WindowAnalyzer(machine, sid, fs, plans)
             results = analyze_array(
                 rec.data[:, col],
                 fs,
@@ -212,48 +211,88 @@ def analyze_paths(
                 sid,
                 rpm=sc.rpm,
                 start_ns=rec.start_ns,
-                analyzer=analyzers[key],
+                analyzer=analyzers.get(sid, fs),
             )
             per_sensor.append((sid, col, fs, results))
         t_rec = clock.record_start_s(rec)
-        # the windows of every sensor at the same offset in the record, in time order
-        groups: dict[float, list[tuple[str, int, float, WindowResult]]] = {}
-        for sid, col, fs, results in per_sensor:
-            for w in results:
-                groups.setdefault(round(w.window_start_s, 6), []).append((sid, col, fs, w))
-        for offset in sorted(groups):
-            members = groups[offset]
-            run_time = round(t_rec + offset, 6)
-            healths: dict[str, dict[str, Any]] = {}
-            if health is not None:
-                faults: dict[str, str | None] = {}
-                for sid, col, fs, w in members:
-                    i0 = round(w.window_start_s * fs)
-                    faults[sid] = signal_fault(rec.data[i0 : i0 + w.n_samples, col])
-                for b in {b for _, _, _, w in members for b in w.bearings}:
-                    inds = {sid: w.bearings[b] for sid, _, _, w in members if b in w.bearings}
-                    watching = {s: faults[s] for s in inds}
-                    h = health.update(b, run_time, inds, watching, members[0][3].rpm)
-                    healths[b] = h.model_dump()
-            for sid, _col, _fs, w in members:
-                row: dict[str, Any] = {
-                    "source": rec.source,
-                    "sensor": sid,
-                    "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
-                    "run_time_s": run_time,
-                    "window_s": round(w.window_s, 6),
-                    "time": iso_utc(w.start_ns),
-                    "rpm": w.rpm,
-                    "bearings": {
-                        b: {
-                            **v.model_dump(),
-                            **({"health": healths[b]} if b in healths else {}),
-                        }
-                        for b, v in w.bearings.items()
-                    },
-                }
-                yield row
+        # every sensor's windows in time order (sensors in column order within a window)
+        windows = sorted(
+            (
+                (round(w.window_start_s, 6), k, sid, col, fs, w)
+                for k, (sid, col, fs, results) in enumerate(per_sensor)
+                for w in results
+            ),
+            key=lambda item: (item[0], item[1]),
+        )
+        healths: dict[tuple[float, str], dict[str, Any]] = {}
+        if health is not None:
+            healths = _record_health(health, rec, windows, t_rec, tolerance_ns)
+        for offset, _k, sid, _col, _fs, w in windows:
+            row: dict[str, Any] = {
+                "source": rec.source,
+                "sensor": sid,
+                "window_start_s": round(w.window_start_s + (rec.elapsed_s or 0.0), 6),
+                "run_time_s": round(t_rec + offset, 6),
+                "window_s": round(w.window_s, 6),
+                "time": iso_utc(w.start_ns),
+                "rpm": w.rpm,
+                "bearings": {
+                    b: {
+                        **v.model_dump(),
+                        **({"health": healths[offset, b]} if (offset, b) in healths else {}),
+                    }
+                    for b, v in w.bearings.items()
+                },
+            }
+            yield row
         clock.advance(rec, per_sensor)
+
+
+#: A window of a record: (offset in the record (s), column index, sensor, column, fs, result).
+_Window = tuple[float, int, str, int, float, WindowResult]
+#: What the join holds of a window: (offset (s), result, sensor fault).
+_Member = tuple[float, WindowResult, str | None]
+
+
+def _record_health(
+    health: MachineHealth,
+    rec: RawRecord,
+    windows: list[_Window],
+    t_rec: float,
+    tolerance_ns: int,
+) -> dict[tuple[float, str], dict[str, Any]]:
+    """Each bearing's health after each window of one record, ``{(offset, bearing): health}``.
+
+    The windows of the sensors that watch a bearing are grouped by the monitor's
+    :class:`~service.pipeline.join.WindowJoin` (over the sensors present in the record,
+    flushed at its end), so a window's health fuses every sensor that gave it.
+    """
+    present: dict[str, list[str]] = {}
+    for _o, _k, sid, _c, _f, w in windows:
+        for b in w.bearings:
+            if sid not in present.setdefault(b, []):
+                present[b].append(sid)
+    joins = {
+        b: WindowJoin[_Member](tuple(sensors), tolerance_ns, max_pending=len(windows) + 1)
+        for b, sensors in present.items()
+    }
+    groups: list[tuple[str, dict[str, _Member]]] = []
+    for offset, _k, sid, col, fs, w in windows:
+        i0 = round(w.window_start_s * fs)
+        member = (offset, w, signal_fault(rec.data[i0 : i0 + w.n_samples, col]))
+        for b in w.bearings:
+            groups.extend((b, g) for _, g in joins[b].add(sid, round(offset * 1e9), member))
+    for b, join in joins.items():
+        groups.extend((b, g) for _, g in join.flush())
+    out: dict[tuple[float, str], dict[str, Any]] = {}
+    for b, group in groups:
+        offset, w0, _ = next(iter(group.values()))
+        inds = {sid: w.bearings[b] for sid, (_, w, _) in group.items()}
+        faults = {sid: fault for sid, (_, _, fault) in group.items()}
+        h = health.update(b, round(t_rec + offset, 6), inds, faults, w0.rpm)
+        for o, _, _ in group.values():
+            out[o, b] = h.model_dump()
+    return out
 
 
 class _RunClock:

@@ -5,12 +5,12 @@ audit and evaluate.
 bearing, built from the machine's ``[health]`` section (:func:`health_params`,
 :func:`health_priors`). :meth:`MachineHealth.update` takes one window's indicators from the
 sensors that watch a bearing and returns its :class:`~schemas.records.BearingHealth`; the
-whole state is JSON (:meth:`MachineHealth.state_dict`) so that monitors write it at the start
-of every log file and resume from it.
+whole state is JSON (:meth:`MachineHealth.header`, written as the ``clearmon.health``
+metadata of :mod:`service.storage.layout`) so that monitors write it at the start of every log
+file and resume from it; :meth:`MachineHealth.replay` recomputes it over logged records.
 
-:class:`WindowJoin` groups, in a stream, the windows of the several sensors that watch one
-bearing, so that each window's health fuses all of them: a group is complete when every
-sensor has given its window or has moved past it.
+The windows of the several sensors that watch one bearing are grouped by
+:class:`service.pipeline.join.WindowJoin` (re-exported here).
 """
 
 from __future__ import annotations
@@ -18,11 +18,11 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any
 
 from schemas.machine import HealthConfig, MachineConfig
 from schemas.records import BearingHealth, BearingIndicators, IndicatorRecord
+from service.pipeline.join import WindowJoin, logged_groups
 from service.prognostics.life import weibull_from_l10
 from service.prognostics.params import (
     DegradationPrior,
@@ -32,13 +32,10 @@ from service.prognostics.params import (
     Priors,
 )
 from service.prognostics.tracker import BearingTracker, HealthEstimate
+from service.storage.layout import META_HEALTH, META_HEALTH_RESET
 
 #: Version of the health computation written with its state (bump when results change).
 HEALTH_VERSION = "3"
-#: Name of the MCAP metadata record that holds the health state at the start of a file.
-META_HEALTH = "clearmon.health"
-#: Name of the MCAP metadata record of a health reset (who, why, when).
-META_HEALTH_RESET = "clearmon.health_reset"
 HOUR_S = 3600.0
 #: Time from watch to failure that the default degradation-rate prior assumes (h).
 DEFAULT_WATCH_TO_FAILURE_H = 720.0
@@ -268,32 +265,17 @@ class MachineHealth:
         (records, health)
             The window's logged records and the health recomputed for it.
         """
-        group: list[IndicatorRecord] = []
-
-        def done() -> Iterator[tuple[list[IndicatorRecord], BearingHealth]]:
-            if not group:
-                return
+        for group in logged_groups(records):
             r0 = group[0]
             t = r0.window_start_ns / 1e9
             if r0.bearing not in self.trackers or t <= self.last_t.get(r0.bearing, -math.inf):
-                return
+                continue
             faults = {
                 r.sensor: (r.health.sensor_faults.get(r.sensor) if r.health else None)
                 for r in group
             }
             h = self.update(r0.bearing, t, {r.sensor: r.indicators for r in group}, faults, r0.rpm)
-            yield list(group), h
-
-        for rec in records:
-            if group and (
-                rec.bearing != group[0].bearing
-                or rec.window_start_ns != group[0].window_start_ns
-                or any(r.sensor == rec.sensor for r in group)
-            ):
-                yield from done()
-                group = []
-            group.append(rec)
-        yield from done()
+            yield group, h
 
 
 def health_from_metadata(
@@ -318,74 +300,17 @@ def health_from_metadata(
     return mh
 
 
-T = TypeVar("T")
-
-
-@dataclass
-class _Group(Generic[T]):
-    start_ns: int
-    items: dict[str, T] = field(default_factory=dict)
-
-
-class WindowJoin(Generic[T]):
-    """Groups the windows of the sensors that watch one bearing, in a stream.
-
-    Parameters
-    ----------
-    sensors : tuple of str
-        The sensors that watch the bearing.
-    tolerance_ns : int
-        Windows whose starts differ by less than this belong together (ns).
-    max_pending : int
-        Most incomplete groups held; beyond it the oldest is released as it is (a sensor
-        that stopped sending must not hold the others back).
-    """
-
-    def __init__(self, sensors: tuple[str, ...], tolerance_ns: int, max_pending: int = 4):
-        self.sensors = sensors
-        self.tolerance_ns = tolerance_ns
-        self.max_pending = max_pending
-        self._pending: list[_Group[T]] = []
-        self._last: dict[str, int] = {}
-        self._released_ns: int | None = None
-        #: Groups released after a later one (a sensor lagging beyond ``max_pending``).
-        self.late_releases = 0
-
-    def add(self, sensor: str, start_ns: int, item: T) -> list[tuple[int, dict[str, T]]]:
-        """Add one sensor's window; return the groups now complete, oldest first."""
-        if len(self.sensors) <= 1:
-            return [(start_ns, {sensor: item})]
-        self._last[sensor] = start_ns
-        for g in self._pending:
-            if abs(g.start_ns - start_ns) < self.tolerance_ns and sensor not in g.items:
-                g.items[sensor] = item
-                break
-        else:
-            self._pending.append(_Group(start_ns, {sensor: item}))
-            self._pending.sort(key=lambda g: g.start_ns)
-        ready: list[_Group[T]] = []
-        keep: list[_Group[T]] = []
-        for g in self._pending:
-            done = all(
-                s in g.items or self._last.get(s, -(2**62)) > g.start_ns + self.tolerance_ns
-                for s in self.sensors
-            )
-            (ready if done else keep).append(g)
-        while len(keep) > self.max_pending:
-            ready.append(keep.pop(0))
-        self._pending = keep
-        ready.sort(key=lambda g: g.start_ns)
-        for g in ready:
-            if self._released_ns is not None and g.start_ns <= self._released_ns:
-                # a window of a sensor that lagged beyond max_pending: released all the same
-                # (never lost); the consumer sees it is older than one already released
-                self.late_releases += 1
-            else:
-                self._released_ns = g.start_ns
-        return [(g.start_ns, g.items) for g in ready]
-
-    def flush(self) -> list[tuple[int, dict[str, T]]]:
-        """Release every held group (at shutdown)."""
-        out = [(g.start_ns, g.items) for g in self._pending]
-        self._pending = []
-        return out
+__all__ = [
+    "DEFAULT_WATCH_TO_FAILURE_H",
+    "HEALTH_VERSION",
+    "HOUR_S",
+    "INDICATOR_FAILURE_PRIOR_SD",
+    "META_HEALTH",
+    "META_HEALTH_RESET",
+    "MachineHealth",
+    "WindowJoin",
+    "health_from_metadata",
+    "health_params",
+    "health_priors",
+    "to_record",
+]

@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -27,9 +26,12 @@ from schemas.records import (
     HealthResetReply,
     IndicatorRecord,
 )
-from service.analysis import MIN_WINDOW_SAMPLES, AnalysisError, BearingPlan, WindowAnalyzer
-from service.health import MachineHealth, WindowJoin
+from service.analysis import AnalysisError, WindowAnalyzer
+from service.health import MachineHealth
 from service.monitor.counters import Counters
+from service.pipeline.analyzers import AnalyzerCache, sensor_stream
+from service.pipeline.join import WindowJoin
+from service.pipeline.sizes import MIN_WINDOW_SAMPLES
 from service.prognostics.signal_check import signal_fault
 from service.windows import (
     DEFAULT_HORIZON,
@@ -39,7 +41,6 @@ from service.windows import (
     GapDetected,
     SensorStream,
     WindowReady,
-    WindowSizes,
     WindowSkipped,
 )
 
@@ -88,13 +89,10 @@ class MonitorCore:
         self.counters = Counters()
         self._sensor_ids = {s.id for s in machine.sensors}
         self._streams: dict[str, SensorStream] = {}
-        # bounded: a peer cycling through sample rates must not grow them without end
-        self._analyzers: OrderedDict[tuple[str, float], WindowAnalyzer] = OrderedDict()
-        self._bad_rates: OrderedDict[tuple[str, float], str] = OrderedDict()
-        # (bearing, fs) -> plan, shared by the analyzers of all sensors
-        self._plans: dict[tuple[str, float], BearingPlan] = {}
         self._key_ids: dict[str, tuple[str, str]] = {}  # keys seen to match their frames
         self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
+        # bounded: a peer cycling through sample rates must not grow it without end
+        self._analyzers = AnalyzerCache(machine, self._max_analyzers)
         #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
         self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
         #: Bearing health (baseline, state, RUL), fused over the sensors of each window.
@@ -123,33 +121,7 @@ class MonitorCore:
         AnalysisError
             If the machine cannot be analysed at that rate.
         """
-        key = (sensor, fs_hz)
-        an = self._analyzers.get(key)
-        if an is None:
-            if key in self._bad_rates:
-                raise AnalysisError(self._bad_rates[key])
-            try:
-                if len(self._plans) > 64 * max(1, len(self.machine.bearings)):
-                    self._plans.clear()  # a peer cycling through sample rates
-                an = WindowAnalyzer(self.machine, sensor, fs_hz, self._plans)
-            except AnalysisError as exc:
-                self._bad_rates[key] = str(exc)
-                if len(self._bad_rates) > self._max_analyzers:
-                    self._bad_rates.popitem(last=False)
-                raise
-            self._analyzers[key] = an
-            if len(self._analyzers) > self._max_analyzers:
-                self._analyzers.popitem(last=False)  # least recently used
-        else:
-            self._analyzers.move_to_end(key)
-        return an
-
-    def _sizes(self, sensor: str) -> Callable[[float], WindowSizes]:
-        def sizes(fs: float) -> WindowSizes:
-            an = self.analyzer(sensor, fs)
-            return WindowSizes(an.window_samples, an.hop_samples, MIN_WINDOW_SAMPLES)
-
-        return sizes
+        return self._analyzers.get(sensor, fs_hz)
 
     def _drop(self, reason: str, msg: str) -> None:
         self.counters.drop(reason)
@@ -211,9 +183,7 @@ class MonitorCore:
         self.counters.accepted()
         stream = self._streams.get(frame.sensor)
         if stream is None:
-            stream = SensorStream(
-                frame.sensor, self._sizes(frame.sensor), self.horizon, self.reorder_timeout_s
-            )
+            stream = sensor_stream(self.machine, frame.sensor, self.horizon, self.reorder_timeout_s)
             self._streams[frame.sensor] = stream
         return frame, self._events(stream.push(frame, now))
 

@@ -37,6 +37,10 @@ META_SOFTWARE = "clearmon.software"
 META_PARAMETERS = "clearmon.parameters"
 #: Written only into a file rewritten by recovery.
 META_RECOVERY = "clearmon.recovery"
+#: The health state at the start of a file (:meth:`service.health.MachineHealth.header`).
+META_HEALTH = "clearmon.health"
+#: A health reset (who, why, when), written by the monitor as it applies one.
+META_HEALTH_RESET = "clearmon.health_reset"
 
 #: Fully qualified protobuf name of the frame message (schema name of frame channels).
 FRAME_MESSAGE_NAME = "clearmon.Frame"
