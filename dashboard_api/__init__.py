@@ -6,8 +6,10 @@
 ``deps``           dependencies: settings, the monitor client, auth, validated path ids
 ``zenoh_client``   the only module importing zenoh: queries and a cache of statuses
 ``queries``        what routes ask of monitors (machines, trend pages, whole series)
-``health``         ISO 10816-3 zones (the health itself comes from the monitors)
+``cache``          a bearing's finished answers, void when its next record arrives
 ``models``         response models (pydantic) with OpenAPI examples
+``alarm_models``   response models of the alarms API (the notifiers' journal)
+``security``       HTTP hardening: body size, origin, security headers, login limits
 ``errors``         the exception tree, mapped to 404 / 422 / 503
 ``routes/``        one router per resource (see :mod:`dashboard_api.routes`)
 ``static/``        the web dashboard (HTML, JS, CSS); the chart library comes from plotly

@@ -15,5 +15,5 @@ package. The service layer (:mod:`service.health`) builds the parameters from a 
 | ``signal_check`` | sensor faults (flatline, clipping, spikes, lost signal) from raw samples |
 | ``tracker`` | streaming health of one bearing: baseline, state, onset and RUL per window |
 | ``fit`` | priors learned from runs to failure (life, failure level, degradation) |
-| ``metrics`` | evaluation: monotonicity, trendability, prognosability, alarm lead, PHM score |
+| ``metrics`` | evaluation: alarm lead, nuisance episodes, RUL percent error, PHM 2012 score |
 """

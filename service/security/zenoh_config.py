@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from schemas.errors import ConfigError as SchemaConfigError
+from schemas.errors import SchemaError
 from service.security.acl import access_control
 from service.security.certs import CredentialsError, identity_files
 from service.security.identities import IdentitiesError, Identity, make_identity
@@ -32,8 +34,17 @@ DEFAULT_TLS_ENDPOINT = "tls/127.0.0.1:7447"
 DICTIONARY_SUFFIX = ".users"
 
 
-class ConfigError(ValueError):
-    """A process config that cannot be generated (the message names the rule)."""
+class ConfigError(SchemaConfigError):
+    """A process config that cannot be generated (the message names the rule).
+
+    The one configuration error of the project (:class:`schemas.errors.ConfigError`), raised
+    with a message instead of a list of (field, rule) problems.
+    """
+
+    def __init__(self, message: str):
+        self.source = "zenoh config"
+        self.problems = [("", message)]
+        SchemaError.__init__(self, message)
 
 
 @dataclass(frozen=True)
