@@ -454,11 +454,15 @@ class SqlHistorian:
         """The latest record (by window start; on a tie, the first sensor in sorted order) of
         every bearing, sorted by (machine, bearing): with its health, what a restarted
         monitor resumes from."""
-        where, params = ("", ()) if machine is None else (" WHERE l.machine = ?", (machine,))
+        where, params = ("", ()) if machine is None else (" AND l.machine = ?", (machine,))
+        # driven from the small table ``latest`` (CROSS JOIN: SQLite keeps this join order)
         rows = self._query(
-            f"{_SELECT_RECORDS} JOIN latest l ON l.machine = r.machine AND l.bearing = "
-            f"r.bearing AND l.sensor = r.sensor AND l.window_start_ns = r.window_start_ns"
-            f"{where} ORDER BY r.machine, r.bearing, r.window_start_ns DESC, r.sensor",
+            f"SELECT {', '.join('r.' + c for c in RECORD_COLUMNS)}, h.detail FROM latest l "
+            "CROSS JOIN records r LEFT JOIN health h ON h.machine = r.machine AND "
+            "h.bearing = r.bearing AND h.window_start_ns = r.window_start_ns "
+            "WHERE r.machine = l.machine AND r.bearing = l.bearing AND r.sensor = l.sensor "
+            f"AND r.window_start_ns = l.window_start_ns{where} "
+            "ORDER BY r.machine, r.bearing, r.window_start_ns DESC, r.sensor",
             params,
         )
         out: dict[tuple[str, str], IndicatorRecord] = {}
