@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from service.prognostics.life import fit_weibull
-from service.prognostics.params import DegradationPrior, LifeParams, Priors
+from service.prognostics.params import DegradationPrior, IndicatorFailure, LifeParams, Priors
 
 #: Windows at the end of a run whose median health index is its end-of-life level.
 END_WINDOWS = 5
@@ -107,6 +107,7 @@ def fit_priors(
     source: str | None = None,
     operating_points: Sequence[tuple[float, float]] = (),
     load_exponent: float = 3.0,
+    indicator_failure: IndicatorFailure | None = None,
 ) -> Priors:
     """Learn life, failure-level and degradation priors from runs to failure.
 
@@ -122,6 +123,10 @@ def fit_priors(
         The operating points the runs' equivalent ages refer to, kept with the life prior.
     load_exponent : float
         ISO 281 load-life exponent of those equivalent ages.
+    indicator_failure : IndicatorFailure, optional
+        A configured failure criterion on an indicator (the machine's ``failure_indicator`` /
+        ``failure_iso_zone``): not learned, carried into the priors unchanged so that priors
+        fitted for a machine that has one keep it.
 
     Returns
     -------
@@ -181,6 +186,7 @@ def fit_priors(
         degradation=deg,
         after_onset=_episode_life([r.final_episode_s(1) for r in runs], src),
         after_alarm=_episode_life([r.final_episode_s(2) for r in runs], src),
+        indicator_failure=indicator_failure,
     )
 
 
