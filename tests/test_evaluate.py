@@ -280,8 +280,8 @@ class TestEvaluateFemto:
         assert femto_report["summary"]["hours"] == pytest.approx(20.911, abs=0.01)
 
     def test_alarm_figures(self, femto_report):
-        # measured: leads 9.5, 4.6, 68.8, 67.3, 3.3, 1.4 % of life, median 7.05 %; one nuisance
-        # episode over 20.9 h (0.478 per 10 h)
+        # measured (README "Bearing health"): leads 10.5, 82.1, 83.1, 73.9, 3.3, 2.9 % of
+        # life, median 42.2 %; one nuisance episode over 20.9 h (0.478 per 10 h)
         s = femto_report["summary"]
         assert s["alarm_on_every_run"] is True
         for e in femto_report["runs"]:
