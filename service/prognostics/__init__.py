@@ -16,4 +16,5 @@ package. The service layer (:mod:`service.health`) builds the parameters from a 
 | ``tracker`` | streaming health of one bearing: baseline, state, onset and RUL per window |
 | ``fit`` | priors learned from runs to failure (life, failure level, degradation) |
 | ``metrics`` | evaluation: alarm lead, nuisance episodes, RUL percent error, PHM 2012 score |
+| ``detectors`` | MCD baseline, Hotelling T^2, CUSUM (docs/health.md; not in the tracker) |
 """
