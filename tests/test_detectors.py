@@ -101,7 +101,8 @@ class TestMCD:
         assert est == pytest.approx(cov, rel=0.08)
 
     def test_against_scikit_learn(self):
-        sk = pytest.importorskip("sklearn.covariance")
+        import sklearn.covariance as sk
+
         mix = np.array([[1, 0.5, 0, 0], [0, 1, 0.3, 0], [0, 0, 1, 0.2], [0, 0, 0, 1.0]])
         for seed in (1, 3):
             rng = np.random.default_rng(seed)
