@@ -20,17 +20,15 @@ from __future__ import annotations
 
 import math
 import re
-import shutil
-import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
+from _browser import CHROMIUM, FLAGS, page_with_errors, serve_api, wait_js
 from _ci import require
-from _util import free_port, wait_for
+from _util import wait_for
 from conftest_api import (
     HOP_NS,
     N_WINDOWS,
@@ -42,23 +40,12 @@ from conftest_api import (
 )
 from playwright import sync_api
 
-from dashboard_api import build_settings, create_app
 from dashboard_api.routes.dashboard import plotly_js
 from dashboard_api.zenoh_client import MonitorClient
 from schemas.records import HEALTH_STATES
 from service.dsp.trend import monotonicity
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTIFACT = Path(__file__).parent / "artifacts" / "dashboard.png"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 M = "paper-spur"
 
 
@@ -67,28 +54,6 @@ def chromium() -> str:
     """The path of Debian's chromium (skips without it, fails under ``CI=true``)."""
     require(Path(CHROMIUM).exists(), f"chromium is not installed ({CHROMIUM})")
     return CHROMIUM
-
-
-@contextmanager
-def serve_api(client: MonitorClient) -> Iterator[str]:
-    """The API over ``client`` served by uvicorn on a free loopback port; yields its URL."""
-    import uvicorn
-
-    port = free_port()
-    app = create_app(build_settings(port=port), client)
-    server = uvicorn.Server(
-        uvicorn.Config(
-            app, host="127.0.0.1", port=port, log_level="warning", timeout_graceful_shutdown=2
-        )
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    try:
-        assert wait_for(lambda: server.started, timeout=15)
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
 
 
 @pytest.fixture(scope="module")
@@ -102,33 +67,6 @@ def served(chromium: str) -> Iterator[tuple[str, FakeMonitor]]:
                 yield url, fm
         finally:
             c.close()
-
-
-def wait_js(page: sync_api.Page, expression: str, timeout: float = 30_000) -> None:
-    """Wait until ``expression`` is truthy in the page (``timeout`` in ms).
-
-    Polled from here with ``page.evaluate`` (the DevTools protocol, which the page's
-    Content-Security-Policy does not govern): Playwright's ``wait_for_function`` evaluates its
-    predicate with ``eval`` inside the page, which the policy forbids, as it should.
-    """
-    end = time.monotonic() + timeout / 1000
-    while not page.evaluate(expression):
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {expression!r}")
-        time.sleep(0.05)
-
-
-def page_with_errors(browser: sync_api.Browser) -> tuple[sync_api.Page, list[str]]:
-    """A page that records console errors, page errors and failed answers in a list."""
-    errors: list[str] = []
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on(
-        "response",
-        lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None,
-    )
-    return page, errors
 
 
 def table11(method: str, instants: int | None) -> dict[str, dict[str, float]]:

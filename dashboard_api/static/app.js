@@ -4,7 +4,8 @@
 // its 10-90 % band and its source per point, per-indicator deviations marked as information,
 // trend plots of MSB-SE beside envelope BPFO, RMS and kurtosis in the sensor's units, the
 // Table 11 comparison (the paper's method or rank, ties and shared sensors shown), a time range
-// and a state filter, and live updates from the API's Server-Sent Events. No build step, no
+// and a state filter, and live updates from the API's Server-Sent Events; the notifiers'
+// alarms (active, acknowledged, cleared) with acknowledgement and shelving. No build step, no
 // external resources, nothing the Content-Security-Policy forbids (no inline code, no eval).
 "use strict";
 
@@ -913,6 +914,7 @@ function connectEvents(machine) {
     showState(change.machine, change.bearing, change.state);
     applyFilter();
     stamp();
+    setTimeout(loadAlarms, 300); // the notifier journals the same change: show its alarm
   });
 }
 
@@ -941,6 +943,289 @@ function stamp() {
   document.getElementById("updated").textContent = `updated ${new Date().toLocaleTimeString()}`;
 }
 
+// ---- alarms (the notifiers' journal: GET /api/alarms, POST .../ack, .../shelve) -----------
+const ALARM_POLL_MS = 4000;
+const ALARM_LIMIT = 100;
+const EVIDENCE_ROUTE = "/api/machines/{machine}/bearings/{bearing}/evidence";
+const SHELVE_FOR = [["3600", "1 hour"], ["28800", "8 hours"], ["86400", "1 day"], ["604800", "1 week"]];
+const ACTIONS = { ack: "acknowledge", shelve: "shelve" };
+
+const alarms = {
+  busy: false,
+  again: false,
+  forms: new Map(), // alarm id -> its open form's row (kept across refreshes)
+  evidence: null, // whether the API serves the evidence route (from /openapi.json)
+  list: [],
+};
+
+// A time of the API (ISO 8601, UTC) as the page shows it: "2024-05-01 00:00:20 UTC".
+function utc(iso) {
+  if (!iso) return "";
+  return new Date(iso).toISOString().slice(0, 19).replace("T", " ") + " UTC";
+}
+
+function alarmRul(a) {
+  if (a.rul_s === null || a.rul_s === undefined) return "n/a";
+  const u = rulUnit(a.rul_s);
+  const band = a.rul_low_s === null || a.rul_high_s === null ? "" :
+    ` (${num(a.rul_low_s / u.div)} - ${num(a.rul_high_s / u.div)} ${u.name})`;
+  return `${num(a.rul_s / u.div)} ${u.name}${band}`;
+}
+
+// The message of an answer that is not 2xx, readable: "409: conflict: alarm ... is cleared".
+async function failure(r) {
+  let detail = r.statusText || "";
+  try {
+    const body = await r.json();
+    if (typeof body.detail === "string") detail = body.detail;
+    else if (Array.isArray(body.detail)) detail = body.detail.map((d) => d.msg || String(d)).join("; ");
+  } catch (_) { /* not JSON */ }
+  const why = {
+    401: "sign in again (the token is missing or wrong)",
+    403: "refused by the API",
+    404: "unknown alarm",
+    409: "conflict",
+    422: "not accepted",
+    502: "the notifier answered with an error",
+    503: "no notifier available",
+    504: "no notifier answered in time",
+  }[r.status];
+  return `${r.status}${why ? ` (${why})` : ""}: ${detail}`;
+}
+
+async function evidenceServed() {
+  if (alarms.evidence !== null) return alarms.evidence;
+  try {
+    const r = await fetch("/openapi.json", { headers: { Accept: "application/json" } });
+    alarms.evidence = r.ok ? Boolean((await r.json()).paths?.[EVIDENCE_ROUTE]) : false;
+  } catch (_) {
+    alarms.evidence = false;
+  }
+  return alarms.evidence;
+}
+
+function alarmQuery() {
+  const q = new URLSearchParams({ state: document.getElementById("alarm-state").value,
+    limit: String(ALARM_LIMIT) });
+  const since = document.getElementById("alarm-since").value;
+  if (since !== "all") q.set("since", new Date(Date.now() - Number(since) * 1000).toISOString());
+  return q;
+}
+
+async function loadAlarms() {
+  if (alarms.busy) { alarms.again = true; return; }
+  alarms.busy = true;
+  try {
+    const r = await fetch(`/api/alarms?${alarmQuery()}`, { headers: { Accept: "application/json" } });
+    if (!r.ok) {
+      alarmMessage(`Cannot list alarms: ${await failure(r)}`);
+      return;
+    }
+    const body = await r.json();
+    await evidenceServed();
+    showAlarms(body);
+  } catch (e) {
+    alarmMessage(`Cannot list alarms: ${e.message}`);
+  } finally {
+    alarms.busy = false;
+    if (alarms.again) { alarms.again = false; setTimeout(loadAlarms, 0); }
+  }
+}
+
+function alarmMessage(text) {
+  const m = document.getElementById("alarms-msg");
+  m.textContent = text;
+  m.hidden = !text;
+}
+
+function showAlarms(body) {
+  const sec = document.getElementById("alarms-section");
+  sec.hidden = false;
+  alarmMessage("");
+  const none = body.notifiers.length === 0;
+  document.getElementById("alarms-none").hidden = !none;
+  sec.dataset.notifiers = body.notifiers.join(",");
+  document.getElementById("alarms-notifiers").textContent = none ? "" :
+    `journal of ${body.notifiers.join(", ")}`;
+  document.getElementById("alarms-count").textContent = none ? "" :
+    body.alarms.length < body.total ? `(${body.alarms.length} of ${body.total})` : `(${body.total})`;
+  const table = document.getElementById("alarms");
+  table.hidden = none;
+  table.dataset.total = String(body.total);
+  alarms.list = body.alarms;
+  const rows = [];
+  for (const a of body.alarms) {
+    rows.push(alarmRow(a));
+    const form = alarms.forms.get(a.id);
+    if (form) rows.push(form);
+  }
+  for (const id of [...alarms.forms.keys()]) {
+    if (!body.alarms.some((a) => a.id === id)) alarms.forms.delete(id);
+  }
+  if (!none && body.alarms.length === 0) {
+    const tr = el("tr", { class: "alarm-empty" });
+    tr.append(el("td", { colspan: "11" }, body.total ? "No alarm on this page." :
+      "No alarm matches: every bearing, sensor and monitor the notifiers watch is normal."));
+    rows.push(tr);
+  }
+  table.tBodies[0].replaceChildren(...rows);
+}
+
+function alarmRow(a) {
+  const tr = el("tr", { class: `alarm ${a.state}`, "data-alarm": a.id, "data-state": a.state,
+    "data-shelved": String(a.shelved) });
+  const st = el("td", { class: "astate" });
+  st.append(el("span", { class: `pill ${a.state}` }, a.state));
+  if (a.shelved) st.append(el("span", { class: "pill shelved" }, "shelved"));
+  const who = el("td", { class: "subject" });
+  const kind = a.subject_kind === "bearing" ? "bearing" : a.subject_kind;
+  who.append(document.createTextNode(`${a.machine} / ${kind} `));
+  if (a.bearing) {
+    const link = el("a", { href: `#bearing-${a.bearing}`, class: "panel-link",
+      title: "the bearing's panel on this page" }, a.bearing);
+    link.addEventListener("click", (ev) => { ev.preventDefault(); goToBearing(a.machine, a.bearing); });
+    who.append(link);
+  } else {
+    who.append(el("strong", {}, a.subject));
+  }
+  if (a.detail) who.append(el("div", { class: "muted" }, a.detail));
+  const raised = el("td", { class: "raised" });
+  raised.append(document.createTextNode(utc(a.raised)),
+    el("div", { class: "muted" }, `window ${utc(a.time)}`));
+  const ack = el("td", { class: "acked" });
+  if (a.acknowledged_by) {
+    ack.append(document.createTextNode(`${a.acknowledged_by}, ${utc(a.acknowledged_at)}`));
+    if (a.acknowledge_comment) ack.append(el("div", { class: "comment" }, a.acknowledge_comment));
+  }
+  const shelf = el("td", { class: "shelf" });
+  if (a.shelved_until) {
+    shelf.append(document.createTextNode(
+      `${a.shelved ? "until" : "was until"} ${utc(a.shelved_until)}, ${a.shelved_by || ""}`));
+    if (a.shelve_comment) shelf.append(el("div", { class: "comment" }, a.shelve_comment));
+  }
+  const links = el("td", { class: "links" });
+  if (a.links.health) links.append(el("a", { href: a.links.health, class: "health-link" }, "health"), " ");
+  if (a.links.evidence) {
+    if (alarms.evidence) {
+      links.append(el("a", { href: a.links.evidence, class: "evidence-link" }, "evidence"));
+    } else {
+      links.append(el("span", { class: "evidence-link muted", title: a.links.evidence },
+        "evidence (not served yet)"));
+    }
+  }
+  const act = el("td", { class: "actions" });
+  if (a.state === "active") act.append(actionButton(a, "ack"));
+  if (a.state !== "cleared") act.append(actionButton(a, "shelve"));
+  tr.append(st, who, el("td", { class: `sev ${a.severity}` }, a.severity),
+    el("td", { class: "cond" }, a.condition), raised,
+    el("td", { class: "hi" }, a.health_index === null ? "n/a" : fmt(a.health_index, 2)),
+    el("td", { class: "rul" }, alarmRul(a)), ack, shelf, links, act);
+  return tr;
+}
+
+function actionButton(a, action) {
+  const b = el("button", { type: "button", "data-action": action }, ACTIONS[action]);
+  b.addEventListener("click", () => openForm(a, action));
+  return b;
+}
+
+// The form of one command under its alarm's row: who, a comment, for shelving how long.
+function openForm(a, action) {
+  const tr = el("tr", { class: "alarm-form", "data-form-for": a.id, "data-action": action });
+  const td = el("td", { colspan: "11" });
+  const form = el("form", {});
+  const title = a.bearing ? `${a.machine} / ${a.bearing}` : `${a.machine} / ${a.subject}`;
+  form.append(el("strong", {}, `${ACTIONS[action]} ${title} (${a.condition}): `));
+  const by = el("input", { name: "by", required: "", maxlength: "200", size: "14",
+    placeholder: "your name", autocomplete: "name" });
+  by.value = localStorage.getItem("clearmon.by") || "";
+  const comment = el("input", { name: "comment", maxlength: "2000", size: "36",
+    placeholder: action === "ack" ? "what is being done" : "why" });
+  const lab = (text, input) => { const l = el("label", {}, `${text} `); l.append(input); return l; };
+  form.append(lab("who", by), lab("comment", comment));
+  if (action === "shelve") {
+    const sel = el("select", { name: "for" });
+    for (const [v, t] of SHELVE_FOR) sel.append(el("option", { value: v }, t));
+    sel.value = "28800";
+    form.append(lab("for", sel));
+  }
+  const cancel = el("button", { type: "button", class: "cancel" }, "cancel");
+  form.append(el("button", { type: "submit" }, ACTIONS[action]), cancel,
+    el("span", { class: "form-msg", role: "alert" }, ""));
+  cancel.addEventListener("click", () => { alarms.forms.delete(a.id); tr.remove(); });
+  form.addEventListener("submit", (ev) => { ev.preventDefault(); submitForm(a.id, action, form); });
+  td.append(form);
+  tr.append(td);
+  const old = alarms.forms.get(a.id);
+  if (old) old.remove();
+  alarms.forms.set(a.id, tr);
+  const row = document.querySelector(`#alarms tr[data-alarm="${a.id}"]`);
+  if (row) row.after(tr);
+  by.focus();
+}
+
+async function submitForm(id, action, form) {
+  const msg = form.querySelector(".form-msg");
+  const body = { by: form.elements.by.value.trim(), comment: form.elements.comment.value };
+  if (!body.by) { msg.textContent = "Say who you are."; return; }
+  if (action === "shelve") {
+    body.until = new Date(Date.now() + Number(form.elements.for.value) * 1000).toISOString();
+  }
+  localStorage.setItem("clearmon.by", body.by);
+  msg.textContent = "sending...";
+  for (const b of form.querySelectorAll("button")) b.disabled = true;
+  let ok = false;
+  try {
+    const r = await fetch(`/api/alarms/${encodeURIComponent(id)}/${action}`, {
+      method: "POST",
+      // the page's policy is no-referrer, under which a POST says "Origin: null", which the
+      // API refuses (403); same-origin gives the API our own origin and nothing to others
+      referrerPolicy: "same-origin",
+      headers: { "Content-Type": "application/json", Accept: "application/json" },
+      body: JSON.stringify(body),
+    });
+    if (r.ok) {
+      ok = true;
+    } else {
+      msg.textContent = `${ACTIONS[action]} failed: ${await failure(r)}`;
+    }
+  } catch (e) {
+    msg.textContent = `${ACTIONS[action]} failed: ${e.message}`;
+  } finally {
+    for (const b of form.querySelectorAll("button")) b.disabled = false;
+  }
+  if (ok) {
+    alarms.forms.get(id)?.remove();
+    alarms.forms.delete(id);
+  }
+  form.closest("tr").dataset.result = ok ? "ok" : "error";
+  await loadAlarms();
+}
+
+async function goToBearing(machine, bearing) {
+  if (machine !== state.machine && state.names && state.names.split(",").includes(machine)) {
+    await selectMachine(machine);
+  }
+  const card = document.getElementById(`bearing-${bearing}`);
+  if (!card || machine !== state.machine) {
+    alarmMessage(`No panel of ${machine} / ${bearing} on this page (no monitor of it answers).`);
+    return;
+  }
+  card.hidden = false;
+  card.scrollIntoView({ block: "start" });
+  card.classList.add("flash");
+  setTimeout(() => card.classList.remove("flash"), 2000);
+}
+
+function startAlarms() {
+  for (const id of ["alarm-state", "alarm-since"]) {
+    document.getElementById(id).addEventListener("change", loadAlarms);
+  }
+  setInterval(() => { if (!document.hidden) loadAlarms(); }, ALARM_POLL_MS);
+  document.addEventListener("visibilitychange", () => { if (!document.hidden) loadAlarms(); });
+  return loadAlarms();
+}
+
 window.addEventListener("load", async () => {
   if (!hasPlotly()) notice("The chart library is not installed (pip install plotly).");
   document.getElementById("range").addEventListener("change", (ev) => {
@@ -956,7 +1241,7 @@ window.addEventListener("load", async () => {
       if (state.machine) await loadComparison(state.machine);
     });
   }
-  await loadMachines();
+  await Promise.all([loadMachines(), startAlarms()]);
   setInterval(loadMachines, REFRESH_MS * 4);
   setInterval(() => state.machine && loadHealth(state.machine), REFRESH_MS);
   document.body.dataset.ready = "1";
