@@ -15,6 +15,14 @@ folder ``<data-dir>/mcap/<run>-<time>`` (the health starts from a fresh baseline
 earlier demo's logs), the run is done once the simulator has published it and the monitor's
 window count has settled, and ``until_done`` prints each bearing's final health.
 
+It also starts a notifier (``clearmon notify``) with a configuration it writes into the run
+folder (``<data-dir>/run/notify.toml``, its journal ``notify.sqlite`` beside it, fresh each
+run), so the dashboard's alarm list, acknowledgement and shelving work: with ``notify_url``
+every health change of the machine (to watch, to alarm, back to ok) goes to that URL as a
+signed JSON webhook (HMAC-SHA256 keyed by ``notify_secret``, passed to the notifier in its
+environment, never written to the file); without it the notifier has no channel and sends
+nothing. ``until_done`` ends with the alarms raised and the webhook deliveries.
+
 With ``secure`` the same pipeline runs as a secured plant in miniature (``docs/deploy.md``):
 credentials, identities and Zenoh configs in a temporary folder (removed at the end), TLS with
 mutual TLS and passwords on the Zenoh link, the monitor's deny-by-default access control for
@@ -29,6 +37,7 @@ import logging
 import os
 import shutil
 import signal
+import sqlite3
 import ssl
 import subprocess
 import sys
@@ -109,6 +118,8 @@ class DemoOptions:
     secure: bool = False
     dataset: Path | None = None
     settle_s: float = 3.0
+    notify_url: str | None = None
+    notify_secret: str | None = None
 
 
 @dataclass(frozen=True)
@@ -183,6 +194,81 @@ def secure_demo(directory: Path, machine: str, port: int, monitor_id: str) -> Se
     )
 
 
+#: The demo notifier's id, and the environment variable that hands it the webhook secret.
+NOTIFIER_ID = "demo-notify"
+SECRET_ENV = "CLEARMON_DEMO_HOOK_SECRET"
+
+
+def notify_config(directory: Path, machine: str, url: str | None) -> Path:
+    """The demo notifier's configuration, ``directory/notify.toml``.
+
+    Its journal is ``notify.sqlite`` in the same folder; no reminders (``renotify_s = 0``).
+    With ``url``: one webhook channel ``demo`` (secret from :data:`SECRET_ENV`) and one rule
+    sending it every health change of ``machine`` (watch and alarm are warning and critical;
+    a return to ok has the severity of the state it leaves). Without: no channel, no rule.
+    """
+    lines = [
+        "# written by clearmon demo for its notifier (docs/notify.md); rewritten at each start",
+        f'notifier = "{NOTIFIER_ID}"',
+        'database = "notify.sqlite"',
+        "renotify_s = 0",
+        "stale_s = 30",
+    ]
+    if url is not None:
+        lines += [
+            "",
+            "[webhooks.demo]",
+            f"url = {json.dumps(url)}",
+            f'secret_env = "{SECRET_ENV}"',
+            "timeout_s = 5.0",
+            "max_attempts = 8",
+            "backoff_s = 1.0",
+            "backoff_max_s = 30.0",
+            "",
+            "[[rules]]",
+            f'machine = "{machine}"',
+            'kinds = ["health"]',
+            'min_severity = "warning"',
+            'channels = ["demo"]',
+        ]
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / "notify.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    for suffix in ("", "-wal", "-shm"):  # a fresh journal: the run replays the same windows
+        (directory / f"notify.sqlite{suffix}").unlink(missing_ok=True)
+    return path
+
+
+def outbox(database: Path) -> dict[str, int]:
+    """Rows of the notifier's outbox per status (``pending``, ``delivered``, ``dead``), read
+    from its SQLite file (read-only; empty when it does not exist yet)."""
+    if not database.is_file():
+        return {}
+    try:
+        db = sqlite3.connect(f"file:{database}?mode=ro", uri=True, timeout=5)
+        try:
+            rows = db.execute("SELECT status, COUNT(*) FROM outbox GROUP BY status").fetchall()
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return {}
+    return {str(k): int(n) for k, n in rows}
+
+
+def _cache_name(machine: str) -> str:
+    """A preset's name, or a machine file's id with a digest of its text (files may share a
+    name or an id)."""
+    path = Path(machine)
+    if not path.is_file():
+        return machine
+    import hashlib
+
+    from schemas.machine import load_machine
+
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:10]
+    return f"{load_machine(machine).machine}-{digest}"
+
+
 def ensure_dataset(opts: DemoOptions) -> Path:
     """The cached demo dataset, synthesized on first use (same seed: same bytes)."""
     from schemas.dataset import read_manifest
@@ -190,7 +276,11 @@ def ensure_dataset(opts: DemoOptions) -> Path:
     from simulator.synth import synthesize
 
     assert opts.records is not None, "only a --dataset replay runs without a record count"
-    d = opts.data_dir / "datasets" / f"{opts.machine}-honest-n{opts.records}-s{opts.seed}"
+    d = (
+        opts.data_dir
+        / "datasets"
+        / f"{_cache_name(opts.machine)}-honest-n{opts.records}-s{opts.seed}"
+    )
     if (d / "manifest.json").is_file():
         try:
             if len(read_manifest(d).records) == opts.records:
@@ -296,6 +386,14 @@ def _monitor_counts(base: str, machine: str, ctx: ssl.SSLContext | None = None) 
     except (urllib.error.URLError, OSError, ValueError, KeyError):
         pass
     return {}
+
+
+def _notifiers(base: str, ctx: ssl.SSLContext | None = None) -> list[str]:
+    """The notifiers that answer the API (empty while none does)."""
+    try:
+        return list(_get(f"{base}/api/alarms?limit=1", ctx=ctx)["notifiers"])
+    except (urllib.error.URLError, OSError, ValueError, KeyError):
+        return []
 
 
 def _cell(v: Any) -> str:
@@ -411,6 +509,71 @@ def _states(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
         return ""
 
 
+def _hours(iso: str) -> str:
+    return iso.replace("T", " ").replace("Z", " UTC")
+
+
+def alarm_summary(
+    base: str,
+    machine: str,
+    database: Path,
+    url: str | None,
+    ctx: ssl.SSLContext | None = None,
+    settle_s: float = 1.0,
+    timeout_s: float = 10.0,
+) -> str:
+    """The alarms the demo's notifier raised, and its webhook deliveries, as text.
+
+    Waits until the alarm list and the outbox have not changed for ``settle_s`` and no
+    delivery is pending (at most ``timeout_s``): the notifier hears the last records when the
+    API does.
+    """
+    q = f"{base}/api/alarms?machine={machine}&state=all&limit=1000"
+    t_end = time.monotonic() + timeout_s
+    last: tuple[Any, ...] = ()
+    since = time.monotonic()
+    while True:
+        body = _get(q, timeout=10, ctx=ctx)
+        box = outbox(database)
+        key = (json.dumps(body["alarms"], sort_keys=True), tuple(sorted(box.items())))
+        now = time.monotonic()
+        if key != last:
+            last, since = key, now
+        elif now - since >= settle_s and not box.get("pending"):
+            break
+        if now > t_end:
+            break
+        time.sleep(0.2)
+    alarms = sorted(body["alarms"], key=lambda a: (a["time"], a["subject"]))
+    states = {
+        s: sum(a["state"] == s for a in alarms) for s in ("active", "acknowledged", "cleared")
+    }
+    lines = [
+        f"Alarms of {machine} raised by the notifier ({', '.join(body['notifiers']) or 'none'}):"
+        f" {len(alarms)} ({states['active']} active, {states['acknowledged']} acknowledged, "
+        f"{states['cleared']} cleared); the dashboard lists them with acknowledgement and "
+        "shelving"
+    ]
+    for a in alarms:
+        hi = a.get("health_index")
+        lines.append(
+            f"  {a['subject']}: raised at the window of {_hours(a['time'])} (index "
+            f"{'n/a' if hi is None else f'{hi:.2f}'}, RUL {_duration(a.get('rul_s'))}), "
+            f"severity {a['severity']}, {a['state']} (now {a['condition']})"
+        )
+    if url is not None:
+        lines.append(
+            f"Webhook {url}: {box.get('delivered', 0)} changes delivered, "
+            f"{box.get('pending', 0)} pending, {box.get('dead', 0)} given up"
+            + (
+                " (the pending ones are dropped with the run's journal)"
+                if box.get("pending")
+                else ""
+            )
+        )
+    return "\n".join(lines)
+
+
 def run_demo(opts: DemoOptions) -> int:
     """Run the demo; returns the exit code (0: clean, 1: a part failed)."""
     from schemas.machine import load_machine
@@ -441,6 +604,7 @@ def run_demo(opts: DemoOptions) -> int:
     limit = [] if opts.dataset is None or opts.records is None else ["--records", str(opts.records)]
     zport = opts.zenoh_port or free_local_port()
     zep = f"tcp/127.0.0.1:{zport}"
+    nep = f"tcp/127.0.0.1:{free_local_port()}"  # the notifier's: the API asks its journal
     base = f"http://127.0.0.1:{opts.port}"
     env = {"PYTHONUNBUFFERED": "1", **opts.extra_env}
     run_dir = data / "run"
@@ -449,9 +613,14 @@ def run_demo(opts: DemoOptions) -> int:
     monitor_id = "demo-monitor"
     transport = {
         "monitor": ["--listen", zep],
-        "api": ["--connect", zep],
+        "api": ["--connect", zep, "--connect", nep],
         "simulator": ["--connect", zep],
+        "notify": ["--listen", nep, "--connect", zep],
     }
+    # the notifier runs in the plain demo; a secured plant needs its role in the access
+    # control of a router (docs/deploy.md), which the secured demo does not run
+    with_notifier = not opts.secure
+    notify_db = run_dir / "notify.sqlite"
     ctx: ssl.SSLContext | None = None
     secure_dir: Path | None = None
     if opts.secure:
@@ -497,12 +666,34 @@ def run_demo(opts: DemoOptions) -> int:
             env,
         )
         procs.append(api)
+        notifier: _Proc | None = None
+        if with_notifier:
+            cfg = notify_config(run_dir, machine_id, opts.notify_url)
+            secret = {SECRET_ENV: opts.notify_secret} if opts.notify_secret else {}
+            notifier = _Proc(
+                "notifier",
+                ["notify", "--config", str(cfg), *transport["notify"]],
+                run_dir / "notify.log",
+                {**env, **secret},
+            )
+            procs.insert(1, notifier)  # stopped after the API, before the monitor
         _wait_http(f"{base}/healthz", procs, 60, ctx)
         t_ready = time.monotonic() + 60
         while not _monitor_counts(base, machine_id, ctx):
             if time.monotonic() > t_ready or not mon.alive():
                 raise RuntimeError(f"the monitor did not come up (see {mon.log_path})")
             time.sleep(0.3)
+        if notifier is not None:
+            while not _notifiers(base, ctx):
+                if time.monotonic() > t_ready or not notifier.alive():
+                    raise RuntimeError(f"the notifier did not come up (see {notifier.log_path})")
+                time.sleep(0.3)
+            where = f"every health change to {opts.notify_url}" if opts.notify_url else "nothing"
+            print(
+                f"clearmon demo: notifier {NOTIFIER_ID} keeps the alarm journal and sends "
+                f"{where} (config {run_dir / 'notify.toml'})",
+                flush=True,
+            )
         sim = _Proc(
             "simulator",
             [
@@ -532,6 +723,11 @@ def run_demo(opts: DemoOptions) -> int:
             if opts.dataset is None:
                 print(table11(base, machine_id, ctx=ctx), flush=True)
             print(health_summary(base, machine_id, ctx=ctx), flush=True)
+            if with_notifier:
+                print(
+                    alarm_summary(base, machine_id, notify_db, opts.notify_url, ctx=ctx),
+                    flush=True,
+                )
     except KeyboardInterrupt:
         print("\nclearmon demo: stopping", flush=True)
     except RuntimeError as exc:
@@ -539,7 +735,7 @@ def run_demo(opts: DemoOptions) -> int:
         code = 1
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # let the shutdown finish
-        for p in reversed(procs):  # simulator, then API, then the monitor (closes MCAP)
+        for p in reversed(procs):  # simulator, API, notifier, then the monitor (closes MCAP)
             rc = p.stop()
             if rc not in (0, -signal.SIGTERM, 130, None) and code == 0 and p.name != "simulator":
                 log.warning("%s exited with %s (see %s)", p.name, rc, p.log_path)

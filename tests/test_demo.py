@@ -78,6 +78,13 @@ def test_make_demo_until_done(tmp_path):
     final = dict(re.findall(r"^(B\d): (LEARNING|OK|WATCH|ALARM) ", out, re.M))
     assert set(final) == {f"B{i}" for i in range(1, 7)}, out[-3000:]
     assert "LEARNING" not in final.values()  # the baseline is learned within the run
+    # the demo's notifier keeps the journal the dashboard lists, and sends nothing
+    assert "notifier demo-notify keeps the alarm journal and sends nothing" in out
+    raised = re.search(r"^Alarms of huddersfield-2stage raised by the notifier \(demo-notify\): "
+                       r"(\d+) ", out, re.M)  # fmt: skip
+    assert raised, out[-3000:]
+    assert int(raised.group(1)) == 0  # confirm = 5: no index stays above watch so long here
+    assert "Webhook" not in out
     assert final["B6"] == "OK"  # the control bearing (constant clearance)
     recs = list(iter_records(data / "mcap"))
     assert len({(r.bearing, r.window_start_ns) for r in recs}) == N * 6

@@ -8,6 +8,9 @@ import sys
 from pathlib import Path
 
 NAME = "demo"
+#: Where ``--notify-secret`` is read from when the flag is not given.
+SECRET_ENV = "CLEARMON_NOTIFY_SECRET"
+MIN_SECRET = 16
 HELP = "the whole pipeline on this machine: dataset replay -> monitor -> API and dashboard"
 
 
@@ -55,6 +58,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "and each bearing's final health and RUL, exit",
     )
     p.add_argument(
+        "--notify",
+        default=None,
+        metavar="URL",
+        help="send every health change of the demo (to watch, to alarm, back to ok) to this URL "
+        "as a signed JSON webhook (docs/notify.md); without it the demo's notifier keeps the "
+        "alarm journal for the dashboard and sends nothing",
+    )
+    p.add_argument(
+        "--notify-secret",
+        default=None,
+        metavar="SECRET",
+        help=f"the webhook's HMAC-SHA256 secret, at least 16 characters (default: "
+        f"${SECRET_ENV} if set, else a random one, printed once)",
+    )
+    p.add_argument(
         "--secure",
         action="store_true",
         help="a secured plant in miniature: TLS, passwords and access control on Zenoh, the "
@@ -93,6 +111,9 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    secret = _notify_secret(args)
+    if isinstance(secret, int):
+        return secret
     rate = args.rate or ("1" if replay else "20")
     try:
         if float(rate) <= 0:
@@ -111,5 +132,43 @@ def run(args: argparse.Namespace) -> int:
             until_done=args.until_done,
             secure=args.secure,
             dataset=args.dataset,
+            notify_url=args.notify,
+            notify_secret=secret,
         )
     )
+
+
+def _notify_secret(args: argparse.Namespace) -> str | int | None:
+    """The webhook secret of ``--notify`` (None without it), or an exit code after an error."""
+    import os
+    import secrets
+
+    if args.notify is None:
+        if args.notify_secret is not None:
+            print("clearmon demo: --notify-secret needs --notify URL", file=sys.stderr)
+            return 2
+        return None
+    if not args.notify.startswith(("http://", "https://")) or len(args.notify) < 8:
+        print(f"clearmon demo: --notify must be an http(s):// URL, got {args.notify!r}",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if args.secure:
+        print(
+            "clearmon demo: --notify is not available with --secure (the secured demo runs no "
+            "notifier: its role needs a router, docs/deploy.md)",
+            file=sys.stderr,
+        )
+        return 2
+    secret = args.notify_secret or os.environ.get(SECRET_ENV)
+    if secret is None:
+        secret = secrets.token_urlsafe(24)
+        print(
+            f"clearmon demo: webhook secret (HMAC-SHA256 of X-Clearmon-Signature; shown once, "
+            f"give --notify-secret or ${SECRET_ENV} to choose it): {secret}",
+            flush=True,
+        )
+    elif len(secret) < MIN_SECRET:
+        print(f"clearmon demo: the webhook secret must have at least {MIN_SECRET} characters",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    return secret
