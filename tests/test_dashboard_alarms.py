@@ -315,14 +315,18 @@ def test_alarm_list_acknowledge_and_shelve(rig: Rig) -> None:
             page.click(f'tr[data-alarm="{B3}"] a.panel-link')
             wait_js(page, "Math.abs(document.getElementById('bearing-B3')"
                     ".getBoundingClientRect().top) < 5", 5_000)  # fmt: skip
-            page.evaluate("window.scrollTo(0, 0)")
+            page.evaluate(
+                "window.scrollTo(0, 0); document.getElementById('alarms-section').scrollLeft = 0"
+            )
             ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(ARTIFACT), full_page=False)
         finally:
             browser.close()
     # the webhook heard the raising changes and the clearing, signed (the receiver checks)
     bodies = [(r.body["subject"], r.body["state"]) for r in rig.rx.received]
-    assert bodies == [("B3", "alarm"), ("B4", "watch"), ("B3", "ok")] and rig.rx.bad == 0
+    # (the two raising changes are sent in parallel: in either order)
+    assert sorted(bodies[:2]) == [("B3", "alarm"), ("B4", "watch")] and rig.rx.bad == 0
+    assert bodies[2:] == [("B3", "ok")]
     refused = [e for e in errors if "409" in e]
     assert [e for e in errors if "409" not in e] == [], errors
     assert any(e.startswith(f"409 {rig.url}/api/alarms/{B4}/ack") for e in refused), refused
