@@ -182,10 +182,18 @@ class TrustedHosts:
 class SameOrigin:
     """ASGI middleware: 403 for a state-changing request from another origin.
 
-    A ``POST``, ``PUT``, ``PATCH`` or ``DELETE`` whose ``Origin`` header is present and is not
-    ``scheme://host`` of the request itself (``null`` included), or whose ``Sec-Fetch-Site``
-    says ``cross-site``, is refused with or without a token. Requests without either header
-    (command-line clients) pass: browsers send ``Origin`` on every cross-origin ``POST``.
+    For a ``POST``, ``PUT``, ``PATCH`` or ``DELETE``:
+
+    - ``Sec-Fetch-Site`` (Fetch Metadata, sent by every current browser) other than
+      ``same-origin`` or ``none`` (typed by the user) is refused: ``cross-site`` and
+      ``same-site`` (another origin of the site) alike;
+    - an ``Origin`` that is not ``scheme://host`` of the request itself is refused, and so is
+      ``Origin: null``, except from the page's own origin: under the API's
+      ``Referrer-Policy: no-referrer`` a browser sends ``null`` for its same-origin form posts
+      (Fetch, "serializing a request origin"), and says ``Sec-Fetch-Site: same-origin`` then.
+
+    Requests with neither header (command-line clients, which a web page cannot drive)
+    pass: browsers send ``Origin`` on every ``POST``.
     """
 
     def __init__(self, app: ASGIApp) -> None:
@@ -198,16 +206,18 @@ class SameOrigin:
         headers = _headers(scope)
         origin = headers.get(b"origin")
         site = headers.get(b"sec-fetch-site", b"").decode("latin-1").lower()
+        if site not in ("", "same-origin", "none"):
+            await _send_error(send, 403, f"cross-origin request refused (Sec-Fetch-Site {site})")
+            return
         if origin is not None:
+            given = origin.decode("latin-1").lower().rstrip("/")
             own = f"{scope.get('scheme', 'http')}://{headers.get(b'host', b'').decode('latin-1')}"
-            if origin.decode("latin-1").lower().rstrip("/") != own.lower():
+            same = given == own.lower() or (given == "null" and site == "same-origin")
+            if not same:
                 await _send_error(
-                    send, 403, f"cross-origin request refused (Origin {origin[:100]!r})"
+                    send, 403, f"cross-origin request refused (Origin {given[:100]!r})"
                 )
                 return
-        if site == "cross-site":
-            await _send_error(send, 403, "cross-site request refused (Sec-Fetch-Site)")
-            return
         await self.app(scope, receive, send)
 
 

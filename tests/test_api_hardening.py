@@ -184,11 +184,29 @@ class TestRebinding:
         for origin in ("http://attacker.example", "null", "http://127.0.0.1:1"):
             r = httpx.post(open_api + RESET, json={"reason": "x"}, headers={"Origin": origin})
             assert r.status_code == 403, (origin, r.text)
+        for site in ("cross-site", "same-site"):
+            r = httpx.post(open_api + RESET, json={"reason": "x"}, headers={"Sec-Fetch-Site": site})
+            assert r.status_code == 403, site
+        # a sandboxed frame's null origin comes from another site: refused
         r = httpx.post(
-            open_api + RESET, json={"reason": "x"}, headers={"Sec-Fetch-Site": "cross-site"}
+            open_api + RESET,
+            json={"reason": "x"},
+            headers={"Origin": "null", "Sec-Fetch-Site": "cross-site"},
         )
         assert r.status_code == 403
         assert len(fake.resets) == n
+
+    def test_null_origin_of_the_own_page_accepted(self, open_api: str, fake: FakeMonitor) -> None:
+        """Under Referrer-Policy no-referrer a browser posts its own forms with Origin null
+        and Sec-Fetch-Site same-origin."""
+        n = len(fake.resets)
+        r = httpx.post(
+            open_api + RESET,
+            json={"reason": "replaced"},
+            headers={"Origin": "null", "Sec-Fetch-Site": "same-origin"},
+        )
+        assert r.status_code == 200, r.text
+        assert len(fake.resets) == n + 1
 
     def test_own_origin_accepted(self, open_api: str, fake: FakeMonitor) -> None:
         n = len(fake.resets)
