@@ -37,7 +37,8 @@ _MEDIA = {
 }
 
 _LOGIN = """<!doctype html><html lang="en"><head><meta charset="utf-8">
-<title>clearmon: sign in</title></head><body style="font-family:sans-serif;margin:3em">
+<title>clearmon: sign in</title><link rel="icon" href="data:,"></head>
+<body style="font-family:sans-serif;margin:3em">
 <h1>clearmon</h1><form method="post" action="/login">
 <label>API token <input type="password" name="token" autofocus></label>
 <button type="submit">Sign in</button></form>{msg}</body></html>"""
