@@ -22,6 +22,7 @@ the Zenoh edge used by :func:`publish`.
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -380,6 +381,7 @@ def publish(
             time.sleep(0.02)
         else:
             log.info("subscriber matched: publishing")
+    received_before = frames_received(node, machine.machine)
     stats = PublishStats()
     t0 = time.monotonic()
     last_group = -1
@@ -409,5 +411,73 @@ def publish(
     stats.wall_s = time.monotonic() - t0
     log.info("published %s", stats.as_dict())
     if linger_s > 0:
-        time.sleep(linger_s)
+        drain(node, machine.machine, received_before, stats.frames, linger_s, stop)
     return stats
+
+
+def frames_received(node: Any, machine: str, timeout_s: float = 1.0) -> dict[str, int]:
+    """Frames each monitor of ``machine`` has received so far, from their info queryables
+    (``{monitor: count}``; empty when none answers)."""
+    out: dict[str, int] = {}
+    for reply in node.get(keys.monitor_info(machine, "*"), timeout_s=timeout_s):
+        if not reply.ok:
+            continue
+        try:
+            data = json.loads(reply.payload)
+            out[str(data["monitor"])] = int(data.get("frames_received", 0))
+        except (ValueError, KeyError, TypeError):
+            continue
+    return out
+
+
+def drain(
+    node: Any,
+    machine: str,
+    before: dict[str, int],
+    sent: int,
+    quiet_s: float,
+    stop: threading.Event | None = None,
+    max_s: float = 120.0,
+) -> bool:
+    """Keep the session open until the monitors have received the frames sent.
+
+    Zenoh gives a publisher no acknowledgement, and closing the session drops what its queues
+    still hold: at ``--rate max`` a busy monitor has been seen to miss the last 2 % of a run.
+    So the publisher waits until the monitors' received counts (their info queryables) have
+    grown by ``sent`` since ``before``, as long as they keep growing (at most ``quiet_s``
+    without progress, and ``max_s`` in all). With no monitor answering it waits ``quiet_s``.
+
+    Parameters
+    ----------
+    before : dict
+        :func:`frames_received` before the first frame.
+    sent : int
+        Frames published.
+    quiet_s : float
+        Longest wait without progress (s).
+    max_s : float
+        Longest wait in all (s).
+
+    Returns
+    -------
+    bool
+        True when every frame sent was received (sharded monitors: the sum of their counts).
+    """
+    t0 = last_progress = time.monotonic()
+    best = -1
+    while True:
+        now_counts = frames_received(node, machine)
+        if not now_counts:
+            (stop.wait if stop is not None else time.sleep)(quiet_s)
+            return False
+        got = sum(n - before.get(m, 0) for m, n in now_counts.items())
+        if got >= sent:
+            log.info("every frame received by the monitors (%d)", got)
+            return True
+        now = time.monotonic()
+        if got > best:
+            best, last_progress = got, now
+        if now - last_progress > quiet_s or now - t0 > max_s or (stop and stop.is_set()):
+            log.warning("the monitors received %d of %d frames before the close", got, sent)
+            return False
+        time.sleep(0.1)

@@ -46,9 +46,9 @@ def test_make_demo_until_done(tmp_path):
     """``make demo`` with the venv CI built: the whole pipeline plays a run to its end.
 
     A short version of the default run (20 records instead of 240, the same synthesis and
-    the same rule for the baseline: its first 10 %, at least 5 windows), seed 0. 20 records
-    (4000 frames of 0.1 s) fit the monitor's frame queue (4096): with more, the simulator at
-    --rate max can exit with frames still in flight (58 of 60 windows seen once here).
+    the same rule for the baseline: its first 10 %, at least 5 windows), seed 0: short for
+    the suite's time. (Before the publisher waited for the monitors' counts, longer runs at
+    --rate max could lose their last frames in flight: tests/test_publisher_drain.py.)
     """
     N = 20
     port = free_port()

@@ -377,7 +377,10 @@ class Monitor:
     def _info_handler(self, req: QueryRequest) -> tuple[bool, bytes | str]:
         if self._info_bytes is None:  # the info never changes while a monitor runs
             self._info_bytes = json.dumps(self.info()).encode()
-        return True, self._info_bytes
+        # but for the frames received so far: what a publisher waits for before it closes
+        # (simulator.publisher.drain), spliced in without re-encoding the machine
+        n = self.core.counters.snapshot()["frames_received"]
+        return True, self._info_bytes[:-1] + b', "frames_received": %d}' % n
 
     def _trend_handler(self, bearing: str) -> Callable[[QueryRequest], tuple[bool, bytes | str]]:
         def handler(req: QueryRequest) -> tuple[bool, bytes | str]:
