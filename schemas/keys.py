@@ -7,6 +7,12 @@
                                                 health series), ``sensor``, ``start_ns``,
                                                 ``end_ns``, ``limit``, ``offset``; replies
                                                 :class:`~schemas.records.TrendReply`
+``clearmon/<machine>/<bearing>/evidence``       queryable: the bearing's latest evidence
+                                                snapshot (an
+                                                :class:`~schemas.evidence.EvidenceRecord`),
+                                                ``time_ns`` (the one at or before), ``latest``
+                                                (of the latest window, computed if needed),
+                                                ``summary`` (its diagnosis only)
 ``clearmon/<machine>/@status/<monitor>``        :class:`~schemas.records.MonitorStatus` JSON,
                                                 published periodically and on change
 ``clearmon/<machine>/@monitor/<monitor>/info``  queryable: the machine config (TOML) and the
@@ -46,6 +52,11 @@ def indicators(machine: str, bearing: str = "*") -> str:
 def trend(machine: str, bearing: str = "*") -> str:
     """Key of a bearing's trend queryable."""
     return f"{ROOT}/{machine}/{bearing}/trend"
+
+
+def evidence(machine: str, bearing: str = "*") -> str:
+    """Key of a bearing's evidence queryable (snapshots of spectra, markers and diagnosis)."""
+    return f"{ROOT}/{machine}/{bearing}/evidence"
 
 
 def status(machine: str = "*", monitor: str = "*") -> str:

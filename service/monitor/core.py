@@ -107,6 +107,9 @@ class MonitorCore:
         self._resumed: set[str] = set()
         #: Called with each reset applied (the monitor logs it).
         self.on_reset: Callable[[HealthReset], None] = lambda req: None
+        #: Called with each window before it is analysed (the monitor keeps its samples for
+        #: evidence snapshots).
+        self.on_window: Callable[[WindowReady], None] = lambda w: None
 
     @property
     def sensors_seen(self) -> list[str]:
@@ -299,6 +302,7 @@ class MonitorCore:
         if not self.compute_indicators:
             c.skip("not_computed")
             return []
+        self.on_window(w)
         try:
             result: dict[str, BearingIndicators] = self.analyzer(w.sensor, w.fs_hz).analyze(
                 w.x, w.rpm

@@ -7,9 +7,10 @@ thread that runs the :class:`~service.monitor.core.MonitorCore`, publishes each 
 ``clearmon/<machine>/<bearing>/indicators``, stores it in a
 :class:`~service.history.TrendHistory` served by one queryable per bearing, writes frames and
 records to MCAP (:mod:`service.monitor.persistence`), and publishes :class:`MonitorStatus`
-every status interval. It also serves an info queryable, a health-reset queryable and holds a
-liveliness token (keys in :mod:`schemas.keys`). At start it rebuilds the trend history and the
-health state from its MCAP logs.
+every status interval. It also serves an info queryable, a health-reset queryable, an evidence
+queryable per bearing (:mod:`service.monitor.evidence`) and holds a liveliness token (keys
+in :mod:`schemas.keys`). At start it rebuilds the trend history and the health state from its
+MCAP logs.
 
 :func:`run_monitor` is what ``clearmon monitor`` calls: it runs until SIGTERM/SIGINT or a stop
 event, and always closes the MCAP files and the Zenoh session.
@@ -37,6 +38,7 @@ from schemas.version import software_version
 from service.health import META_HEALTH, META_HEALTH_RESET
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.monitor.core import MonitorCore
+from service.monitor.evidence import EvidenceKeeper
 from service.monitor.persistence import (
     NullStorage,
     Storage,
@@ -88,6 +90,9 @@ class Monitor:
             compute_indicators=s.compute_indicators,
         )
         self.core.on_problem = self._problem
+        #: Evidence snapshots: taken at watch/alarm onsets, served, logged by the worker.
+        self.evidence = EvidenceKeeper(machine, s.monitor_id)
+        self.core.on_window = self.evidence.keep_window
         self.history = TrendHistory(machine.machine, s.history_max_points)
         self.started_ns = time.time_ns()
         self._queue = FrameQueue(s.queue_size)
@@ -158,6 +163,8 @@ class Monitor:
             for b in m.bearings:
                 self._ind_pubs[b.id] = node.publisher(keys.indicators(m.machine, b.id), block=False)
                 node.queryable(keys.trend(m.machine, b.id), self._trend_handler(b.id))
+                node.queryable(keys.evidence(m.machine, b.id), self.evidence.handler(b.id))
+            self.evidence.start()
             self._status_pub = node.publisher(keys.status(m.machine, s.monitor_id), block=False)
             node.queryable(keys.monitor_info(m.machine, s.monitor_id), self._info_handler)
             node.queryable(keys.health_reset(m.machine, s.monitor_id), self._reset_handler)
@@ -187,6 +194,8 @@ class Monitor:
         self._stop.set()
         if self._worker is not None:
             self._worker.join(timeout=drain_s + 5.0)
+        self.evidence.stop()
+        self._write_evidence()  # the worker has stopped: this thread is the writer now
         try:
             self._publish_status()
         except Exception:
@@ -238,6 +247,7 @@ class Monitor:
             if now >= next_stale:
                 next_stale = now + 0.2
                 self._emit(self.core.flush_stale(now))
+                self._write_evidence()
                 self._storage_call(self._storage.maybe_flush)
             if now >= next_status:
                 next_status = now + s.status_interval_s
@@ -254,6 +264,7 @@ class Monitor:
     def _emit(self, records: list[IndicatorRecord]) -> None:
         for rec in records:
             self.history.add(rec)
+            self.evidence.observe(rec)
             self._storage_call(self._storage.write_record, rec)
             pub = self._ind_pubs.get(rec.bearing)
             if pub is not None:
@@ -261,6 +272,10 @@ class Monitor:
                     pub.put(rec.model_dump_json().encode())
                 except Exception:
                     log.warning("publishing a record failed", exc_info=True)
+
+    def _write_evidence(self) -> None:
+        for ev in self.evidence.drain():
+            self._storage_call(self._storage.write_evidence, ev)
 
     def _storage_call(self, fn: Callable[..., object], *args: Any) -> None:
         try:

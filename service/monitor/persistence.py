@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
+from schemas.evidence import EvidenceRecord
 from schemas.frames import Frame
 from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
@@ -34,6 +35,7 @@ class Storage(Protocol):
     # what the writes answer (whether the message was logged) is not used
     def write_frame(self, raw: bytes, frame: Frame) -> object: ...
     def write_record(self, rec: IndicatorRecord) -> object: ...
+    def write_evidence(self, rec: EvidenceRecord) -> object: ...
     def write_event(self, name: str, data: dict[str, str]) -> bool: ...
     def maybe_flush(self) -> None: ...
     def close(self) -> None: ...
@@ -51,6 +53,9 @@ class NullStorage:
 
     def write_record(self, rec: IndicatorRecord) -> None:
         """Discard a record."""
+
+    def write_evidence(self, rec: EvidenceRecord) -> None:
+        """Discard an evidence snapshot."""
 
     def write_event(self, name: str, data: dict[str, str]) -> bool:
         """Discard an event."""

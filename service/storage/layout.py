@@ -46,10 +46,17 @@ META_HEALTH_RESET = "clearmon.health_reset"
 FRAME_MESSAGE_NAME = "clearmon.Frame"
 #: Schema name of indicator channels.
 RECORD_SCHEMA_NAME = "clearmon.IndicatorRecord"
+#: Schema name of evidence channels.
+EVIDENCE_SCHEMA_NAME = "clearmon.EvidenceRecord"
 
-#: Topic suffixes of the two kinds of channel: ``/<sensor>/frames``, ``/<bearing>/indicators``.
+#: Topic suffixes of the kinds of channel: ``/<sensor>/frames``, ``/<bearing>/indicators``,
+#: ``/<bearing>/evidence``.
 FRAMES_SUFFIX = "/frames"
 INDICATORS_SUFFIX = "/indicators"
+EVIDENCE_SUFFIX = "/evidence"
+#: Largest logged evidence message read (bytes): two spectra of 4096 values of at most 16
+#: characters, markers, sidebands and the diagnosis fit in well under 1 MiB.
+MAX_EVIDENCE_MESSAGE_BYTES = 1024 * 1024
 
 #: Suffix of a file being rewritten by recovery.
 RECOVERING_SUFFIX = ".recovering"
@@ -67,6 +74,11 @@ def indicators_topic(bearing: str) -> str:
     return f"/{bearing}{INDICATORS_SUFFIX}"
 
 
+def evidence_topic(bearing: str) -> str:
+    """The topic of a bearing's evidence snapshots: ``/<bearing>/evidence``."""
+    return f"/{bearing}{EVIDENCE_SUFFIX}"
+
+
 def is_frames_topic(topic: str) -> bool:
     """Whether a topic carries frames."""
     return topic.endswith(FRAMES_SUFFIX)
@@ -75,3 +87,8 @@ def is_frames_topic(topic: str) -> bool:
 def is_indicators_topic(topic: str) -> bool:
     """Whether a topic carries indicator records."""
     return topic.endswith(INDICATORS_SUFFIX)
+
+
+def is_evidence_topic(topic: str) -> bool:
+    """Whether a topic carries evidence snapshots."""
+    return topic.endswith(EVIDENCE_SUFFIX)

@@ -1,11 +1,12 @@
-"""The monitor's log writer: frames and indicator records to rotated MCAP files.
+"""The monitor's log writer: frames, indicator records and evidence to rotated MCAP files.
 
 Files ``<log_dir>/<machine>/<machine>-<YYYYmmddTHHMMSSZ>-<n>.mcap``, rotated by size or age;
 metadata records at the start of every file (the machine TOML, versions and logging session,
 algorithm parameters, and whatever ``extra_metadata`` returns: the monitor's health state);
 channels ``/<sensor>/frames`` (:mod:`service.storage.frame_codec`) and
-``/<bearing>/indicators`` (:mod:`service.storage.record_codec`); log time = frame start or
-window end, publish time = receive time.
+``/<bearing>/indicators`` (:mod:`service.storage.record_codec`), ``/<bearing>/evidence``
+(:mod:`service.storage.evidence_codec`); log time = frame start or window end, publish time =
+receive time.
 
 Crash safety: :meth:`McapLogger.maybe_flush` closes the current chunk at most every
 ``flush_s`` seconds and flushes (and by default fsyncs) the file, so a killed process loses at
@@ -33,16 +34,20 @@ import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import Writer
 
+from schemas.evidence import EvidenceRecord
 from schemas.machine import MachineConfig, machine_to_toml
 from schemas.records import IndicatorRecord
 from schemas.version import software_version
+from service.storage.evidence_codec import encode_evidence_message, evidence_json_schema
 from service.storage.frame_codec import encode_frame_message, frame_descriptor_set
 from service.storage.layout import (
+    EVIDENCE_SCHEMA_NAME,
     FRAME_MESSAGE_NAME,
     META_MACHINE,
     META_PARAMETERS,
     META_SOFTWARE,
     RECORD_SCHEMA_NAME,
+    evidence_topic,
     frames_topic,
     indicators_topic,
 )
@@ -60,7 +65,7 @@ def _utc_stamp(t_ns: int) -> str:
 
 
 class McapLogger:
-    """Writes a monitor's frames and indicator records to rotated MCAP files.
+    """Writes a monitor's frames, indicator records and evidence to rotated MCAP files.
 
     Parameters
     ----------
@@ -158,6 +163,7 @@ class McapLogger:
         self._schema_data = {
             FRAME_MESSAGE_NAME: frame_descriptor_set(),
             RECORD_SCHEMA_NAME: record_json_schema(),
+            EVIDENCE_SCHEMA_NAME: evidence_json_schema(),
         }
         self.ok = True
         self.error: str | None = None
@@ -239,6 +245,35 @@ class McapLogger:
         return self._write(
             indicators_topic(rec.bearing),
             RECORD_SCHEMA_NAME,
+            SchemaEncoding.JSONSchema,
+            MessageEncoding.JSON,
+            {"machine": rec.machine, "bearing": rec.bearing},
+            log_time,
+            data,
+            receive_ns,
+            None,
+        )
+
+    def write_evidence(self, rec: EvidenceRecord, receive_ns: int | None = None) -> bool:
+        """Log one evidence snapshot on ``/<bearing>/evidence``.
+
+        Parameters
+        ----------
+        rec : EvidenceRecord
+            The snapshot; its log time is the window end (as its window's records).
+        receive_ns : int, optional
+            Publish time (ns since the epoch; default now).
+
+        Returns
+        -------
+        bool
+            True if it was written (buffered), False if dropped.
+        """
+        data = encode_evidence_message(rec)
+        log_time = rec.window_start_ns + round(rec.window_s * 1e9)
+        return self._write(
+            evidence_topic(rec.bearing),
+            EVIDENCE_SCHEMA_NAME,
             SchemaEncoding.JSONSchema,
             MessageEncoding.JSON,
             {"machine": rec.machine, "bearing": rec.bearing},

@@ -9,6 +9,7 @@ chunk; the truncated tail is reported, never raised.
 :func:`scan_file`             one pass over a file: metadata, schemas, channels and messages
 :func:`iter_frames`           the raw frames of a file or directory, as ``LoggedFrame``
 :func:`iter_records`          the indicator records of a file or directory
+:func:`iter_evidence`         the evidence snapshots of a file or directory
 :func:`read_metadata`         the metadata records of a file (machine TOML, version, parameters)
 :func:`read_log_config`       the machine and parameters a file was written with
 :func:`load_history`          every indicator record of a machine, deduplicated and sorted
@@ -36,19 +37,23 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from pydantic import ValidationError
 
+from schemas.evidence import EvidenceRecord
 from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
 from service.storage.chunks import iter_chunk_records
 from service.storage.errors import CorruptLogError, LogReadError
+from service.storage.evidence_codec import decode_evidence_message
 from service.storage.frame_codec import LoggedFrame, decode_frame_message
 from service.storage.layout import (
     FOOTER_BODY_BYTES,
+    MAX_EVIDENCE_MESSAGE_BYTES,
     MAX_FRAME_MESSAGE_BYTES,
     MAX_INVALID_MESSAGES,
     MAX_RECORD_BYTES,
     MCAP_MAGIC,
     META_MACHINE,
     META_PARAMETERS,
+    is_evidence_topic,
     is_frames_topic,
     is_indicators_topic,
 )
@@ -193,6 +198,12 @@ def scan_file(
                         f"frame message of {len(rec.data)} bytes on {ch.topic}, over the limit "
                         f"of {MAX_FRAME_MESSAGE_BYTES} bytes (MAX_FRAME_MESSAGE_BYTES: the 16 MiB "
                         "frame limit plus the message's fields)"
+                    )
+                    break
+                if is_evidence_topic(ch.topic) and len(rec.data) > MAX_EVIDENCE_MESSAGE_BYTES:
+                    res.refuse(
+                        f"evidence message of {len(rec.data)} bytes on {ch.topic}, over the "
+                        f"limit of {MAX_EVIDENCE_MESSAGE_BYTES} bytes (MAX_EVIDENCE_MESSAGE_BYTES)"
                     )
                     break
                 if topic_filter is not None and not topic_filter(ch.topic):
@@ -373,6 +384,40 @@ def iter_records(
         is_indicators_topic,
         lambda msg: decode_record_message(msg.data),
         "indicator record",
+        stop,
+    )
+
+
+def iter_evidence(
+    path_or_dir: str | os.PathLike[str],
+    results: list[ScanResult] | None = None,
+    stop: threading.Event | None = None,
+) -> Iterator[EvidenceRecord]:
+    """Every evidence snapshot of a file or directory, in file order.
+
+    Bounded like the other readers (chunks opened with bounded memory); a message over
+    ``MAX_EVIDENCE_MESSAGE_BYTES`` (1 MiB; a snapshot is ~0.1 MB) stops the file's read
+    (``corrupt``) before it is decoded.
+
+    Parameters
+    ----------
+    path_or_dir : path-like
+        One MCAP file or a directory of them.
+    results : list, optional
+        Receives one :class:`ScanResult` per file (integrity report).
+    stop : threading.Event, optional
+        Checked before every record: when set, reading stops.
+
+    Yields
+    ------
+    EvidenceRecord
+    """
+    return _iter_decoded(
+        path_or_dir,
+        results,
+        is_evidence_topic,
+        lambda msg: decode_evidence_message(msg.data),
+        "evidence snapshot",
         stop,
     )
 

@@ -13,16 +13,17 @@ from typing import Any
 from schemas.records import IndicatorRecord
 
 
-def _inline_refs(node: Any, defs: dict[str, Any]) -> Any:
+def inline_refs(node: Any, defs: dict[str, Any]) -> Any:
+    """``node`` with every ``#/$defs/`` reference replaced by its definition (no ``$defs``)."""
     if isinstance(node, dict):
         ref = node.get("$ref")
         if isinstance(ref, str) and ref.startswith("#/$defs/"):
             target = dict(defs[ref.removeprefix("#/$defs/")])
             target.update({k: v for k, v in node.items() if k != "$ref"})
-            return _inline_refs(target, defs)
-        return {k: _inline_refs(v, defs) for k, v in node.items() if k != "$defs"}
+            return inline_refs(target, defs)
+        return {k: inline_refs(v, defs) for k, v in node.items() if k != "$defs"}
     if isinstance(node, list):
-        return [_inline_refs(v, defs) for v in node]
+        return [inline_refs(v, defs) for v in node]
     return node
 
 
@@ -35,7 +36,7 @@ def record_json_schema() -> bytes:
         UTF-8 JSON (schema encoding ``jsonschema``): what Foxglove reads to plot the indicators.
     """
     schema = IndicatorRecord.model_json_schema()
-    inlined = _inline_refs(schema, schema.get("$defs", {}))
+    inlined = inline_refs(schema, schema.get("$defs", {}))
     return json.dumps(inlined, sort_keys=True).encode()
 
 
