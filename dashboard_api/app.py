@@ -15,7 +15,16 @@ from dashboard_api.cache import ResponseCache
 from dashboard_api.deps import require_token
 from dashboard_api.errors import ApiError
 from dashboard_api.models import READ_BODIES
-from dashboard_api.routes import alarms, dashboard, events, health, machines, ops, trend
+from dashboard_api.routes import (
+    alarms,
+    dashboard,
+    events,
+    evidence,
+    health,
+    machines,
+    ops,
+    trend,
+)
 from dashboard_api.security import (
     BodyLimit,
     LoginLimiter,
@@ -123,6 +132,7 @@ def create_app(
     app.include_router(machines.router, dependencies=guarded)
     app.include_router(trend.router, dependencies=guarded)
     app.include_router(health.router, dependencies=guarded)
+    app.include_router(evidence.router, dependencies=guarded)
     app.include_router(events.router, dependencies=guarded)
     app.include_router(alarms.router, dependencies=guarded)
     app.include_router(dashboard.build_router())

@@ -13,6 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from pydantic_core import to_json
 
+from schemas.evidence import EvidenceData
 from schemas.records import HealthResetReply, MonitorStatus
 
 M = TypeVar("M", bound=BaseModel)
@@ -357,6 +358,15 @@ class IsoZoneOut(BaseModel):
     limits_mm_s: list[float] = Field(description="zone boundaries A/B, B/C, C/D (mm/s)")
 
 
+class DiagnosisOut(BaseModel):
+    """Which part of the bearing the latest evidence snapshot names."""
+
+    fault: str = Field(description="outer_race, inner_race, rolling_element, cage or none")
+    confidence: float = Field(description="0..1")
+    window_start: datetime = Field(description="start of the snapshot's window")
+    trigger: str = Field(description="watch, alarm (state changes) or request")
+
+
 class HealthOut(BaseModel):
     """A bearing's health as its monitor computed it after the latest window."""
 
@@ -422,6 +432,29 @@ class HealthOut(BaseModel):
     baseline_windows: int = Field(description="windows learned into the baseline")
     iso10816: IsoZoneOut | None
     iso10816_note: str | None
+    diagnosis: DiagnosisOut | None = Field(
+        default=None,
+        description="the diagnosis of the bearing's latest evidence snapshot (taken when its "
+        "state last changed to watch or alarm, or asked for), or null when its monitor holds "
+        "none",
+    )
+
+
+class EvidenceOut(BaseModel):
+    """One bearing's evidence snapshot over one window: spectra, markers, MSB-SE pairs and the
+    diagnosis, as its monitor computed and logged it."""
+
+    machine: str
+    bearing: str
+    sensor: str
+    monitor: str
+    trigger: str = Field(description="watch or alarm (the state changed to it), or request")
+    state: str | None = Field(description="the bearing's health state at that window")
+    window_start: datetime
+    window_s: float
+    rpm: float
+    computed: datetime = Field(description="when the monitor computed it")
+    evidence: EvidenceData
 
 
 class HealthResetIn(BaseModel):

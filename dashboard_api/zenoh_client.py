@@ -22,6 +22,7 @@ from pydantic import ValidationError
 
 from schemas import keys
 from schemas.alarms import AlarmCommand, AlarmCommandReply, AlarmList
+from schemas.evidence import NO_EVIDENCE, EvidenceRecord, EvidenceSummary
 from schemas.ids import is_machine_id, is_part_id
 from schemas.records import (
     RESET_REFUSED,
@@ -58,6 +59,11 @@ def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
 
 class MonitorReplyError(Exception):
     """A monitor answered a query with an error (its message is kept)."""
+
+
+class NoEvidence(MonitorReplyError):
+    """The monitors that answered hold no evidence snapshot for the query (their error replies
+    begin with :data:`schemas.evidence.NO_EVIDENCE`)."""
 
 
 class ResetRefused(MonitorReplyError):
@@ -358,6 +364,50 @@ class MonitorClient:
                 out.append(exc)
         return out
 
+    def evidence(
+        self,
+        machine: str,
+        bearing: str,
+        *,
+        time_ns: int | None = None,
+        latest: bool = False,
+        timeout_s: float | None = None,
+    ) -> EvidenceRecord | None:
+        """The bearing's latest evidence snapshot (at or before ``time_ns``; of the latest
+        window, computed if needed, with ``latest``), the newest window among the monitors'
+        answers; None if no monitor answered.
+
+        Raises
+        ------
+        NoEvidence
+            If the monitors answered, but none holds such a snapshot.
+        MonitorReplyError
+            If they answered only with other errors or malformed replies.
+        """
+        params: dict[str, object] = {}
+        if time_ns is not None:
+            params["time_ns"] = int(time_ns)
+        if latest:
+            params["latest"] = 1
+        out = _best_evidence(
+            self._get(keys.evidence(machine, bearing), params, timeout_s), EvidenceRecord
+        )
+        return out if isinstance(out, EvidenceRecord) else None
+
+    def evidence_summary(
+        self, machine: str, bearing: str, timeout_s: float | None = None
+    ) -> EvidenceSummary | None:
+        """The diagnosis of the bearing's latest snapshot; None when no monitor holds one
+        (or none answered, or only with errors): the health answer does without it."""
+        try:
+            out = _best_evidence(
+                self._get(keys.evidence(machine, bearing), {"summary": 1}, timeout_s),
+                EvidenceSummary,
+            )
+        except MonitorReplyError:
+            return None
+        return out if isinstance(out, EvidenceSummary) else None
+
     def reset_health(
         self, request: HealthReset, timeout_s: float | None = None
     ) -> list[HealthResetReply]:
@@ -390,6 +440,37 @@ class MonitorClient:
                 raise ResetRefused("; ".join(errors))
             raise MonitorReplyError("; ".join(errors))
         return sorted(out, key=lambda r: r.monitor)
+
+
+def _best_evidence(
+    replies: list[tuple[str, bytes | None, str | None]],
+    model: type[EvidenceRecord] | type[EvidenceSummary],
+) -> EvidenceRecord | EvidenceSummary | None:
+    """The answer of the newest window; None without replies.
+
+    Raises
+    ------
+    NoEvidence, MonitorReplyError
+        If every answer was an error (all of them "no evidence": NoEvidence).
+    """
+    best: EvidenceRecord | EvidenceSummary | None = None
+    errors: list[str] = []
+    for key, payload, err in replies:
+        if err is not None or payload is None:
+            errors.append(err or "empty reply")
+            continue
+        try:
+            rep = model.model_validate_json(payload)
+        except (ValidationError, ValueError):
+            errors.append(f"malformed evidence reply on {key}")
+            continue
+        if best is None or rep.window_start_ns > best.window_start_ns:
+            best = rep
+    if best is None and errors:
+        if all(e.startswith(NO_EVIDENCE) for e in errors):
+            raise NoEvidence("; ".join(errors))
+        raise MonitorReplyError("; ".join(errors))
+    return best
 
 
 def _trend_params(

@@ -20,6 +20,7 @@ import zenoh
 from _util import free_port
 
 from schemas import keys
+from schemas.evidence import NO_EVIDENCE
 from schemas.machine import MachineConfig, load_machine, machine_to_toml
 from schemas.records import (
     HEALTH_CODED_SERIES,
@@ -199,6 +200,8 @@ class FakeMonitor:
         Reported in its status (``storage_ok`` false) when given.
     windows : int
         Windows of history it serves.
+    evidence : bool
+        Declare an evidence queryable (answering that it holds no snapshot).
     """
 
     def __init__(
@@ -209,6 +212,7 @@ class FakeMonitor:
         storage_error: str | None = None,
         windows: int = N_WINDOWS,
         connect: list[str] | None = None,
+        evidence: bool = True,
     ):
         self.cfg: MachineConfig = load_machine(machine)
         self.machine = self.cfg.machine
@@ -225,9 +229,23 @@ class FakeMonitor:
             self.session.declare_queryable(keys.trend(self.machine, "*"), self._on_trend),
             self.session.declare_queryable(keys.monitor_info(self.machine, monitor), self._on_info),
             self.session.liveliness().declare_token(keys.alive(self.machine, monitor)),
+            *(
+                [
+                    self.session.declare_queryable(
+                        keys.evidence(self.machine, "*"), self._on_evidence
+                    )
+                ]
+                if evidence
+                else []
+            ),
         ]
 
     # ---- queryables ----------------------------------------------------------------------
+    def _on_evidence(self, query: zenoh.Query) -> None:
+        """A monitor that has taken no evidence snapshot yet (what a real one answers then)."""
+        self.queries.append(str(query.selector))
+        query.reply_err(f"{NO_EVIDENCE}: monitor {self.monitor} holds no snapshot".encode())
+
     def _on_trend(self, query: zenoh.Query) -> None:
         self.queries.append(str(query.selector))
         bearing = keys.split(str(query.key_expr))[2]

@@ -49,7 +49,7 @@ def run(tmp_path_factory):
             assert wait_for(
                 lambda: (
                     mon.evidence.computed["alarm"] + mon.evidence.computed["watch"] >= 1
-                    and mon.evidence._jobs.empty()
+                    and mon.evidence.idle()
                 ),
                 30.0,
             )

@@ -19,6 +19,7 @@ from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import Forbidden, NoAnswer, Unavailable
 from dashboard_api.models import (
+    DiagnosisOut,
     ErrorOut,
     HealthOut,
     HealthResetIn,
@@ -33,6 +34,7 @@ from dashboard_api.models import (
     parse_body,
 )
 from dashboard_api.queries import machine_view, trend_page
+from dashboard_api.routes.evidence import diagnosis_out
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError, ResetRefused
 from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
@@ -92,6 +94,7 @@ def health_answer(
     rec: IndicatorRecord | None,
     cfg: HealthConfig,
     settings: Settings,
+    diagnosis: DiagnosisOut | None = None,
 ) -> HealthOut:
     """The health answer of a bearing from its latest record (None: no window yet).
 
@@ -154,6 +157,7 @@ def health_answer(
         baseline_windows=h.baseline_windows if h else 0,
         iso10816=iso,
         iso10816_note=iso_note,
+        diagnosis=diagnosis,
     )
 
 
@@ -180,7 +184,8 @@ async def get_health(
     thresholds, given in ``thresholds``); per-indicator deviations and states are
     information. The RUL is the median with its 10-90 % band, from the life prior before
     onset and from the degradation model after. The ISO 10816-3 zone is given when the
-    record has ``velocity_rms`` (mm/s).
+    record has ``velocity_rms`` (mm/s). ``diagnosis`` is that of the bearing's latest
+    evidence snapshot (``GET .../evidence``), null when its monitor holds none.
     """
     return await cached_answer(
         request,
@@ -194,7 +199,8 @@ def _health(client: MonitorClient, settings: Settings, machine: str, bearing: st
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     rec = latest_record(client, machine, bearing)
-    return json_response(health_answer(machine, bearing, rec, view.config.health, settings))
+    diag = diagnosis_out(client.evidence_summary(machine, bearing))
+    return json_response(health_answer(machine, bearing, rec, view.config.health, settings, diag))
 
 
 @router.post(

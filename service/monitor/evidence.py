@@ -179,6 +179,10 @@ class EvidenceKeeper:
                     self._jobs.maxsize,
                 )
 
+    def idle(self) -> bool:
+        """Whether no snapshot is queued or being computed."""
+        return self._jobs.unfinished_tasks == 0
+
     def drain(self) -> list[EvidenceRecord]:
         """Snapshots finished since the last call, for the log writer (oldest first)."""
         with self._lock:
@@ -230,12 +234,15 @@ class EvidenceKeeper:
         while True:
             job = self._jobs.get()
             if job is None:
+                self._jobs.task_done()
                 return
             try:
                 self._compute(job)
             except Exception:  # a window the diagnosis cannot take must not stop the thread
                 self.dropped["error"] += 1
                 log.exception("evidence of %s at %d failed", job.bearing, job.start_ns)
+            finally:
+                self._jobs.task_done()
 
     # -- queries
     def held(self, bearing: str) -> list[EvidenceRecord]:
