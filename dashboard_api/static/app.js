@@ -262,6 +262,7 @@ function bearingCard(b) {
     el("div", { class: "hplot", id: `hi-${b.id}` }),
     el("div", { class: "hplot", id: `rul-${b.id}` }),
   );
+  panel.append(evidenceBlock(b.id));
   const per = el("div", { class: "perind", id: `perind-${b.id}` });
   const iso = el("p", { class: "facts iso", id: `iso-${b.id}` }, "");
   const plots = el("div", { class: "plots", id: `plots-${b.id}` });
@@ -1107,7 +1108,13 @@ function alarmRow(a) {
   if (a.links.health) links.append(el("a", { href: a.links.health, class: "health-link" }, "health"), " ");
   if (a.links.evidence) {
     if (alarms.evidence) {
-      links.append(el("a", { href: a.links.evidence, class: "evidence-link" }, "evidence"));
+      const ev = el("a", { href: a.links.evidence, class: "evidence-link" }, "evidence");
+      ev.addEventListener("click", async (e) => {
+        e.preventDefault();
+        await goToBearing(a.machine, a.bearing);
+        if (a.machine === state.machine) await showEvidence(a.machine, a.bearing);
+      });
+      links.append(ev);
     } else {
       links.append(el("span", { class: "evidence-link muted", title: a.links.evidence },
         "evidence (not served yet)"));
@@ -1200,6 +1207,160 @@ async function submitForm(id, action, form) {
   }
   form.closest("tr").dataset.result = ok ? "ok" : "error";
   await loadAlarms();
+}
+
+// ---- evidence: the spectra behind a bearing's state, with fault-frequency markers -------------
+const FAMILY_LABELS = {
+  outer_race: "BPFO", inner_race: "BPFI", rolling_element: "2BSF", cage: "FTF", shaft: "fr",
+};
+const FAMILY_COLORS = {
+  outer_race: "#c62828", inner_race: "#1565c0", rolling_element: "#6a1b9a", cage: "#00838f",
+  shaft: "#757575",
+};
+
+function sig(v) {
+  return v === null || v === undefined ? "n/a" : String(Number(Number(v).toPrecision(6)));
+}
+
+function markerLabel(m) {
+  return `${FAMILY_LABELS[m.family] || m.family} ${m.order}x`;
+}
+
+function evidenceBlock(id) {
+  const box = el("section", { class: "evidence", id: `evidence-${id}` });
+  const btn = el("button", { type: "button", class: "evidence-btn", id: `evbtn-${id}` },
+    "spectra / evidence");
+  btn.addEventListener("click", () => {
+    if (state.machine) showEvidence(state.machine, id);
+  });
+  const body = el("div", { class: "evbody", id: `evbody-${id}` });
+  body.hidden = true;
+  body.append(
+    el("p", { class: "evdiag", id: `evdiag-${id}` }, ""),
+    el("div", { class: "evplot", id: `evenv-${id}` }),
+    el("div", { class: "evplot", id: `evspec-${id}` }),
+    el("table", { class: "evtable", id: `evharm-${id}` }),
+    el("table", { class: "evtable", id: `evmarkers-${id}` }),
+  );
+  box.append(btn, body);
+  return box;
+}
+
+function faultText(f) {
+  return f === "none" ? "no fault family" : f.replace("_", " ");
+}
+
+async function fetchEvidence(machine, bearing) {
+  const url = api(machine, "bearings", bearing, "evidence");
+  const r = await fetch(url, { headers: { Accept: "application/json" } });
+  if (r.status === 404) return getJSON(`${url}?latest=true`); // none held: of the latest window
+  if (!r.ok) {
+    let msg = `${r.status}`;
+    try { msg = (await r.json()).detail || msg; } catch (_) { /* not JSON */ }
+    throw new Error(`${url}: ${msg}`);
+  }
+  return r.json();
+}
+
+function lineShapes(xs, color, dash, yref = "paper") {
+  return xs.map((x) => ({
+    type: "line", xref: "x", yref, x0: x, x1: x, y0: 0, y1: 1,
+    line: { color, width: 1, dash },
+  }));
+}
+
+function spectrumTrace(sp, name) {
+  const x = sp.values.map((_, i) => i * sp.df_hz);
+  return { x, y: sp.values, type: "scatter", mode: "lines", name, line: { width: 1, color: "#37474f" } };
+}
+
+async function showEvidence(machine, bearing) {
+  const body = document.getElementById(`evbody-${bearing}`);
+  const diag = document.getElementById(`evdiag-${bearing}`);
+  if (!body) return;
+  body.hidden = false;
+  body.dataset.loaded = "";
+  diag.textContent = "Loading the evidence...";
+  let e;
+  try {
+    e = await fetchEvidence(machine, bearing);
+  } catch (err) {
+    diag.textContent = `No evidence: ${err.message}`;
+    body.dataset.loaded = "error";
+    return;
+  }
+  const ev = e.evidence;
+  const d = ev.diagnosis;
+  const [lo, hi] = d.band_hz;
+  const why = e.trigger === "request" ? "asked for" : `state changed to ${e.trigger}`;
+  diag.replaceChildren(
+    el("strong", {}, `Diagnosis: ${faultText(d.fault)}`),
+    document.createTextNode(
+      `, confidence ${fmt(d.confidence, 2)} | band ${sig(lo)}-${sig(hi)} Hz` +
+      `${d.prewhitened ? " (pre-whitened)" : ""} | window ${utc(e.window_start)}, ` +
+      `${sig(e.window_s)} s at ${sig(e.rpm)} rpm, ${e.sensor} (${why})` +
+      (d.note ? ` | ${d.note}` : "")),
+  );
+  diag.dataset.fault = d.fault;
+  // harmonics of the answer's family (for none: the best-scoring one), with their SNRs
+  const harm = document.getElementById(`evharm-${bearing}`);
+  const hh = el("tr", {});
+  for (const c of ["family", "line", "order", "predicted Hz", "found Hz", "SNR dB"]) hh.append(el("th", {}, c));
+  harm.replaceChildren(hh);
+  for (const h of d.harmonics) {
+    const tr = el("tr", { "data-order": String(h.order), "data-kind": h.kind, "data-snr": String(h.snr_db) });
+    for (const c of [h.family, h.kind.replace("_", " "), h.order, sig(h.predicted_hz),
+      sig(h.frequency_hz), fmt(h.snr_db, 3)]) tr.append(el("td", {}, String(c)));
+    harm.append(tr);
+  }
+  // markers: family and harmonic, at the window's speed
+  const width = hi - lo;
+  const mt = document.getElementById(`evmarkers-${bearing}`);
+  const mh = el("tr", {});
+  for (const c of ["marker", "family", "order", "Hz"]) mh.append(el("th", {}, c));
+  mt.replaceChildren(mh);
+  for (const m of ev.markers) {
+    const tr = el("tr", { class: "marker", "data-family": m.family, "data-order": String(m.order),
+      "data-frequency": String(m.frequency_hz), "data-label": markerLabel(m) });
+    for (const c of [markerLabel(m), m.family.replace("_", " "), m.order, sig(m.frequency_hz)]) {
+      tr.append(el("td", {}, String(c)));
+    }
+    mt.append(tr);
+  }
+  if (hasPlotly()) {
+    const shown = ev.markers.filter((m) => m.frequency_hz <= width);
+    const envLayout = {
+      title: { text: `Squared-envelope spectrum of ${sig(lo)}-${sig(hi)} Hz`, font: { size: 13 } },
+      margin: MARGIN, height: 300, showlegend: false,
+      xaxis: { title: { text: "Hz", font: { size: 11 } }, range: [0, Math.min(width, 1.2 * Math.max(...shown.map((m) => m.frequency_hz), 1))] },
+      yaxis: { title: { text: "unit^2", font: { size: 11 } } },
+      shapes: shown.map((m) => lineShapes([m.frequency_hz], FAMILY_COLORS[m.family] || "#000", "dot")[0]),
+      annotations: shown.map((m, i) => ({
+        x: m.frequency_hz, y: 1 - 0.06 * (i % 5), xref: "x", yref: "paper", text: markerLabel(m),
+        showarrow: false, font: { size: 10, color: FAMILY_COLORS[m.family] || "#000" }, textangle: -90,
+      })),
+    };
+    await Plotly.react(`evenv-${bearing}`, [spectrumTrace(ev.envelope_spectrum, "envelope")], envLayout, CONFIG);
+    const sb = ev.sidebands;
+    const specShapes = [
+      ...lineShapes([...new Set(sb.map((p) => p.carrier_hz))], "#2e7d32", "solid"),
+      ...sb.flatMap((p) => lineShapes([p.lower_hz, p.upper_hz], p.excluded ? "#bdbdbd" : "#ef8f00", "dash")),
+    ];
+    if (ev.carrier_band_hz) {
+      specShapes.push({ type: "rect", xref: "x", yref: "paper", x0: ev.carrier_band_hz[0],
+        x1: ev.carrier_band_hz[1], y0: 0, y1: 1, fillcolor: "#2e7d32", opacity: 0.08, line: { width: 0 } });
+    }
+    const specLayout = {
+      title: { text: "Amplitude spectrum: MSB-SE carriers (green) and sidebands fc -+ h BPFO (orange; grey: left out)", font: { size: 13 } },
+      margin: MARGIN, height: 300, showlegend: false,
+      xaxis: { title: { text: "Hz", font: { size: 11 } } },
+      yaxis: { title: { text: "unit", font: { size: 11 } }, type: "log" },
+      shapes: specShapes,
+    };
+    await Plotly.react(`evspec-${bearing}`, [spectrumTrace(ev.spectrum, "spectrum")], specLayout, CONFIG);
+  }
+  body.dataset.loaded = "1";
+  body.dataset.window = e.window_start;
 }
 
 async function goToBearing(machine, bearing) {
