@@ -15,6 +15,15 @@ match); the default ``1e-9`` is far above the rounding of double precision and f
 physically meaningful change. With the same numpy/scipy build the recomputation is bit for bit
 identical (the report counts exact matches separately).
 
+Evidence snapshots (``/<bearing>/evidence``) are recomputed from the logged frames of their
+window (:func:`service.evidence.evidence_record`, the monitor's own path) and compared: the
+diagnosis, markers, sideband pairs and every scalar exactly, both spectra as float32 values bit
+for bit (the computation is deterministic: the same float32 samples through the same FFTs;
+the logged values are written with 9 significant digits, which read back into the same
+float32), within ``tolerance`` of the spectrum's largest value otherwise (a different FFT
+build), reported as mismatches. A snapshot whose window's samples are no longer held (more
+than :data:`KEEP_WINDOWS` windows of its sensor between them) is unverified.
+
 Outcome classes: *mismatch* (a logged value differs: exit 1), *unverified* (a logged record
 with no recomputed window: its frames are not in the audited files, e.g. a window that starts
 in a file not given), *missing* (a recomputed window with no logged record: the record was lost
@@ -28,24 +37,30 @@ import math
 import os
 import threading
 import time
-from collections import defaultdict
+from collections import OrderedDict, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from schemas.errors import SchemaError
+from schemas.evidence import EvidenceRecord
 from schemas.frames import FrameError, decode_frame
 from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES, IndicatorRecord
 from service.analysis import AnalysisError, WindowAnalyzer
+from service.evidence import evidence_record
 from service.health import health_from_metadata
 from service.pipeline.analyzers import AnalyzerCache, sensor_stream
 from service.storage.errors import LogReadError
+from service.storage.evidence_codec import decode_evidence_message
 from service.storage.frame_codec import decode_frame_message
 from service.storage.layout import (
     MAX_INVALID_MESSAGES,
     META_MACHINE,
     META_SOFTWARE,
+    is_evidence_topic,
     is_frames_topic,
     is_indicators_topic,
 )
@@ -73,6 +88,8 @@ DEFAULT_TOLERANCE = 1e-9
 _STALE_PERIOD_S = 0.2
 #: Mismatches kept in the report (all are counted).
 MAX_REPORTED = 50
+#: Windows of samples kept per sensor for the evidence snapshots logged after them.
+KEEP_WINDOWS = 32
 
 
 class AuditInputError(LogReadError):
@@ -181,13 +198,28 @@ class AuditReport:
     health_exact: int = 0
     health_mismatches: int = 0
     health_examples: list[str] = field(default_factory=list)
+    #: Logged evidence snapshots, recomputed from their window's frames and compared.
+    evidence_logged: int = 0
+    evidence_compared: int = 0
+    evidence_exact: int = 0
+    evidence_mismatches: int = 0
+    evidence_unverified: int = 0
+    evidence_examples: list[str] = field(default_factory=list)
 
     def passed(self, strict: bool = False) -> bool:
         """True when no value mismatches, no file was refused and the audit ran to its end
         (and, if ``strict``, nothing is unverified/missing)."""
-        if self.mismatches or self.health_mismatches or self.refused_files or self.interrupted:
+        if (
+            self.mismatches
+            or self.health_mismatches
+            or self.evidence_mismatches
+            or self.refused_files
+            or self.interrupted
+        ):
             return False
-        return not strict or (self.unverified == 0 and self.missing == 0)
+        return not strict or (
+            self.unverified == 0 and self.missing == 0 and self.evidence_unverified == 0
+        )
 
     @property
     def bit_identical(self) -> bool:
@@ -212,6 +244,9 @@ class AuditReport:
             f"missing (recomputed, not logged)       {self.missing}",
             f"health recomputed     {self.health_compared} "
             f"({self.health_exact} bit-for-bit equal, {self.health_mismatches} mismatches)",
+            f"evidence recomputed   {self.evidence_compared} of {self.evidence_logged} "
+            f"({self.evidence_exact} bit-for-bit equal, {self.evidence_mismatches} mismatches, "
+            f"{self.evidence_unverified} unverified)",
             "max relative difference per indicator:",
         ]
         for name, st in self.indicators.items():
@@ -233,6 +268,8 @@ class AuditReport:
             lines.append(f"unverified {u}")
         for h in self.health_examples:
             lines.append(f"HEALTH MISMATCH {h}")
+        for e in self.evidence_examples:
+            lines.append(f"EVIDENCE {e}")
         return "\n".join(lines)
 
 
@@ -279,6 +316,14 @@ class _Session:
         self.analyzers = AnalyzerCache(machine)
         self._unanalysable: set[tuple[str, float]] = set()
         self.next_stale = -math.inf
+        #: The last KEEP_WINDOWS windows of each sensor, for the evidence logged after them.
+        self.kept: dict[str, OrderedDict[int, WindowReady]] = {}
+
+    def keep(self, w: WindowReady) -> None:
+        ring = self.kept.setdefault(w.sensor, OrderedDict())
+        ring[w.start_ns] = w
+        while len(ring) > KEEP_WINDOWS:
+            ring.popitem(last=False)
 
     def analyzer(self, sensor: str, fs: float) -> WindowAnalyzer | None:
         try:
@@ -319,6 +364,7 @@ class _Auditor:
                 continue
             self.report.windows += 1
             self.report.signal_s += ev.x.shape[0] / ev.fs_hz
+            sess.keep(ev)
             rc = _Recomputed(
                 machine=sess.machine.machine,
                 sensor=ev.sensor,
@@ -362,6 +408,45 @@ class _Auditor:
                 self.windows(sess, st.flush_stale(now))
         self.windows(sess, sess.stream(frame.sensor).push(frame, now))
         return True
+
+    def evidence(self, sess: _Session, rec: EvidenceRecord) -> None:
+        """Recompute one logged snapshot from its window's frames and compare."""
+        rep = self.report
+        rep.evidence_logged += 1
+        ring = sess.kept.get(rec.sensor)
+        w = None if ring is None else ring.get(rec.window_start_ns)
+        where = f"{rec.machine}/{rec.sensor}/{rec.bearing} @ {rec.window_start_ns}"
+        if w is None or rec.machine != sess.machine.machine:
+            rep.evidence_unverified += 1
+            if len(rep.evidence_examples) < MAX_REPORTED:
+                rep.evidence_examples.append(f"unverified {where}: its window is not held")
+            return
+        rpm = w.rpm if w.rpm is not None else sess.machine.reference_speed_rpm
+        try:
+            new = evidence_record(
+                sess.machine,
+                rec.sensor,
+                rec.bearing,
+                w.x,
+                w.fs_hz,
+                rpm,
+                monitor=rec.monitor,
+                window_start_ns=rec.window_start_ns,
+                trigger=rec.trigger,
+                state=rec.state,
+                computed_ns=rec.computed_ns,
+            )
+        except (KeyError, ValueError, FloatingPointError) as exc:
+            bad = [f"not recomputable: {exc}"]
+            exact = False
+        else:
+            bad, exact = compare_evidence(rec, new, rep.tolerance)
+        rep.evidence_compared += 1
+        rep.evidence_exact += exact
+        if bad:
+            rep.evidence_mismatches += 1
+            if len(rep.evidence_examples) < MAX_REPORTED:
+                rep.evidence_examples.append(f"MISMATCH {where}: {'; '.join(bad)[:1000]}")
 
     def close_session(self, sess: _Session) -> None:
         for st in sess.streams.values():
@@ -442,6 +527,45 @@ class _Auditor:
         for (m, s, b, t), _rec in list(self.logged.items())[:10]:
             rep.unverified_examples.append(f"{m}/{s}/{b} @ {t}")
         return rep
+
+
+def compare_evidence(
+    logged: EvidenceRecord, new: EvidenceRecord, tolerance: float
+) -> tuple[list[str], bool]:
+    """What differs between a logged and a recomputed snapshot, and whether they are equal
+    bit for bit.
+
+    Exact: the window's provenance, rpm, every scalar, the markers, the sideband pairs and the
+    diagnosis (as JSON). Spectra: float32 bit for bit, or within ``tolerance`` of the
+    spectrum's largest value (reported with the largest difference when beyond it).
+    """
+    bad: list[str] = []
+    exact = True
+    a, b = logged.model_dump(mode="json"), new.model_dump(mode="json")
+    ea, eb = a.pop("evidence"), b.pop("evidence")
+    for k in a:
+        if a[k] != b[k]:
+            bad.append(f"{k} logged {a[k]!r} recomputed {b[k]!r}")
+    for name in ("spectrum", "envelope_spectrum"):
+        sa, sb = ea.pop(name), eb.pop(name)
+        va = np.asarray(sa.pop("values"), dtype=np.float32)
+        vb = np.asarray(sb.pop("values"), dtype=np.float32)
+        if sa != sb or va.shape != vb.shape:
+            bad.append(f"{name} logged {sa} ({va.size} bins) recomputed {sb} ({vb.size} bins)")
+            continue
+        if np.array_equal(va.view(np.uint32), vb.view(np.uint32)):
+            continue
+        exact = False
+        scale = float(np.max(np.abs(va))) or 1.0
+        diff = float(np.max(np.abs(va.astype(np.float64) - vb))) / scale
+        if diff > tolerance:
+            bad.append(f"{name} values differ by up to {diff:.3g} of its largest value")
+    for k in ea:
+        if ea[k] != eb[k]:
+            bad.append(
+                f"evidence.{k} differs: logged {str(ea[k])[:200]} recomputed {str(eb[k])[:200]}"
+            )
+    return bad, exact and not bad
 
 
 def _audit_health(
@@ -546,6 +670,16 @@ def audit(
                         ok = False
                         if invalid < MAX_INVALID_MESSAGES:
                             logger.warning("%s: invalid logged record: %s", p, exc)
+                elif is_evidence_topic(ch.topic):
+                    try:
+                        ev = decode_evidence_message(msg.data)
+                        ok = True
+                    except ValueError as exc:
+                        ok = False
+                        if invalid < MAX_INVALID_MESSAGES:
+                            logger.warning("%s: invalid logged evidence: %s", p, exc)
+                    else:
+                        aud.evidence(sess, ev)
                 else:
                     continue
                 invalid += not ok

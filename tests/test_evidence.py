@@ -212,3 +212,35 @@ def test_bounded_queue_and_samples():
     ok, msg = keeper.latest("B1")  # window 4: not held
     assert not ok and "no longer held" in str(msg) and keeper.dropped["no_samples"] == 2
     assert keeper.drain() == [held.record] and keeper.drain() == []
+
+
+def test_audit_recomputes_every_logged_snapshot_bit_for_bit(run):
+    from service.audit import audit
+
+    rep = audit(run["log_dir"])
+    assert rep.evidence_logged == len(run["logged"]) >= 3
+    assert rep.evidence_compared == rep.evidence_logged and rep.evidence_unverified == 0
+    assert rep.evidence_exact == rep.evidence_compared and rep.evidence_mismatches == 0
+    assert rep.passed(strict=True), rep.summary()
+    assert f"evidence recomputed   {rep.evidence_logged} of {rep.evidence_logged}" in rep.summary()
+
+
+def test_audit_comparison_finds_one_changed_value(run):
+    from service.audit import compare_evidence
+
+    rec = run["logged"][0]
+    assert compare_evidence(rec, rec, 1e-9) == ([], True)
+    d = rec.model_dump(mode="json")
+    v = np.asarray(d["evidence"]["spectrum"]["values"], dtype=np.float32)
+    k = int(np.argmax(v))
+    v[k] = np.nextafter(v[k], np.float32(np.inf))  # one ulp
+    d["evidence"]["spectrum"]["values"] = [float(f"{x:.9g}") for x in v.tolist()]
+    one_ulp = EvidenceRecord.model_validate(d)
+    bad, exact = compare_evidence(rec, one_ulp, 1e-6)  # one ulp is 6e-8 of the largest value
+    assert not exact and bad == []
+    bad, exact = compare_evidence(rec, one_ulp, 1e-9)
+    assert not exact and bad[0].startswith("spectrum values differ by up to 5.9")
+    d = rec.model_dump(mode="json")
+    d["evidence"]["markers"][0]["frequency_hz"] += 0.001
+    bad, exact = compare_evidence(rec, EvidenceRecord.model_validate(d), 1e-9)
+    assert not exact and bad and bad[0].startswith("evidence.markers differs")
