@@ -21,20 +21,16 @@ the scores by condition.
 
 from __future__ import annotations
 
-import logging
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from schemas.machine import MachineConfig
-from schemas.records import HEALTH_STATES, BearingIndicators
-from service.batch import analyze_paths
 from service.dsp.trend import PAPER_INSTANTS, monotonicity, prognosability, trendability
-from service.health import MachineHealth
+from service.evaluation.runs import RunData, health_of, history
+from service.health import health_priors
 from service.prognostics.fit import RunHistory, fit_priors
-from service.prognostics.life import equivalent_ages
 from service.prognostics.metrics import (
     alarm_lead,
     nuisance_episodes,
@@ -42,9 +38,6 @@ from service.prognostics.metrics import (
     phm2012_score,
 )
 from service.prognostics.params import Priors
-from service.readers import femto_condition, run_name
-
-log = logging.getLogger(__name__)
 
 #: Fractions of life at which the IEEE PHM 2012 challenge truncated its 11 test runs: the
 #: test files' counts over the full runs' (Bearing1_3 1802/2375, 1_4 1139/1173.9 from its
@@ -56,202 +49,7 @@ CHALLENGE_FRACTIONS: tuple[float, ...] = (
 )  # fmt: skip
 #: More truncation points, to see the estimate over the life.
 EXTRA_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.9, 0.98)
-#: State to level: -1 learning, 0 ok, 1 watch, 2 alarm.
-LEVEL = {s: i - 1 for i, s in enumerate(HEALTH_STATES)}
 N_INSTANTS = PAPER_INSTANTS
-
-
-@dataclass
-class RunData:
-    """One run's windows: indicators per sensor, faults and health per bearing."""
-
-    name: str
-    condition: int | None
-    run_time_s: list[float] = field(default_factory=list)
-    #: per window: the reference-shaft speed used (rpm)
-    rpm: list[float | None] = field(default_factory=list)
-    #: per window: bearing -> sensor -> indicators
-    indicators: list[dict[str, dict[str, BearingIndicators]]] = field(default_factory=list)
-    faults: list[dict[str, dict[str, str | None]]] = field(default_factory=list)
-    health: list[dict[str, dict[str, Any]]] = field(default_factory=list)
-
-    @property
-    def hours(self) -> float:
-        """Duration monitored (h)."""
-        return (self.run_time_s[-1] - self.run_time_s[0]) / 3600.0 if self.run_time_s else 0.0
-
-
-def read_run(
-    path: str,
-    machine: MachineConfig,
-    *,
-    rpm: float | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> RunData:
-    """Analyse one run (with the machine's priors) and keep what the evaluation needs."""
-    name = run_name(path)
-    cond = femto_condition(name)
-    run = RunData(name, cond[0] if cond else None)
-    last_t: float | None = None
-    for row in analyze_paths([path], machine, rpm=rpm):
-        t = row["run_time_s"]
-        if t != last_t:
-            run.run_time_s.append(t)
-            run.rpm.append(row["rpm"])
-            run.indicators.append({})
-            run.faults.append({})
-            run.health.append({})
-            last_t = t
-            if progress is not None:
-                progress(1)
-        for b, vals in row["bearings"].items():
-            h = vals.pop("health", None)
-            run.indicators[-1].setdefault(b, {})[row["sensor"]] = BearingIndicators(**vals)
-            if h is not None:
-                run.health[-1][b] = h
-                run.faults[-1].setdefault(b, {})[row["sensor"]] = h["sensor_faults"].get(
-                    row["sensor"]
-                )
-    return run
-
-
-def health_of(
-    run: RunData,
-    machine: MachineConfig,
-    priors: Priors | None,
-    resets: dict[str, int] | None = None,
-) -> list[dict[str, dict[str, Any]]]:
-    """The run's health again (per window, per bearing), from its stored indicators, with
-    other settings or priors; the run itself is not changed.
-
-    ``resets`` maps a bearing to the window index before which it is reset (a replacement,
-    as the engineer's reset call would do it in the running system).
-    """
-    mh = MachineHealth(machine, priors)
-    out = []
-    for i, (t, rpm, inds, faults) in enumerate(
-        zip(run.run_time_s, run.rpm, run.indicators, run.faults, strict=True)
-    ):
-        for b, at in (resets or {}).items():
-            if at == i and b in mh.trackers:
-                mh.reset(b)
-        out.append(
-            {b: mh.update(b, t, s, faults.get(b), rpm).model_dump() for b, s in inds.items()}
-        )
-    return out
-
-
-def _growth_at(level: np.ndarray, clear: np.ndarray, start: int, lvl: int) -> float | None:
-    """Clearance growth (um) since ``start`` at the first window at ``lvl`` or above."""
-    idx = np.flatnonzero(level[start:] >= lvl)
-    return None if idx.size == 0 else float(clear[start + idx[0]] - clear[start])
-
-
-def clearance_report(
-    run: RunData,
-    machine: MachineConfig,
-    truth: dict[str, Any],
-    *,
-    growth_um: float = 10.0,
-) -> dict[str, Any]:
-    """The health answer against a synthesized run's true clearances.
-
-    Parameters
-    ----------
-    run : RunData
-        The analysed dataset (one window per record).
-    machine : MachineConfig
-        Its machine.
-    truth : dict
-        The dataset's ground truth (``ground_truth.json``: per record each bearing's clearance
-        in um, each bearing's role, the replacements).
-    growth_um : float
-        The clearance growth (um) before which a wearing bearing should reach ``watch``.
-
-    Returns
-    -------
-    dict
-        Per bearing: role, clearance growth (um) at its first watch and first alarm (None if
-        never), watch/alarm episodes, the final state, and the Spearman correlation of the
-        health index, MSB-SE and envelope BPFO amplitude with the true clearance.
-        Replaced bearings are reset at their replacement, as the engineer would.
-    """
-    from service.dsp.trend import spearman
-
-    recs = truth["records"]
-    if len(recs) != len(run.run_time_s):
-        raise ValueError(
-            f"{run.name}: {len(run.run_time_s)} windows for {len(recs)} records: the ground "
-            "truth needs one window per record"
-        )
-    resets = {r["bearing"]: int(r["record"]) for r in truth.get("replacements", [])}
-    health = health_of(run, machine, None, resets)
-    out: dict[str, Any] = {}
-    for b in machine.bearings:
-        if not any(b.id in h for h in health):
-            continue
-        start = resets.get(b.id, 0)
-        clear = np.array([r["clearance_um"][b.id] for r in recs])
-        hs = [h[b.id] for h in health]
-        level = np.array([LEVEL[h["state"]] for h in hs])
-        w1 = _growth_at(level, clear, start, 1)
-        w2 = _growth_at(level, clear, start, 2)
-        c0 = clear[start]
-
-        hi = np.array([np.nan if h["health_index"] is None else h["health_index"] for h in hs])
-        ok = np.isfinite(hi) & (np.arange(len(hs)) >= start)
-        corr: dict[str, float | None] = {}
-        for name in ("health_index", "msb_se", "bpfo_envelope"):
-            if name == "health_index":
-                y = hi
-            else:
-                y = np.array(
-                    [np.mean([getattr(v, name) for v in w[b.id].values()]) for w in run.indicators]
-                )
-            r = spearman(clear[ok], y[ok]) if ok.sum() > 2 else float("nan")
-            corr[name] = None if not np.isfinite(r) else float(r)
-        out[b.id] = {
-            "role": truth["bearings"].get(b.id, "wearing"),
-            "clearance_growth_um": float(clear[-1] - c0),
-            "growth_at_first_watch_um": w1,
-            "growth_at_first_alarm_um": w2,
-            f"watch_within_{growth_um:g}_um": w1 is not None and w1 <= growth_um,
-            "watch_episodes": int(np.count_nonzero(np.diff((level >= 1).astype(int)) == 1)),
-            "alarm_episodes": int(np.count_nonzero(np.diff((level >= 2).astype(int)) == 1)),
-            "final_state": hs[-1]["state"],
-            "spearman_with_clearance": corr,
-        }
-    return out
-
-
-def history(
-    run: RunData,
-    bearing: str,
-    health: list[dict[str, dict[str, Any]]] | None = None,
-    machine: MachineConfig | None = None,
-) -> RunHistory:
-    """The tracker's history of one bearing over a run (its own health, or ``health``), with
-    equivalent ages where the ``machine`` has operating points."""
-    windows = run.health if health is None else health
-    hs = [h[bearing] for h in windows]
-    age = np.array([h["age_s"] for h in hs])
-    eq = None
-    if machine is not None and machine.health.operating_points:
-        rpm = [r for r, h in zip(run.rpm, windows, strict=True) if bearing in h]
-        eq = equivalent_ages(
-            age,
-            rpm,
-            [(float(n), float(p)) for n, p in machine.health.operating_points],
-            machine.health.load_life_exponent,
-        )
-    return RunHistory(
-        run.name,
-        age,
-        np.array([np.nan if h["health_index"] is None else h["health_index"] for h in hs]),
-        np.array([LEVEL[h["state"]] for h in hs]),
-        np.array([np.nan if h["onset_s"] is None else h["onset_s"] for h in hs]),
-        eq,
-    )
 
 
 def _fit(hists: Sequence[RunHistory], machine: MachineConfig, source: str | None) -> Priors:
@@ -260,6 +58,8 @@ def _fit(hists: Sequence[RunHistory], machine: MachineConfig, source: str | None
         source=source,
         operating_points=[(float(n), float(p)) for n, p in machine.health.operating_points],
         load_exponent=machine.health.load_life_exponent,
+        # a configured failure criterion is not learned: fitted priors keep the machine's
+        indicator_failure=health_priors(machine.health).indicator_failure,
     )
 
 
@@ -513,112 +313,3 @@ def priors_toml(priors: Priors) -> str:
         f'priors_source = "{d.source}"',
     ]
     return "\n".join(lines) + "\n"
-
-
-#: The grid of state settings the defaults were chosen from (docs/health.md): indicator sets,
-#: (watch, alarm) levels and confirmation windows; clear 30, hysteresis 0.7, baseline 100.
-TUNING_GRID: dict[str, tuple[Any, ...]] = {
-    "indicators": (
-        ("rms", "peak", "bpfo_envelope", "msb_se"),
-        ("rms", "peak", "bpfo_envelope", "msb_se", "kurtosis"),
-        ("rms", "peak"),
-        ("rms", "bpfo_envelope", "msb_se", "velocity_rms"),
-    ),
-    "levels": ((2.0, 4.0), (2.5, 5.0), (3.0, 6.0)),
-    "confirm": (3, 5),
-}
-#: Nuisance alarm episodes per 10 h allowed on the training runs (the goal).
-MAX_NUISANCE_PER_10H = 1.0
-#: Median leads closer than this (percentage points) are a tie, broken by fewer nuisances.
-LEAD_TIE_PCT = 1.0
-
-
-def _alarm_figures(
-    run: RunData, b: str, health: list[dict[str, dict[str, Any]]]
-) -> tuple[float | None, int, float]:
-    h = history(run, b, health)
-    on = h.level >= 2
-    _, frac = alarm_lead(on, h.age_s)
-    return (None if frac is None else 100.0 * frac), nuisance_episodes(on), run.hours
-
-
-def select_states(
-    figures: dict[Any, dict[str, tuple[float | None, int, float]]], names: Sequence[str]
-) -> Any:
-    """The setting with the largest median alarm lead over the runs ``names``, among those that
-    alarm on every run and make at most :data:`MAX_NUISANCE_PER_10H` nuisance episodes per
-    10 h; leads within :data:`LEAD_TIE_PCT` tie, broken by fewer nuisance episodes.
-
-    Returns None if no setting qualifies.
-    """
-    ok = []
-    for g, per in figures.items():
-        leads = [per[n][0] for n in names]
-        hours = sum(per[n][2] for n in names)
-        nuis = sum(per[n][1] for n in names)
-        if any(v is None for v in leads) or 10.0 * nuis / hours > MAX_NUISANCE_PER_10H:
-            continue
-        ok.append((float(np.median(leads)), nuis, g))
-    if not ok:
-        return None
-    top = max(m for m, _, _ in ok)
-    near = [(n, -m, g) for m, n, g in ok if m >= top - LEAD_TIE_PCT]
-    return min(near, key=lambda x: (x[0], x[1]))[2]
-
-
-def tune_states(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> dict[str, Any]:
-    """Leave-one-run-out choice of the state settings over :data:`TUNING_GRID`.
-
-    For each run, the setting is selected on the other runs (:func:`select_states`), frozen,
-    and the run is scored with it; the report gives the held-out figures and the setting the
-    rule picks on all the runs (the one to freeze as the default).
-    """
-    import itertools
-
-    figures: dict[Any, dict[str, tuple[float | None, int, float]]] = {}
-    for inds, (w, a), conf in itertools.product(*TUNING_GRID.values()):
-        cfg = machine.health.model_copy(
-            update={"indicators": list(inds), "watch": w, "alarm": a, "confirm": conf}
-        )
-        m = machine.model_copy(update={"health": cfg})
-        figures[(inds, w, a, conf)] = {}
-        for r in runs:
-            figures[(inds, w, a, conf)][r.name] = _alarm_figures(r, bearing, health_of(r, m, None))
-    names = [r.name for r in runs]
-    held = []
-    for r in runs:
-        g = select_states(figures, [n for n in names if n != r.name])
-        lead, nuis, hours = figures[g][r.name] if g is not None else (None, 0, r.hours)
-        held.append({"run": r.name, "selected": _setting(g), "lead_pct": lead,
-                     "nuisance_episodes": nuis, "hours": hours})  # fmt: skip
-    hours = sum(x["hours"] for x in held)
-    leads = [x["lead_pct"] for x in held]
-    best = select_states(figures, names)
-    return {
-        "protocol": "leave one run out: state settings selected on the other runs by the rule "
-        "(largest median alarm lead; every run alarms; <= 1 nuisance episode per 10 h; "
-        f"ties within {LEAD_TIE_PCT} point: fewer nuisance), frozen, scored on the run",
-        "held_out": held,
-        "held_out_median_lead_pct": float(np.median([v if v is not None else 0.0 for v in leads])),
-        "held_out_alarm_on_every_run": all(v is not None for v in leads),
-        "held_out_nuisance_per_10h": 10.0 * sum(x["nuisance_episodes"] for x in held) / hours,
-        "selected_on_all_runs": _setting(best),
-        "grid": [
-            {
-                **_setting(g),
-                "median_lead_pct": float(np.median([v[0] or 0.0 for v in per.values()])),
-                "nuisance_per_10h": 10.0
-                * sum(v[1] for v in per.values())
-                / sum(v[2] for v in per.values()),
-                "alarm_on_every_run": all(v[0] is not None for v in per.values()),
-            }
-            for g, per in figures.items()
-        ],
-    }
-
-
-def _setting(g: Any) -> dict[str, Any]:
-    if g is None:
-        return {}
-    inds, w, a, conf = g
-    return {"indicators": list(inds), "watch": w, "alarm": a, "confirm": conf}
