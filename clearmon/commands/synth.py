@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     if args.evaluate:
-        from simulator.evaluate import evaluate_dataset, format_table
+        from service.evaluation.table11 import evaluate_dataset, format_table
 
         try:
             res = evaluate_dataset(args.out, machine, tolerance=args.eval_tolerance)

@@ -16,8 +16,10 @@ Rooms:
 - :mod:`~service.evaluation.tuning`: :func:`tune_states`, the leave-one-run-out choice of the
   state settings over :data:`TUNING_GRID`.
 - :mod:`~service.evaluation.report`: the reports for people (``print_*``), written by the CLI.
-
-The synthesized run's Table 11 (``clearmon synth --evaluate``) is :mod:`simulator.evaluate`.
+- :mod:`~service.evaluation.table11`: a synthesized dataset's Table 11 (``clearmon synth
+  --evaluate``): monotonicity and correlation with the true clearance per indicator and bearing
+  (:func:`~service.evaluation.table11.evaluate_dataset`, re-exported by
+  :mod:`simulator.evaluate`).
 """
 
 from service.evaluation.clearance import clearance_report
