@@ -213,6 +213,11 @@ class LocalPostgres:
                 "-E",
                 "UTF8",
             )
+        if (self.data / "postmaster.pid").exists():  # left running by an interrupted run
+            try:
+                self._run("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
+            except subprocess.CalledProcessError:
+                pass
         opts = f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.base}"
         self._run(
             "pg_ctl", "-D", str(self.data), "-l", str(self.base / "log"), "-w", "-o", opts, "start"
