@@ -14,6 +14,7 @@ happens only when the cache is missing.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import pwd
@@ -340,6 +341,9 @@ def run(quick: bool = False, full: bool = False, duckdb: bool = True) -> dict[st
             return open_historian(f"sqlite:///{p}")
 
         stores.append(("sqlite", sqlite))
+        if duckdb and importlib.util.find_spec("duckdb") is None:
+            out["duckdb"] = {"skipped": "duckdb is not installed (pip install duckdb)"}
+            duckdb = False
         if duckdb:
 
             def duck(label: str, fresh: bool) -> SqlHistorian:
