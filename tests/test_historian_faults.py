@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from _historian_data import make_records
 from _postgres import PostgresServer, postgres_server
+from _util import wait_for
 
 from schemas.records import IndicatorRecord
 from service.historian.buffered import BufferedHistorianWriter
@@ -40,13 +41,6 @@ def stored_keys(url: str) -> set[tuple[str, int]]:
         return {(r[2], r[3]) for r in h.table_rows("records")}
 
 
-def wait_for(cond, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.02)
-
-
 def test_postgres_stopped_mid_write_and_restarted(
     pg: PostgresServer, records: list[IndicatorRecord]
 ) -> None:
@@ -63,7 +57,7 @@ def test_postgres_stopped_mid_write_and_restarted(
         for r in records[100:]:
             w.write([r])  # never blocks, never raises
         assert time.monotonic() - t0 < 0.5
-        wait_for(lambda: not w.status().ok)
+        assert wait_for(lambda: not w.status().ok, 20.0, step=0.02), w.status()
         st = w.status()
         assert st.queued == 200 and st.lost == 0 and st.failures >= 1 and st.error
         pg.start()
@@ -89,7 +83,7 @@ def test_postgres_down_longer_than_the_buffer(
             assert w.flush(20)
         pg.stop("fast")
         w.write(records[60:260])  # 200 records into a buffer of 50: the 150 oldest are lost
-        wait_for(lambda: w.status().failures >= 1)
+        assert wait_for(lambda: w.status().failures >= 1, 20.0, step=0.02), w.status()
         assert w.lost == 150 and w.status().queued == 50
         pg.start()
         assert w.flush(30)
@@ -106,7 +100,7 @@ def test_down_at_start_and_closed_while_down(records: list[IndicatorRecord]) -> 
         open_historian(url)
     w = BufferedHistorianWriter(lambda: open_historian(url), max_records=100, retry_s=0.05)
     w.write(records[:30])
-    wait_for(lambda: w.status().failures >= 1)
+    assert wait_for(lambda: w.status().failures >= 1, 20.0, step=0.02), w.status()
     assert not w.status().ok and "127.0.0.1" in (w.status().error or "")
     w.close(timeout_s=0.2)
     assert w.lost == 30 and w.status().queued == 0
@@ -122,7 +116,7 @@ def test_sqlite_locked_by_another_process(tmp_path: Path, records: list[Indicato
     try:
         other.execute("BEGIN IMMEDIATE")  # another writer holds the lock
         w.write(records[:100])
-        wait_for(lambda: w.status().failures >= 2)
+        assert wait_for(lambda: w.status().failures >= 2, 20.0, step=0.02), w.status()
         assert not w.status().ok and "locked" in (w.status().error or "")
         other.execute("COMMIT")
         assert w.flush(20) and w.status().ok and w.lost == 0
