@@ -173,6 +173,12 @@ class MonitorStatus(BaseModel):
     storage_ok: bool = True
     storage_error: str | None = None
     last_window_ns: int | None = None
+    #: The historian writer's state (all None when the monitor has no historian): whether
+    #: its last write worked, the error since, records waiting, records lost (queue full).
+    historian_ok: bool | None = None
+    historian_error: str | None = None
+    historian_queued: int | None = None
+    historian_lost: int | None = None
 
 
 class HealthReset(BaseModel):

@@ -78,6 +78,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "off by default: it refuses them (in a plain plant anyone on Zenoh can send one; in a "
         "secured plant only the API may)",
     )
+    parser.add_argument(
+        "--historian",
+        default=None,
+        metavar="URL",
+        help="also write every record to this historian (sqlite:///PATH or "
+        "postgresql://host/db; docs/historian.md), buffered: a historian that is down never "
+        "stops the monitor; the trend history is rebuilt from it at start",
+    )
     add_transport_arguments(parser)
 
 
@@ -85,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the monitor until SIGTERM/SIGINT."""
     from schemas.errors import ConfigError
     from schemas.machine import load_machine
+    from service.historian.errors import HistorianConfigError
+    from service.historian.url import check_url
     from service.monitor import MonitorSettings, default_monitor_id, run_monitor
 
     try:
@@ -92,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"clearmon monitor: {exc}", file=sys.stderr)
         return 2
+    if args.historian is not None:
+        try:
+            check_url(args.historian)
+        except HistorianConfigError as exc:
+            print(f"clearmon monitor: {exc}", file=sys.stderr)
+            return 2
     settings = MonitorSettings(
         monitor_id=args.monitor_id or default_monitor_id(),
         log_dir=args.log_dir,
@@ -103,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         queue_size=args.queue_size,
         history_max_points=args.history_max_points or None,
         allow_reset=args.allow_reset,
+        historian_url=args.historian,
     )
     if args.history_max_points < 0:
         print("clearmon monitor: --history-max-points must be >= 0", file=sys.stderr)

@@ -56,6 +56,11 @@ def readyz(client: ClientDep, settings: SettingsDep) -> JSONResponse:
         st = cached.status
         if now - cached.received <= settings.status_stale_s and not st.storage_ok:
             problems.append(f"{machine}/{monitor}: storage error: {st.storage_error or 'unknown'}")
+        if now - cached.received <= settings.status_stale_s and st.historian_ok is False:
+            problems.append(
+                f"{machine}/{monitor}: historian error: {st.historian_error or 'unknown'} "
+                f"({st.historian_queued or 0} record(s) queued, {st.historian_lost or 0} lost)"
+            )
     for info in infos:
         if info.data.get("storage_ok") is False:
             msg = f"{info.machine}/{info.monitor}: storage error: "
@@ -210,6 +215,17 @@ def render_metrics(client: MonitorClient) -> str:
     queue = _gauge("clearmon_monitor_queue_depth", "frames waiting for analysis", mm)
     lag = _gauge("clearmon_monitor_lag_seconds", "processing lag behind the stream", mm)
     storage = _gauge("clearmon_monitor_storage_ok", "1 while the monitor's storage works", mm)
+    hist_ok = _gauge(
+        "clearmon_monitor_historian_ok", "1 while the monitor's historian writes work", mm
+    )
+    hist_queued = _gauge(
+        "clearmon_monitor_historian_queued", "records waiting to be written to the historian", mm
+    )
+    hist_lost = CounterMetricFamily(
+        "clearmon_monitor_historian_lost_total",
+        "records the historian writer dropped (its queue was full)",
+        labels=mm,
+    )
     for machine, monitor in sorted(set(statuses) | alive):
         lab = [machine, monitor]
         up.add_metric(lab, float((machine, monitor) in alive))
@@ -227,8 +243,13 @@ def render_metrics(client: MonitorClient) -> str:
         queue.add_metric(lab, st.queue_depth)
         lag.add_metric(lab, st.lag_s)
         storage.add_metric(lab, float(st.storage_ok))
+        if st.historian_ok is not None:  # monitors with a historian
+            hist_ok.add_metric(lab, float(st.historian_ok))
+            hist_queued.add_metric(lab, st.historian_queued or 0)
+            hist_lost.add_metric(lab, st.historian_lost or 0)
     families: list[Metric] = [ind, start, state, index, *quantities.values()]
     families += [up, age, received, dropped, computed, skipped, queue, lag, storage]
+    families += [hist_ok, hist_queued, hist_lost]
     registry = CollectorRegistry(auto_describe=False)
     registry.register(_Snapshot(families))
     return generate_latest(registry).decode("utf-8")

@@ -68,6 +68,25 @@ def open_historian(url: str, resolutions_s: Sequence[int] | None = None) -> SqlH
     (60, 3600, 86400)
     >>> h.close()
     """
+    kind, path, timeout = _parse(url)
+    if kind == "sqlite":
+        return SqlHistorian(SqliteBackend(path, busy_timeout_s=timeout), resolutions_s)
+    return SqlHistorian(PostgresBackend(url), resolutions_s)
+
+
+def check_url(url: str) -> None:
+    """Check a historian URL without opening anything (what :func:`open_historian` refuses).
+
+    Raises
+    ------
+    HistorianConfigError
+        On an unsupported scheme, a malformed URL or an unknown option.
+    """
+    _parse(url)
+
+
+def _parse(url: str) -> tuple[str, str, float]:
+    """(``sqlite``, path, busy timeout) or (``postgresql``, url, 0)."""
     if not isinstance(url, str) or not url:
         raise HistorianConfigError("url", "must be a non-empty string", url)
     scheme = url.split(":", 1)[0].lower() if ":" in url else ""
@@ -97,11 +116,11 @@ def open_historian(url: str, resolutions_s: Sequence[int] | None = None) -> SqlH
                 timeout = -1.0
             if not timeout >= 0:
                 raise HistorianConfigError("busy_timeout_s", "must be a number >= 0 (s)", raw)
-        return SqlHistorian(SqliteBackend(path, busy_timeout_s=timeout), resolutions_s)
+        return "sqlite", path, timeout
     try:
         import psycopg.conninfo
 
         psycopg.conninfo.conninfo_to_dict(url)
     except psycopg.ProgrammingError as exc:
         raise HistorianConfigError("url", f"not a valid PostgreSQL URL: {exc}") from None
-    return SqlHistorian(PostgresBackend(url), resolutions_s)
+    return "postgresql", url, 0.0

@@ -36,6 +36,8 @@ from schemas.records import (
 )
 from schemas.version import software_version
 from service.health import META_HEALTH, META_HEALTH_RESET
+from service.historian.buffered import BufferedHistorianWriter
+from service.historian.url import open_historian
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.monitor.core import MonitorCore
 from service.monitor.evidence import EvidenceKeeper
@@ -113,6 +115,8 @@ class Monitor:
         self._stopped = False
         self._drain_deadline = 0.0
         self._storage_error: str | None = None
+        #: The historian writer (``settings.historian_url``), None without a historian.
+        self.historian: BufferedHistorianWriter | None = None
         #: Monotonic time of the first frame received (None before), for benchmarks.
         self.first_frame_at: float | None = None
         #: Monotonic time the worker last finished a frame.
@@ -153,10 +157,16 @@ class Monitor:
             extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
         )
         self.core.on_reset = self._log_reset
+        if s.historian_url is not None:
+            url = s.historian_url
+            self.historian = BufferedHistorianWriter(
+                lambda: open_historian(url), max_records=s.historian_max_records
+            )
         try:
             node = Node(self.transport)
         except BaseException:  # interrupted while waiting for a router, or cannot connect
             self._storage.close()
+            self._close_historian()
             raise
         self._node = node
         try:
@@ -176,6 +186,7 @@ class Monitor:
             self._stop.set()
             node.close()
             self._storage.close()
+            self._close_historian()
             raise
         log.info(
             "monitor %s watching %s on %s (log dir %s)",
@@ -204,9 +215,22 @@ class Monitor:
             self._storage.close()
         except Exception as exc:
             log.error("closing the MCAP logs failed: %s", exc)
+        self._close_historian()
         if self._node is not None:
             self._node.close()
         log.info("monitor %s stopped: %s", self.settings.monitor_id, self._counter_line())
+
+    def _close_historian(self) -> None:
+        """Write what the historian writer holds (up to ``historian_close_s``), then close it."""
+        w = self.historian
+        if w is None:
+            return
+        try:
+            w.close(self.settings.historian_close_s)
+        except Exception as exc:  # closing must never fail the stop
+            log.error("closing the historian writer failed: %s", exc)
+        st = w.status()
+        log.info("historian: %d record(s) written, %d lost", st.written, st.lost)
 
     # -- callback (Zenoh thread): no work here
     def _on_frame(self, key: str, payload: bytes) -> None:
@@ -272,6 +296,11 @@ class Monitor:
                     pub.put(rec.model_dump_json().encode())
                 except Exception:
                     log.warning("publishing a record failed", exc_info=True)
+        if self.historian is not None and records:
+            try:  # queued, never blocking on the database
+                self.historian.write(records)
+            except Exception as exc:
+                log.error("historian writer: %s", exc)
 
     def _write_evidence(self) -> None:
         for ev in self.evidence.drain():
@@ -299,7 +328,15 @@ class Monitor:
             f"skipped {c['windows_skipped']} gaps {c['gaps']} missing {c['frames_missing']} "
             f"queue {self._queue.qsize()} lag {self._lag_s:.3f}s "
             f"history {self.history.count()} storage {'ok' if self.storage_ok else 'ERROR'}"
+            + self._historian_line()
         )
+
+    def _historian_line(self) -> str:
+        if self.historian is None:
+            return ""
+        st = self.historian.status()
+        state = "ok" if st.ok else "ERROR"
+        return f" historian {state} queued {st.queued} written {st.written} lost {st.lost}"
 
     def _problem(self, reason: str, msg: str) -> None:
         with self._logged_lock:
@@ -318,6 +355,15 @@ class Monitor:
         """The current status (what is published on the status key)."""
         c = self.core.counters.snapshot()
         err = getattr(self._storage, "error", None) or self._storage_error
+        hist: dict[str, Any] = {}
+        if self.historian is not None:
+            hs = self.historian.status()
+            hist = {
+                "historian_ok": hs.ok,
+                "historian_error": hs.error[:500] if hs.error else None,
+                "historian_queued": hs.queued,
+                "historian_lost": hs.lost,
+            }
         return MonitorStatus(
             monitor=self.settings.monitor_id,
             machine=self.machine.machine,
@@ -334,6 +380,7 @@ class Monitor:
             storage_ok=self.storage_ok,
             storage_error=err,
             last_window_ns=c["last_window_ns"],
+            **hist,
         )
 
     def _publish_status(self) -> None:

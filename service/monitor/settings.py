@@ -64,6 +64,15 @@ class MonitorSettings:
         403. Zenoh tells a queryable nothing authenticated about the querier, so in a plain
         plant anyone on Zenoh could reset a bearing of a monitor that allows it; in a secured
         plant the access control lets only the API send resets.
+    historian_url : str, optional
+        Historian (``sqlite:///PATH`` or ``postgresql://...``, ``docs/historian.md``) that
+        receives every record through a :class:`~service.historian.buffered.BufferedHistorianWriter`
+        and from which the trend history is rebuilt at start; None (default): no historian.
+    historian_close_s : float
+        Longest wait at shutdown for the historian's queue to be written (s).
+    historian_max_records : int
+        Most records waiting for the historian; beyond it the oldest are dropped and counted
+        (``MonitorStatus.historian_lost``).
     """
 
     monitor_id: str = "monitor"
@@ -82,6 +91,9 @@ class MonitorSettings:
     load_history: bool = True
     compute_indicators: bool = True
     allow_reset: bool = False
+    historian_url: str | None = None
+    historian_close_s: float = 10.0
+    historian_max_records: int = 100_000
 
     def frames_key(self, machine: str) -> str:
         """Key expression of the subscription."""

@@ -1,0 +1,154 @@
+"""A real monitor on loopback Zenoh writing to a historian (``--historian``): every record it
+computes is stored; a historian that is down never stops it, and it says so in its status,
+in ``/readyz`` and in ``/metrics``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from _fixtures import MACHINE, gear_signal
+from _util import clearmon, free_port, wait_for
+from conftest_api import loopback_config
+from fastapi.testclient import TestClient
+
+from dashboard_api import build_settings, create_app
+from dashboard_api.zenoh_client import MonitorClient
+from schemas import keys
+from schemas.frames import encode_frame
+from schemas.records import IndicatorRecord
+from service import monitor as monitor_mod
+from service import zenoh_io
+from service.historian.url import open_historian
+
+FS = 5120.0
+T0 = 1_700_000_000_000_000_000
+
+
+def frames(seconds: float, t0: int = T0, seq0: int = 0) -> list[bytes]:
+    """Frames of 512 samples of the synthetic gearbox signal, from ``t0``."""
+    x = gear_signal(int(seconds * FS), FS)
+    return [
+        encode_frame(
+            "stream-rig",
+            "acc1",
+            seq0 + k,
+            t0 + round(lo / FS * 1e9),
+            FS,
+            x[lo : lo + 512],
+            unit="g",
+        )
+        for k, lo in enumerate(range(0, x.size, 512))
+    ]
+
+
+def feed(port: int, raws: list[bytes]) -> None:
+    """Publish frames to the monitor listening on ``port``."""
+    with zenoh_io.open_node(zenoh_io.loopback_options(port, serve=False)) as feeder:
+        pub = feeder.publisher(keys.frames("stream-rig", "acc1"))
+        assert wait_for(lambda: pub.matching)
+        for raw in raws:
+            pub.put(raw)
+
+
+def key(r: IndicatorRecord) -> tuple[str, str, int]:
+    return (r.bearing, r.sensor, r.window_start_ns)
+
+
+def test_monitor_writes_every_record_to_sqlite(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(
+        monitor_id="h1", status_interval_s=0.3, historian_url=url
+    )
+    emitted: list[IndicatorRecord] = []
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+        inner = mon._emit
+
+        def spy(records: list[IndicatorRecord]) -> None:
+            emitted.extend(records)
+            inner(records)
+
+        mon._emit = spy  # type: ignore[method-assign]
+        feed(port, frames(2.5))
+        assert wait_for(lambda: mon.core.counters.windows_computed == 4)
+        assert mon.historian is not None
+        assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 8)
+        st = mon.status()
+        assert (st.historian_ok, st.historian_error, st.historian_lost) == (True, None, 0)
+        assert st.historian_queued == 0
+    assert len(emitted) == 8  # 4 windows x 2 bearings x 1 sensor
+    h = open_historian(url)
+    try:
+        stored = sorted(h.records("stream-rig"), key=key)
+    finally:
+        h.close()
+    assert [r.model_dump() for r in stored] == [r.model_dump() for r in sorted(emitted, key=key)]
+
+
+def test_monitor_without_historian_reports_none() -> None:
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(monitor_id="h0", status_interval_s=0.3)
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+        st = mon.status()
+        assert mon.historian is None
+        assert (st.historian_ok, st.historian_error, st.historian_lost) == (None, None, None)
+
+
+def test_historian_down_never_stops_the_monitor() -> None:
+    """A PostgreSQL URL whose server is not there: windows are computed all the same, the
+    status says the historian fails, the 8 records overflow a queue of 3 (5 lost), and the API
+    lists it as a problem of ``/readyz`` and exports the loss."""
+    dead = free_port()
+    url = f"postgresql://clearmon@127.0.0.1:{dead}/clearmon?connect_timeout=2"
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(
+        monitor_id="hd",
+        status_interval_s=0.3,
+        historian_url=url,
+        historian_max_records=3,
+        historian_close_s=0.5,
+    )
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+        feed(port, frames(2.5))
+        assert wait_for(lambda: mon.core.counters.windows_computed == 4)
+        assert wait_for(lambda: mon.status().historian_lost == 5)
+        st = mon.status()
+        assert st.historian_ok is False
+        assert st.historian_error is not None and "Unavailable" in st.historian_error
+        assert st.historian_queued == 3
+        assert st.storage_ok is True
+        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
+        try:
+            assert wait_for(
+                lambda: any(c.status.historian_lost == 5 for c in client.statuses().values())
+            )
+            api = TestClient(create_app(build_settings(), client), base_url="http://127.0.0.1")
+            r = api.get("/readyz")
+            assert r.status_code == 503
+            (problem,) = r.json()["problems"]
+            assert problem.startswith("stream-rig/hd: historian error: HistorianUnavailable")
+            assert problem.endswith("(3 record(s) queued, 5 lost)")
+            text = api.get("/metrics").text
+            lab = '{machine="stream-rig",monitor="hd"}'
+            assert f"clearmon_monitor_historian_lost_total{lab} 5" in text
+            assert f"clearmon_monitor_historian_ok{lab} 0" in text
+            assert f"clearmon_monitor_windows_computed_total{lab} 4" in text
+        finally:
+            client.close()
+    # closed while down: the 3 still queued are lost too
+    assert mon.historian is not None and mon.historian.status().lost == 8
+
+
+def test_cli_refuses_a_bad_historian_url(tmp_path: Path) -> None:
+    proc = clearmon(
+        "monitor",
+        "--machine",
+        "paper-spur",
+        "--log-dir",
+        str(tmp_path),
+        "--historian",
+        "mysql://db/x",
+    )
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "historian url: scheme must be one of sqlite://, postgresql://, postgres://" in out
