@@ -14,6 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from dashboard_api.cache import ResponseCache
 from dashboard_api.deps import require_token
 from dashboard_api.errors import ApiError
+from dashboard_api.historian import HistorianHolder
 from dashboard_api.models import READ_BODIES
 from dashboard_api.routes import (
     alarms,
@@ -97,6 +98,8 @@ def create_app(
             for c in owned:
                 c.close()
             owned.clear()
+            if app.state.historian is not None:
+                app.state.historian.close()
 
     app = FastAPI(
         title="clearmon API",
@@ -110,6 +113,9 @@ def create_app(
     app.state.settings = settings
     app.state.client = client
     app.state.cache = ResponseCache(settings.cache_s)
+    app.state.historian = (
+        HistorianHolder(settings.historian_url) if settings.historian_url is not None else None
+    )
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:

@@ -228,6 +228,15 @@ class PointOut(BaseModel):
     value: float | None
 
 
+class TrendPointOut(PointOut):
+    """A trend point; from a historian also its bucket's minimum, maximum and window count
+    (``value`` is then the bucket's mean; a raw window has count 1 and min = max = value)."""
+
+    min: float | None = Field(default=None, description="bucket minimum (historian only)")
+    max: float | None = Field(default=None, description="bucket maximum (historian only)")
+    count: int | None = Field(default=None, description="windows in the bucket (historian only)")
+
+
 class TrendPage(BaseModel):
     """One page of a trend, oldest first."""
 
@@ -247,7 +256,7 @@ class TrendPage(BaseModel):
     machine: str
     bearing: str
     indicator: str
-    points: list[PointOut]
+    points: list[TrendPointOut]
     total: int = Field(description="points in the time range, over all pages")
     next: str | None = Field(description="cursor of the next page (pass as ?cursor=), or null")
     sensor: str | None = Field(
@@ -255,6 +264,14 @@ class TrendPage(BaseModel):
     )
     sensors: list[str] = Field(
         default_factory=list, description="sensors with a series of this bearing"
+    )
+    resolution_s: int | None = Field(
+        default=None,
+        description="served by the historian (`clearmon api --historian`): 0 for raw windows, "
+        "else the rollup's bucket length (s); null when served by the monitors",
+    )
+    max_points: int | None = Field(
+        default=None, description="the point budget the historian answer was chosen for"
     )
 
 

@@ -75,6 +75,9 @@ class Settings(BaseModel):
     #: Longest time (s) a bearing's trend/health answer is served again while no new record
     #: of the bearing arrives (see :mod:`dashboard_api.cache`); 0 turns the cache off.
     cache_s: float = Field(default=2.0, ge=0, le=3600)
+    #: Historian the trend routes read (``sqlite:///PATH`` or ``postgresql://...``,
+    #: ``docs/historian.md``); None: trends come from the monitors' memory.
+    historian_url: str | None = Field(default=None, min_length=1, max_length=2000)
 
     @model_validator(mode="after")
     def _pages(self) -> Settings:

@@ -4,8 +4,11 @@ in ``/readyz`` and in ``/metrics``."""
 
 from __future__ import annotations
 
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
+import numpy as np
+import pytest
 from _fixtures import MACHINE, gear_signal
 from _util import clearmon, free_port, wait_for
 from conftest_api import loopback_config
@@ -152,3 +155,108 @@ def test_cli_refuses_a_bad_historian_url(tmp_path: Path) -> None:
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert "historian url: scheme must be one of sqlite://, postgresql://, postgres://" in out
+
+
+def _ns(iso: str) -> int:
+    dt = datetime.fromisoformat(iso.replace("Z", "+00:00"))
+    return (dt - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
+
+
+def test_api_trend_from_the_historian_a_monitor_writes(tmp_path: Path) -> None:
+    """The monitor writes into an SQLite historian of 1 s and 2 s rollups; the API over it
+    serves the whole range raw (equal to the records the monitor computed), and within a
+    small ``max_points`` the 2 s rollup, equal to numpy's min/mean/max/count per bucket."""
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    open_historian(url, resolutions_s=(1, 2)).close()  # resolutions fixed at creation
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(
+        monitor_id="ha", status_interval_s=0.3, historian_url=url
+    )
+    emitted: list[IndicatorRecord] = []
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+        inner = mon._emit
+
+        def spy(records: list[IndicatorRecord]) -> None:
+            emitted.extend(records)
+            inner(records)
+
+        mon._emit = spy  # type: ignore[method-assign]
+        feed(port, frames(10.0))
+        assert wait_for(lambda: mon.core.counters.windows_computed == 19)
+        assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 38)
+        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
+        try:
+            assert wait_for(lambda: client.monitor_infos("stream-rig"))
+            app = create_app(build_settings(historian_url=url, cache_s=0), client)
+            with TestClient(app, base_url="http://127.0.0.1") as api:
+                base = "/api/machines/stream-rig/bearings/B1/trend"
+                recs = sorted((r for r in emitted if r.bearing == "B1"), key=key)
+                assert len(recs) == 19
+                t = api.get(base, params={"indicator": "rms"}).json()
+                assert t["resolution_s"] == 0 and t["total"] == 19 and t["next"] is None
+                assert [_ns(p["time"]) for p in t["points"]] == [r.window_start_ns for r in recs]
+                assert [p["value"] for p in t["points"]] == [r.indicators.rms for r in recs]
+                assert all(p["count"] == 1 for p in t["points"])
+                assert t["sensor"] == "acc1"
+                # the same through the monitor (no historian): the same values
+                plain = TestClient(
+                    create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1"
+                )
+                m = plain.get(base, params={"indicator": "rms"}).json()
+                assert "resolution_s" not in m
+                assert [p["value"] for p in m["points"]] == [p["value"] for p in t["points"]]
+
+                t_ns = np.array([r.window_start_ns for r in recs])
+                v = np.array([r.indicators.rms for r in recs])
+                n1 = np.unique(t_ns // 1_000_000_000).size
+                b2 = t_ns // 2_000_000_000
+                assert np.unique(b2).size < n1 - 1
+                t = api.get(base, params={"indicator": "rms", "max_points": n1 - 1}).json()
+                assert t["resolution_s"] == 2 and t["max_points"] == n1 - 1
+                got = [
+                    (
+                        _ns(p["time"]),
+                        p["min"],
+                        p["value"],
+                        p["max"],
+                        p["count"],
+                    )
+                    for p in t["points"]
+                ]
+                want = [
+                    (
+                        int(b) * 2_000_000_000,
+                        v[b2 == b].min(),
+                        v[b2 == b].mean(),
+                        v[b2 == b].max(),
+                        int((b2 == b).sum()),
+                    )
+                    for b in np.unique(b2)
+                ]
+                assert len(got) == len(want) == np.unique(b2).size
+                for g, w in zip(got, want, strict=True):
+                    assert g[0] == w[0] and g[4] == w[4]
+                    assert g[1] == w[1] and g[3] == w[3]
+                    assert g[2] == pytest.approx(w[2], rel=1e-12)
+                # a health series too: one per bearing
+                hi = api.get(base, params={"indicator": "health_index"}).json()
+                assert hi["resolution_s"] == 0 and hi["sensor"] is None and hi["total"] == 19
+        finally:
+            client.close()
+
+
+def test_api_trend_historian_down_is_503() -> None:
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(monitor_id="hx", status_interval_s=0.3)
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings):
+        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
+        try:
+            assert wait_for(lambda: client.monitor_infos("stream-rig"))
+            dead = f"postgresql://clearmon@127.0.0.1:{free_port()}/x?connect_timeout=2"
+            app = create_app(build_settings(historian_url=dead), client)
+            with TestClient(app, base_url="http://127.0.0.1") as api:
+                r = api.get("/api/machines/stream-rig/bearings/B1/trend")
+                assert r.status_code == 503
+                assert r.json()["detail"].startswith("historian unavailable:")
+        finally:
+            client.close()

@@ -77,6 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tls-key", default=None, metavar="FILE", help="private key of --tls-cert (PEM)"
     )
+    parser.add_argument(
+        "--historian",
+        default=None,
+        metavar="URL",
+        help="read trends from this historian (sqlite:///PATH or postgresql://host/db; "
+        "docs/historian.md): any range, rolled up to ?max_points= with min/mean/max per bucket",
+    )
     add_transport_arguments(parser)
 
 
@@ -158,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
 
     from dashboard_api.errors import InsecureBindError
     from dashboard_api.settings import build_settings
+    from service.historian.errors import HistorianConfigError
+    from service.historian.url import check_url
 
     token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
     if (args.tls_cert is None) != (args.tls_key is None):
@@ -170,6 +179,12 @@ def run(args: argparse.Namespace) -> int:
                 log.error("cannot read %s", f)
                 return 2
         tls = (args.tls_cert, args.tls_key)
+    if args.historian is not None:
+        try:
+            check_url(args.historian)
+        except HistorianConfigError as exc:
+            log.error("%s", exc)
+            return 2
     try:
         settings = build_settings(
             host=args.host,
@@ -181,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
             allowed_hosts=tuple(args.allowed_host),
             max_body_bytes=args.max_body_bytes,
             tls=tls is not None,
+            historian_url=args.historian,
         )
         return serve(settings, transport_options(args, serve=False), tls)
     except InsecureBindError as exc:

@@ -10,7 +10,8 @@ from pydantic import ConfigDict, Field
 
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
-from dashboard_api.errors import BadParameter
+from dashboard_api.errors import BadParameter, Unavailable
+from dashboard_api.historian import HistorianHolder
 from dashboard_api.models import (
     CellOut,
     ComparisonOut,
@@ -28,6 +29,8 @@ from dashboard_api.zenoh_client import MonitorClient
 from schemas.ids import PART_ID_PATTERN
 from schemas.records import HEALTH_CODED_SERIES, HEALTH_SERIES
 from service.dsp.trend import PAPER_INSTANTS
+from service.historian.errors import HistorianConfigError, HistorianUnavailable
+from service.historian.model import SERIES as HISTORIAN_SERIES
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
 
@@ -148,6 +151,16 @@ async def get_trend(
             "first sensor of the bearing)",
         ),
     ] = None,
+    max_points: Annotated[
+        int | None,
+        Query(
+            ge=1,
+            le=HARD_MAX_PAGE,
+            description="with a historian (`clearmon api --historian`): the point budget; "
+            "raw windows when they fit, else the finest rollup that does (default: the page "
+            "size)",
+        ),
+    ] = None,
 ) -> Response:
     """Points of ``indicator`` with window start in ``[start, end)``, oldest first.
 
@@ -159,13 +172,31 @@ async def get_trend(
     hold at most ``limit`` points (default 1000, at most 5000); ``next`` is the cursor of the
     following page, ``null`` on the last one. When both ends are given the range is at most
     ``max_range_days`` (default 3660 days).
+
+    With a historian (``clearmon api --historian URL``) a request without ``cursor`` is
+    answered from it, over any range: the raw windows when they fit ``max_points`` (default
+    the page size), else the rollup of the finest resolution that fits, each point the
+    bucket's mean with its ``min``, ``max`` and ``count``; ``resolution_s`` says what was
+    served (0: raw windows). The coded series and paging (``cursor``) stay the monitors'.
     """
+    holder: HistorianHolder | None = request.app.state.historian
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine, bearing),
         lambda: _trend(
-            client, settings, machine, bearing, indicator, start, end, limit, cursor, sensor
+            client,
+            settings,
+            machine,
+            bearing,
+            indicator,
+            start,
+            end,
+            limit,
+            cursor,
+            sensor,
+            holder=holder,
+            max_points=max_points,
         ),
     )
 
@@ -181,6 +212,8 @@ def _trend(
     limit: int | None,
     cursor: str | None,
     sensor: str | None = None,
+    holder: HistorianHolder | None = None,
+    max_points: int | None = None,
 ) -> Response:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
@@ -202,6 +235,11 @@ def _trend(
         if end_ns - start_ns > settings.max_range_days * 86400e9:
             raise BadParameter(f"time range longer than {settings.max_range_days:g} days")
     size = min(limit or settings.default_page, settings.max_page)
+    if holder is not None and cursor is None and indicator in HISTORIAN_SERIES:
+        budget = min(max_points or size, settings.max_page)
+        return _historian_trend(
+            holder, machine, bearing, indicator, start_ns, end_ns, budget, sensor, per_bearing
+        )
     offset = int(cursor) if cursor is not None else 0
     rep = trend_page(client, machine, bearing, indicator, start_ns, end_ns, size, offset, sensor)
     points = rep.points[:size]
@@ -221,6 +259,51 @@ def _trend(
             "next": str(after) if points and after < rep.total else None,
             "sensor": None if per_bearing else rep.sensor,
             "sensors": rep.sensors,
+        }
+    )
+
+
+def _historian_trend(
+    holder: HistorianHolder,
+    machine: str,
+    bearing: str,
+    indicator: str,
+    start_ns: int | None,
+    end_ns: int | None,
+    budget: int,
+    sensor: str | None,
+    per_bearing: bool,
+) -> Response:
+    """A trend answer from the historian: raw windows within ``budget``, else a rollup."""
+    h = holder.get()
+    try:
+        tr = h.trend(machine, bearing, indicator, start_ns, end_ns, budget, sensor)
+    except HistorianUnavailable as exc:
+        raise Unavailable(f"historian unavailable: {exc}"[:2000]) from None
+    except HistorianConfigError as exc:
+        raise BadParameter(str(exc)) from None
+    pts = tr.points
+    return json_response(
+        {
+            "machine": machine,
+            "bearing": bearing,
+            "indicator": indicator,
+            "points": [
+                {
+                    "time": t,
+                    "value": finite(p.mean),
+                    "min": finite(p.min),
+                    "max": finite(p.max),
+                    "count": p.count,
+                }
+                for t, p in zip(iso_times([p.t_ns for p in pts]), pts, strict=True)
+            ],
+            "total": len(pts),
+            "next": None,
+            "sensor": None if per_bearing else tr.sensor,
+            "sensors": list(tr.sensors),
+            "resolution_s": tr.resolution_s,
+            "max_points": budget,
         }
     )
 
