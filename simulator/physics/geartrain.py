@@ -44,7 +44,7 @@ from simulator.physics.bearing_contact import (
     contact_damping,
 )
 from simulator.physics.errors import IntegrationError, InvalidParameterError
-from simulator.physics.mesh_stiffness import mesh_stiffness_table
+from simulator.physics.mesh_stiffness import mesh_stiffness_table, table_at
 from simulator.physics.model import _bearing_guess, mesh_damping
 from simulator.physics.params import (
     BearingParams,
@@ -275,22 +275,6 @@ def _pack(
 
 
 @numba.njit(cache=True)
-def _table_at(t, w, tables, off, n):
-    pos = (w * t / (2.0 * np.pi)) % 1.0 * n
-    i1 = int(pos)
-    if i1 >= n:
-        i1 = n - 1
-    u = pos - i1
-    i0 = i1 - 1 if i1 > 0 else n - 1
-    i2 = i1 + 1 if i1 + 1 < n else 0
-    i3 = i2 + 1 if i2 + 1 < n else 0
-    y0, y1, y2, y3 = tables[off + i0], tables[off + i1], tables[off + i2], tables[off + i3]
-    return y1 + 0.5 * u * (
-        y2 - y0 + u * (2.0 * y0 - 5.0 * y1 + 4.0 * y2 - y3 + u * (3.0 * (y1 - y2) + y3 - y0))
-    )
-
-
-@numba.njit(cache=True)
 def train_rhs(t, y, shaft_m, shaft_j, shaft_t, gk, gc, st_i, st_f, st_off, tables,
               b_i, b_f, cosf, dy, fmesh):  # fmt: skip
     """Time derivative of the train's state (compiled); mesh forces into ``fmesh``."""
@@ -311,7 +295,7 @@ def train_rhs(t, y, shaft_m, shaft_j, shaft_t, gk, gc, st_i, st_f, st_off, table
         sa = st_f[g, 1]
         ra = st_f[g, 2]
         rb = st_f[g, 3]
-        km = _table_at(t, st_f[g, 5], tables, st_off[g], int(st_f[g, 6]))
+        km = table_at(t, st_f[g, 5], tables, st_off[g], int(st_f[g, 6]))
         ia = 3 * a
         ib = 3 * b
         dlt = (y[ib] - y[ia]) * ca + (y[ia + 1] - y[ib + 1]) * sa + ra * y[ia + 2] - rb * y[ib + 2]

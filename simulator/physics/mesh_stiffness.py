@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from simulator.physics.params import GearParams, SpallParams
@@ -56,6 +57,7 @@ __all__ = [
     "mesh_geometry",
     "mesh_stiffness_table",
     "pair_stiffness",
+    "table_at",
 ]
 
 #: Sainsot et al. (2004) Table 1: rows L*, M*, P*, Q*; columns A..F of
@@ -504,4 +506,25 @@ def mesh_stiffness_table(
         single_pair_n_m=float(healthy[~double].mean()),
         double_pair_n_m=float(healthy[double].mean()),
         mean_n_m=float(k_total.mean()),
+    )
+
+
+@numba.njit(cache=True)
+def table_at(t, w, tables, off, n):
+    """TVMS at time ``t`` (N/m): periodic Catmull-Rom (C1) interpolation of a table.
+
+    The table is the ``n`` values ``tables[off:off + n]`` over one mesh period of a pinion
+    turning at ``w`` (rad/s); several stages' tables may share one array (``off`` apart).
+    """
+    pos = (w * t / (2.0 * np.pi)) % 1.0 * n
+    i1 = int(pos)
+    if i1 >= n:
+        i1 = n - 1
+    u = pos - i1
+    i0 = i1 - 1 if i1 > 0 else n - 1
+    i2 = i1 + 1 if i1 + 1 < n else 0
+    i3 = i2 + 1 if i2 + 1 < n else 0
+    y0, y1, y2, y3 = tables[off + i0], tables[off + i1], tables[off + i2], tables[off + i3]
+    return y1 + 0.5 * u * (
+        y2 - y0 + u * (2.0 * y0 - 5.0 * y1 + 4.0 * y2 - y3 + u * (3.0 * (y1 - y2) + y3 - y0))
     )

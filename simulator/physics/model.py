@@ -61,7 +61,7 @@ from simulator.physics.bearing_contact import (
     bearing_frequencies,
     contact_damping,
 )
-from simulator.physics.mesh_stiffness import MeshStiffnessTable, mesh_stiffness_table
+from simulator.physics.mesh_stiffness import MeshStiffnessTable, mesh_stiffness_table, table_at
 from simulator.physics.params import GearboxParams
 
 __all__ = [
@@ -193,19 +193,7 @@ def build_model(
 @numba.njit(cache=True)
 def mesh_stiffness_at(t, p, k_table):
     """TVMS at time ``t`` (N/m): periodic Catmull-Rom (C1) interpolation of the table."""
-    n = k_table.size
-    pos = (p[_WP] * t / (2.0 * np.pi)) % 1.0 * n
-    i1 = int(pos)
-    if i1 >= n:
-        i1 = n - 1
-    u = pos - i1
-    i0 = i1 - 1 if i1 > 0 else n - 1
-    i2 = i1 + 1 if i1 + 1 < n else 0
-    i3 = i2 + 1 if i2 + 1 < n else 0
-    y0, y1, y2, y3 = k_table[i0], k_table[i1], k_table[i2], k_table[i3]
-    return y1 + 0.5 * u * (
-        y2 - y0 + u * (2.0 * y0 - 5.0 * y1 + 4.0 * y2 - y3 + u * (3.0 * (y1 - y2) + y3 - y0))
-    )
+    return table_at(t, p[_WP], k_table, 0, k_table.size)
 
 
 @numba.njit(cache=True)
