@@ -4,6 +4,7 @@ in ``/readyz`` and in ``/metrics``."""
 
 from __future__ import annotations
 
+import logging
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from schemas.records import IndicatorRecord
 from service import monitor as monitor_mod
 from service import zenoh_io
 from service.historian.url import open_historian
+from service.history import parse_trend_query
 
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000
@@ -260,3 +262,37 @@ def test_api_trend_historian_down_is_503() -> None:
                 assert r.json()["detail"].startswith("historian unavailable:")
         finally:
             client.close()
+
+
+def test_restart_rebuilds_the_history_from_the_historian(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A monitor that logged 19 windows to MCAP and to a historian, restarted: with the
+    historian its trend history is read from it, and equals the one read from the logs."""
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    logs = tmp_path / "logs"
+    port = free_port()
+    s = monitor_mod.MonitorSettings(
+        monitor_id="hr", status_interval_s=0.3, log_dir=logs, historian_url=url
+    )
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), s) as mon:
+        feed(port, frames(10.0))
+        assert wait_for(lambda: mon.core.counters.windows_computed == 19)
+    answers = {}
+    caplog.set_level(logging.INFO, logger="service.monitor.node")
+    for name, url_or_none in (("historian", url), ("logs", None)):
+        s2 = monitor_mod.MonitorSettings(monitor_id="hr", log_dir=logs, historian_url=url_or_none)
+        with monitor_mod.Monitor(
+            MACHINE, zenoh_io.loopback_options(free_port(), serve=True), s2
+        ) as again:
+            q = parse_trend_query({"indicator": "rms", "limit": "100"})
+            answers[name] = [
+                (again.history.count(b.id), again.history.query_json(b.id, q))
+                for b in MACHINE.bearings
+            ]
+            assert again.core.health.header_metadata()  # health resumed from the logs
+    assert [n for n, _ in answers["historian"]] == [19, 19]
+    assert answers["historian"] == answers["logs"]
+    text = caplog.text
+    assert "trend history rebuilt from the historian: 38 records (38 new)" in text
+    assert text.count(f"trend history rebuilt from {logs}: 38 records (38 new)") == 1

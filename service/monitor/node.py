@@ -44,6 +44,7 @@ from service.monitor.evidence import EvidenceKeeper
 from service.monitor.persistence import (
     NullStorage,
     Storage,
+    load_historian_history,
     load_logged_history,
     open_storage,
     resume_health,
@@ -134,7 +135,20 @@ class Monitor:
         """Rebuild history, open logs and the Zenoh node, declare everything, start the worker."""
         s, m = self.settings, self.machine
         self._params = self.core.params()
-        if s.log_dir is not None and s.load_history:
+        from_historian = False
+        if s.historian_url is not None and s.load_history:
+            t0 = time.monotonic()
+            got = load_historian_history(s.historian_url, m, s.history_max_points)
+            if got is not None:
+                from_historian = True
+                n = self.history.extend(got)
+                log.info(
+                    "trend history rebuilt from the historian: %d records (%d new) in %.2f s",
+                    len(got),
+                    n,
+                    time.monotonic() - t0,
+                )
+        if s.log_dir is not None and s.load_history and not from_historian:
             t0 = time.monotonic()
             recs = load_logged_history(s.log_dir, m.machine)
             n = self.history.extend(recs)

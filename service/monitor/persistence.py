@@ -19,7 +19,9 @@ from schemas.frames import Frame
 from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
 from service.health import MachineHealth, health_from_metadata
+from service.historian.url import open_historian
 from service.monitor.settings import MonitorSettings
+from service.storage.layout import holds_records
 from service.storage.logger import McapLogger
 from service.storage.reader import iter_records, load_history, read_metadata
 
@@ -104,7 +106,8 @@ def resume_health(log_dir: Path, machine: MachineConfig) -> MachineHealth | None
     mdir = Path(log_dir) / machine.machine
     if not mdir.is_dir():
         return None
-    for path in sorted(mdir.glob("*.mcap"), reverse=True):
+    # frames files carry no health state: only record files (and the earlier layout's)
+    for path in sorted((q for q in mdir.glob("*.mcap") if holds_records(q.name)), reverse=True):
         try:
             mh = health_from_metadata(machine, read_metadata(path))
         except ValueError as exc:
@@ -123,6 +126,48 @@ def resume_health(log_dir: Path, machine: MachineConfig) -> MachineHealth | None
         log.info("health state resumed from %s (%d windows after its start)", path.name, n)
         return mh
     return None
+
+
+def load_historian_history(
+    url: str, machine: MachineConfig, max_points: int | None
+) -> list[IndicatorRecord] | None:
+    """The recent indicator records of ``machine`` from the historian at ``url``.
+
+    Per bearing, the records from ``max_points`` hops before its latest window (every
+    record when ``max_points`` is None): at least what the in-memory history keeps, which
+    trims the rest. None when the historian cannot be read or holds no record of the machine
+    (the caller then reads the MCAP logs).
+    """
+    try:
+        h = open_historian(url)
+    except Exception as exc:
+        log.warning("trend history not read from the historian: %s", exc)
+        return None
+    try:
+        latest = h.latest(machine.machine)
+        if not latest:
+            log.info(
+                "the historian holds no record of %s (`clearmon historian import` fills it "
+                "from the logs)",
+                machine.machine,
+            )
+            return None
+        hop_ns = int(machine.indicator.hop_s * 1e9)
+        out: list[IndicatorRecord] = []
+        for b in sorted({r.bearing for r in latest}):
+            end = max(r.window_start_ns for r in latest if r.bearing == b)
+            start = None if max_points is None else end - max_points * hop_ns
+            out.extend(h.records(machine.machine, b, start_ns=start))
+        out.sort(key=lambda r: r.window_start_ns)
+        return out
+    except Exception as exc:
+        log.warning("trend history not read from the historian: %s", exc)
+        return None
+    finally:
+        try:
+            h.close()
+        except Exception:
+            log.debug("historian close failed", exc_info=True)
 
 
 def load_logged_history(log_dir: Path, machine_id: str) -> list[IndicatorRecord]:
