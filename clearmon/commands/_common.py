@@ -1,4 +1,5 @@
-"""Flag groups shared by several subcommands: the Zenoh transport and the machine.
+"""Flag groups shared by several subcommands: the Zenoh transport, the machine and the
+recordings read offline (``analyze``, ``diagnose``).
 
 Every process that joins the Zenoh network takes the same transport flags (``--mode``,
 ``--listen``, ``--connect``, ``--zenoh-config``); the default is a loopback-only peer (see
@@ -65,6 +66,36 @@ def add_machine_argument(parser: argparse.ArgumentParser, *, required: bool = Tr
         metavar="NAME|FILE",
         help="machine preset (paper-spur, huddersfield-2stage, cwru-de, femto, ims) or TOML file",
     )
+
+
+def add_recording_arguments(p: argparse.ArgumentParser, *, json_help: str) -> None:
+    """Add the flags of a command that reads recordings offline: ``PATH...``, ``--machine``,
+    ``--sensor``, ``--channel``, ``--fs``, ``--rpm`` and ``--json`` (helped by ``json_help``)."""
+    p.add_argument("paths", nargs="+", metavar="PATH", help="files or directories of records")
+    p.add_argument("--machine", required=True, help="preset name or machine TOML file")
+    p.add_argument("--sensor", help="sensor id (default: every sensor found in the file)")
+    p.add_argument("--channel", type=int, help="column of the file to read (0-based)")
+    p.add_argument("--fs", type=float, help="sample rate in Hz (overrides file and config)")
+    p.add_argument("--rpm", type=float, help="reference shaft speed in rpm")
+    p.add_argument("--json", action="store_true", help=json_help)
+
+
+def recording_problem(args: Any, *, max_samples: bool = False) -> str | None:
+    """The first invalid flag of :func:`add_recording_arguments` as a message, else ``None``.
+
+    Checks ``--fs`` and ``--rpm`` (positive), then with ``max_samples`` applies
+    ``--max-samples-gib`` (:func:`apply_max_samples`), then checks ``--channel`` (>= 0).
+    """
+    for name, v in (("--fs", args.fs), ("--rpm", args.rpm)):
+        if v is not None and not v > 0:
+            return f"{name} must be positive, got {v}"
+    if max_samples:
+        problem = apply_max_samples(args)
+        if problem is not None:
+            return problem
+    if args.channel is not None and args.channel < 0:
+        return f"--channel must be >= 0, got {args.channel}"
+    return None
 
 
 def add_max_samples_argument(parser: argparse.ArgumentParser) -> None:

@@ -7,7 +7,11 @@ import json
 import logging
 import sys
 
-from clearmon.commands._common import add_max_samples_argument, apply_max_samples
+from clearmon.commands._common import (
+    add_max_samples_argument,
+    add_recording_arguments,
+    recording_problem,
+)
 from schemas.errors import ConfigError
 from schemas.machine import load_machine
 from schemas.records import INDICATOR_NAMES
@@ -22,13 +26,7 @@ log = logging.getLogger(__name__)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``clearmon analyze``."""
-    p.add_argument("paths", nargs="+", metavar="PATH", help="files or directories of records")
-    p.add_argument("--machine", required=True, help="preset name or machine TOML file")
-    p.add_argument("--sensor", help="sensor id (default: every sensor found in the file)")
-    p.add_argument("--channel", type=int, help="column of the file to read (0-based)")
-    p.add_argument("--fs", type=float, help="sample rate in Hz (overrides file and config)")
-    p.add_argument("--rpm", type=float, help="reference shaft speed in rpm")
-    p.add_argument("--json", action="store_true", help="one JSON object per window per line")
+    add_recording_arguments(p, json_help="one JSON object per window per line")
     add_max_samples_argument(p)
 
 
@@ -39,16 +37,9 @@ def _table_header(bearings: list[str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the analysis and print rows; exit 2 with one line on unreadable input."""
-    for name, v in (("--fs", args.fs), ("--rpm", args.rpm)):
-        if v is not None and not v > 0:
-            print(f"clearmon analyze: {name} must be positive, got {v}", file=sys.stderr)
-            return 2
-    problem = apply_max_samples(args)
+    problem = recording_problem(args, max_samples=True)
     if problem is not None:
         print(f"clearmon analyze: {problem}", file=sys.stderr)
-        return 2
-    if args.channel is not None and args.channel < 0:
-        print(f"clearmon analyze: --channel must be >= 0, got {args.channel}", file=sys.stderr)
         return 2
     try:
         machine = load_machine(args.machine)

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from clearmon.commands._common import add_recording_arguments, recording_problem
 from schemas.errors import ConfigError
 from schemas.machine import load_machine
 from service.analysis import AnalysisError
@@ -18,13 +19,7 @@ HELP = "diagnose the faulty part of each bearing (outer/inner race, rolling elem
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``clearmon diagnose``."""
-    p.add_argument("paths", nargs="+", metavar="PATH", help="files or directories of records")
-    p.add_argument("--machine", required=True, help="preset name or machine TOML file")
-    p.add_argument("--sensor", help="sensor id (default: every sensor found in the file)")
-    p.add_argument("--channel", type=int, help="column of the file to read (0-based)")
-    p.add_argument("--fs", type=float, help="sample rate in Hz (overrides file and config)")
-    p.add_argument("--rpm", type=float, help="reference shaft speed in rpm")
-    p.add_argument("--json", action="store_true", help="one JSON object per window and bearing")
+    add_recording_arguments(p, json_help="one JSON object per window and bearing")
 
 
 _HEADER = (
@@ -47,12 +42,9 @@ def _row_text(row: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Diagnose and print rows; exit 2 with one line on unreadable input."""
-    for name, v in (("--fs", args.fs), ("--rpm", args.rpm)):
-        if v is not None and not v > 0:
-            print(f"clearmon diagnose: {name} must be positive, got {v}", file=sys.stderr)
-            return 2
-    if args.channel is not None and args.channel < 0:
-        print(f"clearmon diagnose: --channel must be >= 0, got {args.channel}", file=sys.stderr)
+    problem = recording_problem(args)
+    if problem is not None:
+        print(f"clearmon diagnose: {problem}", file=sys.stderr)
         return 2
     try:
         machine = load_machine(args.machine)
