@@ -6,6 +6,8 @@ Room map:
 ``physics``     the paper's 14-DOF gear-shaft-bearing-housing model (pure maths:
                 numpy/scipy/numba only, no IO); ``simulate()`` gives housing
                 accelerations for one operating point (``docs/physics.md``)
+``physics_run`` one run of ``physics`` for a named machine (paper-spur, a stage model or
+                the coupled model): the work of ``clearmon physics``
 ``signature``   clearance signature measured on ``physics`` and reduced to a table
                 (paper-spur's; each bearing's of a machine from its coupled model)
 ``data``        golden files (the stored clearance signatures)
