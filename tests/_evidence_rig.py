@@ -4,11 +4,20 @@ resonance), so that the bearings' states change within a few windows."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
 from _fixtures import MACHINE, gear_signal
+from _util import free_port, wait_for
+from conftest_api import loopback_config
 
+from dashboard_api.zenoh_client import MonitorClient
+from schemas import keys
 from schemas.frames import encode_frame
 from schemas.machine import MachineConfig
+from service.monitor import Monitor, MonitorSettings
+from service.zenoh_io import loopback_options, open_node
 
 FS = 5120.0
 T0 = 1_700_000_000_000_000_000
@@ -66,3 +75,26 @@ def frames_of(x: np.ndarray, n: int = 512) -> list[bytes]:
         )
         for k, lo in enumerate(range(0, x.size, n))
     ]
+
+
+@contextmanager
+def evidence_monitor(monitor_id: str) -> Iterator[tuple[MonitorClient, Monitor]]:
+    """A real monitor of :func:`quick_machine` on loopback Zenoh that has taken the whole run
+    (11 windows, B1's evidence held), and an API client of it: ``(client, monitor)``."""
+    port = free_port()
+    x = run_signal()
+    settings = MonitorSettings(monitor_id=monitor_id, status_interval_s=0.5)
+    with Monitor(quick_machine(), loopback_options(port, serve=True), settings) as mon:
+        with open_node(loopback_options(port, serve=False)) as feeder:
+            pub = feeder.publisher(keys.frames("stream-rig", "acc1"))
+            assert wait_for(lambda: pub.matching)
+            for raw in frames_of(x):
+                pub.put(raw)
+            assert wait_for(lambda: mon.core.counters.windows_computed == 11)
+            assert wait_for(lambda: len(mon.evidence.held("B1")) >= 1 and mon.evidence.idle())
+        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
+        try:
+            assert wait_for(lambda: client.monitor_infos("stream-rig"))
+            yield client, mon
+        finally:
+            client.close()

@@ -8,40 +8,23 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from _evidence_rig import bpfo_hz, frames_of, quick_machine, run_signal
-from _util import free_port, wait_for
+from _evidence_rig import bpfo_hz, evidence_monitor
+from _util import wait_for
 from conftest_api import FakeMonitor, loopback_config
 from fastapi.testclient import TestClient
 
 from dashboard_api import build_settings, create_app
 from dashboard_api.zenoh_client import MonitorClient
-from schemas import keys
-from service.monitor import Monitor, MonitorSettings
-from service.zenoh_io import loopback_options, open_node
+from service.monitor import Monitor
 
 BASE = "/api/machines/stream-rig/bearings/B1"
 
 
 @pytest.fixture(scope="module")
 def api() -> Iterator[tuple[TestClient, Monitor]]:
-    port = free_port()
-    x = run_signal()
-    settings = MonitorSettings(monitor_id="ev-api", status_interval_s=0.5)
-    with Monitor(quick_machine(), loopback_options(port, serve=True), settings) as mon:
-        with open_node(loopback_options(port, serve=False)) as feeder:
-            pub = feeder.publisher(keys.frames("stream-rig", "acc1"))
-            assert wait_for(lambda: pub.matching)
-            for raw in frames_of(x):
-                pub.put(raw)
-            assert wait_for(lambda: mon.core.counters.windows_computed == 11)
-            assert wait_for(lambda: len(mon.evidence.held("B1")) >= 1 and mon.evidence.idle())
-        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
-        try:
-            assert wait_for(lambda: client.monitor_infos("stream-rig"))
-            app = create_app(build_settings(), client)
-            yield TestClient(app, base_url="http://127.0.0.1"), mon
-        finally:
-            client.close()
+    with evidence_monitor("ev-api") as (client, mon):
+        app = create_app(build_settings(), client)
+        yield TestClient(app, base_url="http://127.0.0.1"), mon
 
 
 def test_latest_snapshot_with_markers_and_diagnosis(api: tuple[TestClient, Monitor]) -> None:

@@ -12,12 +12,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from _util import wait_for
-from conftest_api import N_WINDOWS, FakeMonitor, loopback_config
+from _fake_api import fake_api
+from conftest_api import N_WINDOWS
 from fastapi.testclient import TestClient
 
-from dashboard_api import build_settings, create_app
-from dashboard_api.zenoh_client import MonitorClient
 from service.dsp.trend import PAPER_INSTANTS, block_means, monotonicity
 
 M = "paper-spur"
@@ -26,13 +24,8 @@ BASE = f"/api/machines/{M}"
 
 @pytest.fixture(scope="module")
 def api() -> Iterator[TestClient]:
-    with FakeMonitor(M) as fake:
-        c = MonitorClient.open(loopback_config([], [fake.endpoint]), timeout_s=2.0)
-        try:
-            assert wait_for(lambda: c.monitor_infos(M))
-            yield TestClient(create_app(build_settings(), c), base_url="http://127.0.0.1")
-        finally:
-            c.close()
+    with fake_api(M) as client:
+        yield client
 
 
 def test_block_means_are_the_papers_instants() -> None:

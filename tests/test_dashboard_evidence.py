@@ -12,15 +12,8 @@ import httpx
 import pytest
 from _browser import CHROMIUM, FLAGS, page_with_errors, serve_api, wait_js
 from _ci import require
-from _evidence_rig import bpfo_hz, frames_of, quick_machine, run_signal
-from _util import free_port, wait_for
-from conftest_api import loopback_config
+from _evidence_rig import bpfo_hz, evidence_monitor
 from playwright import sync_api
-
-from dashboard_api.zenoh_client import MonitorClient
-from schemas import keys
-from service.monitor import Monitor, MonitorSettings
-from service.zenoh_io import loopback_options, open_node
 
 LABELS = {
     "outer_race": "BPFO",
@@ -34,23 +27,8 @@ LABELS = {
 @pytest.fixture(scope="module")
 def served() -> Iterator[str]:
     require(Path(CHROMIUM).exists(), f"chromium is not installed ({CHROMIUM})")
-    port = free_port()
-    settings = MonitorSettings(monitor_id="ev-ui", status_interval_s=0.5)
-    with Monitor(quick_machine(), loopback_options(port, serve=True), settings) as mon:
-        with open_node(loopback_options(port, serve=False)) as feeder:
-            pub = feeder.publisher(keys.frames("stream-rig", "acc1"))
-            assert wait_for(lambda: pub.matching)
-            for raw in frames_of(run_signal()):
-                pub.put(raw)
-            assert wait_for(lambda: mon.core.counters.windows_computed == 11)
-            assert wait_for(lambda: len(mon.evidence.held("B1")) >= 1 and mon.evidence.idle())
-        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
-        try:
-            assert wait_for(lambda: client.monitor_infos("stream-rig"))
-            with serve_api(client) as url:
-                yield url
-        finally:
-            client.close()
+    with evidence_monitor("ev-ui") as (client, _), serve_api(client) as url:
+        yield url
 
 
 def test_one_click_shows_labelled_markers_sidebands_and_diagnosis(served: str) -> None:

@@ -12,12 +12,10 @@ import math
 from collections.abc import Iterator
 
 import pytest
-from _util import wait_for
-from conftest_api import LEARN_WINDOWS, N_WINDOWS, FakeMonitor, fake_health, loopback_config
+from _fake_api import fake_api
+from conftest_api import LEARN_WINDOWS, N_WINDOWS, fake_health
 from fastapi.testclient import TestClient
 
-from dashboard_api import build_settings, create_app
-from dashboard_api.zenoh_client import MonitorClient
 from schemas.records import (
     HEALTH_STATES,
     RUL_SOURCES,
@@ -78,13 +76,8 @@ def test_history_keeps_the_state_and_source_per_window() -> None:
 
 @pytest.fixture(scope="module")
 def api() -> Iterator[TestClient]:
-    with FakeMonitor(M) as fake:
-        c = MonitorClient.open(loopback_config([], [fake.endpoint]), timeout_s=2.0)
-        try:
-            assert wait_for(lambda: c.monitor_infos(M))
-            yield TestClient(create_app(build_settings(), c), base_url="http://127.0.0.1")
-        finally:
-            c.close()
+    with fake_api(M) as client:
+        yield client
 
 
 def test_trend_route_serves_the_state_series(api: TestClient) -> None:
