@@ -60,12 +60,14 @@ from service.storage.layout import (
     MAX_INVALID_MESSAGES,
     META_MACHINE,
     META_SOFTWARE,
+    file_kind,
     is_evidence_topic,
     is_frames_topic,
     is_indicators_topic,
 )
 from service.storage.reader import (
     ScanResult,
+    iter_evidence,
     iter_records,
     log_files,
     read_log_config,
@@ -318,8 +320,14 @@ class _Session:
         self.next_stale = -math.inf
         #: The last KEEP_WINDOWS windows of each sensor, for the evidence logged after them.
         self.kept: dict[str, OrderedDict[int, WindowReady]] = {}
+        #: (sensor, window start) of the evidence logged in the session's record files (the
+        #: layout with frames apart: their windows are kept until the records are read).
+        self.wanted: set[tuple[str, int]] = set()
+        self.wanted_windows: dict[tuple[str, int], WindowReady] = {}
 
     def keep(self, w: WindowReady) -> None:
+        if (w.sensor, w.start_ns) in self.wanted:
+            self.wanted_windows[(w.sensor, w.start_ns)] = w
         ring = self.kept.setdefault(w.sensor, OrderedDict())
         ring[w.start_ns] = w
         while len(ring) > KEEP_WINDOWS:
@@ -415,6 +423,8 @@ class _Auditor:
         rep.evidence_logged += 1
         ring = sess.kept.get(rec.sensor)
         w = None if ring is None else ring.get(rec.window_start_ns)
+        if w is None:
+            w = sess.wanted_windows.get((rec.sensor, rec.window_start_ns))
         where = f"{rec.machine}/{rec.sensor}/{rec.bearing} @ {rec.window_start_ns}"
         if w is None or rec.machine != sess.machine.machine:
             rep.evidence_unverified += 1
@@ -652,6 +662,18 @@ def audit(
     for _key, paths in groups.items():
         machine, params = configs[paths[0]]
         sess = _Session(machine, params)
+        if any(file_kind(p.name) == "records" for p in paths):
+            # frames apart from records: every frame file first, then the record files, with
+            # the windows of the logged evidence kept until then
+            paths = sorted(paths, key=lambda q: file_kind(q.name) == "records")
+            try:
+                for p in paths:
+                    if file_kind(p.name) == "records":
+                        sess.wanted.update(
+                            (ev.sensor, ev.window_start_ns) for ev in iter_evidence(p, stop=stop)
+                        )
+            except LogReadError as exc:
+                raise AuditInputError(f"cannot audit: {exc}") from None
         for p in paths:
             if stop is not None and stop.is_set():
                 break

@@ -92,3 +92,35 @@ def is_indicators_topic(topic: str) -> bool:
 def is_evidence_topic(topic: str) -> bool:
     """Whether a topic carries evidence snapshots."""
     return topic.endswith(EVIDENCE_SUFFIX)
+
+
+#: File name endings of the layout (``docs/storage.md``, "Files"): since frames are logged
+#: apart from records, a machine directory holds ``<machine>-<time>-<n>.frames.mcap`` (frames
+#: only), ``...records.mcap`` (indicator records, evidence, health and events) and
+#: ``...snapshot.mcap`` (frames kept as long as the records). A file ending in plain ``.mcap``
+#: is of the earlier layout and may hold everything.
+FRAMES_FILE_SUFFIX = ".frames.mcap"
+RECORDS_FILE_SUFFIX = ".records.mcap"
+SNAPSHOT_FILE_SUFFIX = ".snapshot.mcap"
+
+
+def file_kind(name: str) -> str:
+    """The kind of a log file from its name: ``frames``, ``records``, ``snapshot`` or
+    ``mixed`` (the earlier layout: frames and records in one file)."""
+    if name.endswith(FRAMES_FILE_SUFFIX):
+        return "frames"
+    if name.endswith(RECORDS_FILE_SUFFIX):
+        return "records"
+    if name.endswith(SNAPSHOT_FILE_SUFFIX):
+        return "snapshot"
+    return "mixed"
+
+
+def holds_frames(name: str) -> bool:
+    """Whether a file of this name may hold frames (frames, snapshot or mixed files)."""
+    return file_kind(name) != "records"
+
+
+def holds_records(name: str) -> bool:
+    """Whether a file of this name may hold records, evidence or health (records or mixed)."""
+    return file_kind(name) in ("records", "mixed")

@@ -1,6 +1,9 @@
 """The monitor's log writer: frames, indicator records and evidence to rotated MCAP files.
 
-Files ``<log_dir>/<machine>/<machine>-<YYYYmmddTHHMMSSZ>-<n>.mcap``, rotated by size or age;
+Files ``<log_dir>/<machine>/<machine>-<YYYYmmddTHHMMSSZ>-<n>.records.mcap`` (records, evidence,
+health, events) and ``...-<n>.frames.mcap`` (frames only, so that raw frames can be deleted
+without touching the records) with ``split_frames=True``; otherwise the earlier layout, one
+``<machine>-<YYYYmmddTHHMMSSZ>-<n>.mcap`` file for everything, each rotated by size or age;
 metadata records at the start of every file (the machine TOML, versions and logging session,
 algorithm parameters, and whatever ``extra_metadata`` returns: the monitor's health state);
 channels ``/<sensor>/frames`` (:mod:`service.storage.frame_codec`) and
@@ -43,10 +46,12 @@ from service.storage.frame_codec import encode_frame_message, frame_descriptor_s
 from service.storage.layout import (
     EVIDENCE_SCHEMA_NAME,
     FRAME_MESSAGE_NAME,
+    FRAMES_FILE_SUFFIX,
     META_MACHINE,
     META_PARAMETERS,
     META_SOFTWARE,
     RECORD_SCHEMA_NAME,
+    RECORDS_FILE_SUFFIX,
     evidence_topic,
     frames_topic,
     indicators_topic,
@@ -62,6 +67,20 @@ MiB = 1024 * 1024
 
 def _utc_stamp(t_ns: int) -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(t_ns / 1e9))
+
+
+class _Stream:
+    """One series of rotated files (records, or frames) and the state of its open file."""
+
+    def __init__(self, suffix: str):
+        self.suffix = suffix
+        self.file: IO[bytes] | None = None
+        self.writer: Writer | None = None
+        self.path: Path | None = None
+        self.channels: dict[str, int] = {}
+        self.schemas: dict[str, int] = {}
+        self.seq: dict[int, int] = {}
+        self.opened_mono = 0.0
 
 
 class McapLogger:
@@ -103,6 +122,13 @@ class McapLogger:
     extra_metadata : callable, optional
         Called at every file start; the metadata records it returns are written after the
         machine's (the monitor's health state: a file can be audited or resumed alone).
+    split_frames : bool
+        True: frames into their own ``.frames.mcap`` files, the rest into ``.records.mcap``
+        files, so that frames can be deleted apart; False (default for now): the earlier
+        layout, everything in one ``.mcap`` file.
+    on_frames_closed : callable, optional
+        ``on_frames_closed(path)`` after a frames file was closed at a rotation (the monitor
+        applies its retention policy there); exceptions are logged, never raised.
 
     Attributes
     ----------
@@ -137,6 +163,8 @@ class McapLogger:
         recover: bool = True,
         opener: Callable[[Path], IO[bytes]] | None = None,
         extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
+        split_frames: bool = False,
+        on_frames_closed: Callable[[Path], None] | None = None,
     ) -> None:
         if rotate_bytes <= 0 or rotate_s <= 0 or flush_s < 0 or chunk_size <= 0:
             raise ValueError("rotate_bytes, rotate_s and chunk_size must be > 0, flush_s >= 0")
@@ -172,12 +200,10 @@ class McapLogger:
         self.messages_written = 0
         self.messages_dropped = 0
         self.files_opened = 0
-        self._file: IO[bytes] | None = None
-        self._writer: Writer | None = None
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
-        self._opened_mono = 0.0
+        self.split_frames = split_frames
+        self._on_frames_closed = on_frames_closed
+        self._rec = _Stream(RECORDS_FILE_SUFFIX if split_frames else ".mcap")
+        self._frm = _Stream(FRAMES_FILE_SUFFIX) if split_frames else self._rec
         self._last_flush_mono = 0.0
         self._retry_at = 0.0
         self._closed = False
@@ -188,6 +214,20 @@ class McapLogger:
             except Exception as exc:  # never let recovery stop the monitor
                 logger.error("recovery of %s failed: %s", self.machine_dir, exc)
         self._ensure_open()
+
+    # the records stream's open file, under the names the monitor and the tests know
+    @property
+    def _writer(self) -> Writer | None:
+        return self._rec.writer
+
+    @property
+    def _file(self) -> IO[bytes] | None:
+        return self._rec.file
+
+    @property
+    def frames_path(self) -> Path | None:
+        """The frames file being written (the records file's path when not split)."""
+        return self._frm.path
 
     # ---- public API -------------------------------------------------------------------------
     def write_frame(self, raw: bytes, frame: Any, receive_ns: int | None = None) -> bool:
@@ -214,6 +254,7 @@ class McapLogger:
             self.messages_dropped += 1
             return False
         return self._write(
+            self._frm,
             frames_topic(frame.sensor),
             FRAME_MESSAGE_NAME,
             SchemaEncoding.Protobuf,
@@ -243,6 +284,7 @@ class McapLogger:
         data = encode_record_message(rec)
         log_time = rec.window_start_ns + round(rec.window_s * 1e9)
         return self._write(
+            self._rec,
             indicators_topic(rec.bearing),
             RECORD_SCHEMA_NAME,
             SchemaEncoding.JSONSchema,
@@ -272,6 +314,7 @@ class McapLogger:
         data = encode_evidence_message(rec)
         log_time = rec.window_start_ns + round(rec.window_s * 1e9)
         return self._write(
+            self._rec,
             evidence_topic(rec.bearing),
             EVIDENCE_SCHEMA_NAME,
             SchemaEncoding.JSONSchema,
@@ -290,26 +333,34 @@ class McapLogger:
         Cheap when there is nothing to do; call it often.
         """
         now = time.monotonic()
-        if self._writer is None:
+        if self._rec.writer is None:
             self._ensure_open(now)
             return
-        if now - self._opened_mono >= self.rotate_s:
-            self._rotate()
-        elif now - self._last_flush_mono >= self.flush_s:
+        rotated = False
+        for st in self._streams():
+            if st.writer is not None and now - st.opened_mono >= self.rotate_s:
+                self._rotate(st)
+                rotated = True
+        if not rotated and now - self._last_flush_mono >= self.flush_s:
             self.flush()
 
     def flush(self) -> None:
-        """Close the current chunk and flush (and fsync) the file now."""
-        if self._writer is None or self._file is None:
-            return
+        """Close the current chunks and flush (and fsync) the files now."""
         try:
-            self._writer.flush()
-            if self.fsync:
-                os.fsync(self._file.fileno())
-        except Exception as exc:
-            self._fail(exc)
+            for st in self._streams():
+                if st.writer is None or st.file is None:
+                    continue
+                try:
+                    st.writer.flush()
+                    if self.fsync:
+                        os.fsync(st.file.fileno())
+                except Exception as exc:
+                    self._fail(exc, st=st)
         finally:
             self._last_flush_mono = time.monotonic()
+
+    def _streams(self) -> tuple[_Stream, ...]:
+        return (self._rec,) if self._frm is self._rec else (self._rec, self._frm)
 
     def close(self) -> None:
         """Finish the current file (summary, indexes, footer). Idempotent; never raises."""
@@ -329,6 +380,7 @@ class McapLogger:
             "ok": self.ok,
             "error": self.error,
             "path": str(self.path) if self.path else None,
+            "frames_path": str(self._frm.path) if self._frm.path else None,
             "messages_written": self.messages_written,
             "messages_dropped": self.messages_dropped,
             "files_opened": self.files_opened,
@@ -337,6 +389,7 @@ class McapLogger:
     # ---- internals ----------------------------------------------------------------------------
     def _write(
         self,
+        st: _Stream,
         topic: str,
         schema_name: str,
         schema_encoding: str,
@@ -347,24 +400,24 @@ class McapLogger:
         receive_ns: int | None,
         sequence: int | None,
     ) -> bool:
-        if self._writer is None and not self._ensure_open():
+        if st.writer is None and not self._ensure_open(st=st):
             self.messages_dropped += 1
             return False
-        writer = self._writer
+        writer = st.writer
         assert writer is not None
         try:
-            cid = self._channels.get(topic)
+            cid = st.channels.get(topic)
             if cid is None:
-                sid = self._schemas.get(schema_name)
+                sid = st.schemas.get(schema_name)
                 if sid is None:
                     sdata = self._schema_data[schema_name]
                     sid = writer.register_schema(schema_name, schema_encoding, sdata)
-                    self._schemas[schema_name] = sid
+                    st.schemas[schema_name] = sid
                 cid = writer.register_channel(topic, message_encoding, sid, channel_meta)
-                self._channels[topic] = cid
+                st.channels[topic] = cid
             if sequence is None:
-                sequence = self._seq.get(cid, 0)
-                self._seq[cid] = sequence + 1
+                sequence = st.seq.get(cid, 0)
+                st.seq[cid] = sequence + 1
             writer.add_message(
                 channel_id=cid,
                 log_time=max(0, int(log_time)),
@@ -373,55 +426,74 @@ class McapLogger:
                 sequence=sequence & 0xFFFFFFFF,
             )
         except Exception as exc:
-            self._fail(exc)
+            self._fail(exc, st=st)
             self.messages_dropped += 1
             return False
         self.messages_written += 1
-        self._after_write()
+        self._after_write(st)
         return True
 
-    def _after_write(self) -> None:
+    def _after_write(self, st: _Stream) -> None:
         now = time.monotonic()
-        size = self._file.tell() if self._file is not None else 0  # chunks written
-        if size >= self.rotate_bytes or now - self._opened_mono >= self.rotate_s:
-            self._rotate()
+        size = st.file.tell() if st.file is not None else 0  # chunks written
+        if size >= self.rotate_bytes or now - st.opened_mono >= self.rotate_s:
+            self._rotate(st)
         elif now - self._last_flush_mono >= self.flush_s:
             self.flush()
 
-    def _rotate(self) -> None:
-        self._finish()
-        self._ensure_open(force=True)
+    def _rotate(self, st: _Stream | None = None) -> None:
+        st = self._rec if st is None else st
+        closed = st.path if st.writer is not None else None
+        self._finish_stream(st)
+        if st is self._rec:
+            self._ensure_open(force=True)
+        # a frames file is opened again at the next frame: none is left empty at the end
+        if closed is not None and st is self._frm and self._on_frames_closed is not None:
+            try:
+                self._on_frames_closed(closed)
+            except Exception as exc:  # never let retention stop the logger
+                logger.error("after closing %s: %s: %s", closed, type(exc).__name__, exc)
 
-    def _new_path(self, now_ns: int) -> Path:
+    def _new_path(self, now_ns: int, suffix: str = ".mcap") -> Path:
         stamp = _utc_stamp(now_ns)
         while True:
-            p = self.machine_dir / f"{self.machine.machine}-{stamp}-{self._n}.mcap"
+            p = self.machine_dir / f"{self.machine.machine}-{stamp}-{self._n}{suffix}"
             self._n += 1
             if not p.exists():
                 return p
 
-    def _ensure_open(self, now: float | None = None, force: bool = False) -> bool:
-        if self._writer is not None:
+    def _ensure_open(
+        self, now: float | None = None, force: bool = False, st: _Stream | None = None
+    ) -> bool:
+        st = self._rec if st is None else st
+        if st.writer is not None:
             return True
         if self._closed:
             return False
         now = time.monotonic() if now is None else now
         if not force and now < self._retry_at:
             return False
+        if st is not self._rec and self._rec.writer is None and not self._ensure_open(now, force):
+            return False  # storage is failing: the records stream retries first
         path: Path | None = None
         try:
             self.machine_dir.mkdir(parents=True, exist_ok=True)
-            path = self._new_path(time.time_ns())
+            path = self._new_path(time.time_ns(), st.suffix)
             fh = self._opener(path) if self._opener is not None else open(path, "xb")
-            self._file = fh
-            self.path = path
+            st.file = fh
+            st.path = path
+            if st is self._rec:
+                self.path = path
             writer = start_writer(fh, chunk_size=self.chunk_size, compression=self.compression)
-            for name, meta in self._metadata().items():
-                writer.add_metadata(name, meta)
+            # frames files carry the machine, versions and parameters (they replay alone);
+            # the health state goes with the records it starts
+            meta = self._metadata() if st is self._rec else self._base_metadata()
+            for name, data in meta.items():
+                writer.add_metadata(name, data)
             fh.flush()
-            self._writer = writer
+            st.writer = writer
         except Exception as exc:
-            self._fail(exc, path)
+            self._fail(exc, path, st=st)
             if path is not None and self._opener is None:
                 # a file that failed while being opened holds no message: do not leave one
                 # behind per retry while the disk is full
@@ -430,10 +502,10 @@ class McapLogger:
                 except OSError:
                     pass
             return False
-        self._channels.clear()
-        self._schemas.clear()
-        self._seq.clear()
-        self._opened_mono = self._last_flush_mono = time.monotonic()
+        st.channels.clear()
+        st.schemas.clear()
+        st.seq.clear()
+        st.opened_mono = self._last_flush_mono = time.monotonic()
         self.files.append(path)
         self.files_opened += 1
         if not self.ok:
@@ -454,12 +526,12 @@ class McapLogger:
             return False
         try:
             self.flush()
-            assert self._writer is not None
-            self._writer.add_metadata(name, data)
+            assert self._rec.writer is not None
+            self._rec.writer.add_metadata(name, data)
         except Exception as exc:
             self._fail(exc, self.path)
             return False
-        self._rotate()
+        self._rotate(self._rec)
         return True
 
     def _metadata(self) -> dict[str, dict[str, str]]:
@@ -484,8 +556,12 @@ class McapLogger:
         }
 
     def _finish(self) -> None:
-        writer, fh = self._writer, self._file
-        self._writer, self._file = None, None
+        for st in self._streams():
+            self._finish_stream(st)
+
+    def _finish_stream(self, st: _Stream) -> None:
+        writer, fh = st.writer, st.file
+        st.writer, st.file = None, None
         if writer is None or fh is None:
             return
         try:
@@ -495,18 +571,23 @@ class McapLogger:
                 os.fsync(fh.fileno())
             fh.close()
         except Exception as exc:
-            self._fail(exc, fh=fh)
+            self._fail(exc, st.path, fh=fh, st=st)
 
     def _fail(
-        self, exc: BaseException, path: Path | None = None, fh: IO[bytes] | None = None
+        self,
+        exc: BaseException,
+        path: Path | None = None,
+        fh: IO[bytes] | None = None,
+        st: _Stream | None = None,
     ) -> None:
-        where = path or self.path
+        st = self._rec if st is None else st
+        where = path or st.path or self.path
         msg = f"{where}: {type(exc).__name__}: {exc}"
         if self.ok or msg != self.error:
             logger.error("storage error, dropping messages until it clears: %s", msg)
         self.ok, self.error = False, msg
-        handle = fh or self._file
-        self._writer, self._file = None, None
+        handle = fh or st.file
+        st.writer, st.file = None, None
         if handle is not None:
             try:
                 handle.close()

@@ -53,6 +53,8 @@ from service.storage.layout import (
     MCAP_MAGIC,
     META_MACHINE,
     META_PARAMETERS,
+    holds_frames,
+    holds_records,
     is_evidence_topic,
     is_frames_topic,
     is_indicators_topic,
@@ -265,13 +267,17 @@ def is_clean(path: str | os.PathLike[str]) -> bool:
     )
 
 
-def log_files(path_or_dir: str | os.PathLike[str]) -> list[Path]:
+def log_files(path_or_dir: str | os.PathLike[str], kind: str | None = None) -> list[Path]:
     """The ``.mcap`` files of a path: the file itself, or a directory's files, sorted by path.
 
     Parameters
     ----------
     path_or_dir : path-like
         A file or a directory (searched recursively).
+    kind : {None, "frames", "records"}
+        In a directory, only the files that may hold frames (``.frames.mcap``,
+        ``.snapshot.mcap`` and files of the earlier layout) or records (``.records.mcap`` and
+        the earlier layout); a file given by name is always returned.
 
     Returns
     -------
@@ -284,8 +290,13 @@ def log_files(path_or_dir: str | os.PathLike[str]) -> list[Path]:
         If the path does not exist.
     """
     p = Path(path_or_dir)
+    if kind not in (None, "frames", "records"):
+        raise ValueError(f"kind must be None, 'frames' or 'records', got {kind!r}")
     if p.is_dir():
-        return sorted(q for q in p.rglob("*.mcap") if q.is_file())
+        keep = {None: None, "frames": holds_frames, "records": holds_records}[kind]
+        return sorted(
+            q for q in p.rglob("*.mcap") if q.is_file() and (keep is None or keep(q.name))
+        )
     if p.is_file():
         return [p]
     raise FileNotFoundError(f"{p}: no such file or directory")
@@ -299,11 +310,12 @@ def _iter_decoded(
     decode: Callable[[Any], Any],
     what: str,
     stop: threading.Event | None = None,
+    kind: str | None = None,
 ) -> Iterator[Any]:
     """Decode the messages of the channels ``topic_filter`` accepts, file by file, skipping
     (with a warning) those that do not decode; a file with more than
     ``MAX_INVALID_MESSAGES`` of them is refused from there on (``corrupt``)."""
-    for path in log_files(path_or_dir):
+    for path in log_files(path_or_dir, kind):
         if stop is not None and stop.is_set():
             return
         res = ScanResult(path)
@@ -355,6 +367,7 @@ def iter_frames(
         lambda msg: decode_frame_message(msg.data, msg.publish_time),
         "frame message",
         stop,
+        "frames",
     )
 
 
@@ -385,6 +398,7 @@ def iter_records(
         lambda msg: decode_record_message(msg.data),
         "indicator record",
         stop,
+        "records",
     )
 
 
@@ -419,6 +433,7 @@ def iter_evidence(
         lambda msg: decode_evidence_message(msg.data),
         "evidence snapshot",
         stop,
+        "records",
     )
 
 
@@ -489,9 +504,10 @@ def load_history(
 ) -> list[IndicatorRecord]:
     """Every indicator record of a machine's logs, deduplicated and sorted by time.
 
-    Reads ``<log_dir>/<machine_id>/*.mcap``, including files cut short by a crash (read up
-    to their last complete chunk). Two records with the same bearing, sensor and window start
-    are one point: the first one read (oldest file first) is kept.
+    Reads the files of ``<log_dir>/<machine_id>/`` that hold records (``*.records.mcap`` and
+    the earlier layout's ``*.mcap``; frame files are not opened), including files cut short by
+    a crash (read up to their last complete chunk). Two records with the same bearing, sensor
+    and window start are one point: the first one read (oldest file first) is kept.
 
     Parameters
     ----------
@@ -511,7 +527,7 @@ def load_history(
     if not mdir.is_dir():
         return []
     seen: dict[tuple[str, int, str], IndicatorRecord] = {}
-    for path in sorted(mdir.glob("*.mcap")):
+    for path in sorted(q for q in mdir.glob("*.mcap") if holds_records(q.name)):
         try:
             for rec in iter_records(path, results):
                 if rec.machine != machine_id:
