@@ -383,6 +383,35 @@ class HealthConfig(_Strict):
         return self
 
 
+class RetentionConfig(_Strict):
+    """The ``[retention]`` section: how long raw frames and records are kept (all optional).
+
+    With no raw limit (``raw_max_age_h`` and ``raw_max_bytes`` both unset, the default) the
+    monitor logs in the earlier single-file layout and deletes nothing. With either, frames are
+    logged apart from records (``docs/storage.md``, "Retention") and a closed frames file is
+    deleted once it is older than ``raw_max_age_h`` or the frames files exceed
+    ``raw_max_bytes``, unless it overlaps a bearing state change (its window +-
+    ``keep_around_changes_s``) or holds the first window of a ``snapshot_every_h`` interval.
+    """
+
+    #: Frames files whose last frame is older than this are removed (hours).
+    raw_max_age_h: float | None = Field(default=None, gt=0)
+    #: Frames files beyond this many bytes in total are removed, oldest first.
+    raw_max_bytes: int | None = Field(default=None, gt=0)
+    #: Frames files overlapping a state change's window +- this margin are kept (s).
+    keep_around_changes_s: float = Field(default=600.0, ge=0)
+    #: The frames file holding the first frame of every interval of this length is kept as
+    #: long as the records (hours; 0: no snapshots).
+    snapshot_every_h: float = Field(default=1.0, ge=0)
+    #: Record files whose last message is older than this are removed (days); None: forever.
+    records_max_age_d: float | None = Field(default=None, gt=0)
+
+    @property
+    def limits_raw(self) -> bool:
+        """Whether a raw limit is configured (the monitor then splits frames from records)."""
+        return self.raw_max_age_h is not None or self.raw_max_bytes is not None
+
+
 class SupportConfig(_Strict):
     """Shaft and housing masses, stiffnesses and dampings at a bearing, for the physics model.
 
@@ -448,6 +477,7 @@ class MachineConfig(_Strict):
     sensors: list[SensorConfig] = Field(min_length=1)
     indicator: IndicatorConfig = Field(default_factory=IndicatorConfig)
     health: HealthConfig = Field(default_factory=HealthConfig)
+    retention: RetentionConfig = Field(default_factory=RetentionConfig)
     physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
 
     @field_validator("stages", "bearings", "sensors")
@@ -708,7 +738,7 @@ def machine_to_toml(cfg: MachineConfig) -> str:
             return "{" + ", ".join(f"{scalar(str(k))} = {scalar(x)}" for k, x in v.items()) + "}"
         return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
-    sections = ("indicator", "health", "physics")
+    sections = ("indicator", "health", "retention", "physics")
     tables = {k: v for k, v in data.items() if isinstance(v, dict | list) and k not in sections}
     for k, v in data.items():
         if k not in tables and k not in sections:

@@ -179,6 +179,9 @@ class MonitorStatus(BaseModel):
     historian_error: str | None = None
     historian_queued: int | None = None
     historian_lost: int | None = None
+    #: Files the retention policy removed since start, and their bytes (None: no policy).
+    retention_removed_files: int | None = None
+    retention_removed_bytes: int | None = None
 
 
 class HealthReset(BaseModel):

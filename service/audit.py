@@ -32,6 +32,7 @@ in a crash after its frames were flushed). With ``strict`` the last two fail too
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
@@ -60,6 +61,7 @@ from service.storage.layout import (
     MAX_INVALID_MESSAGES,
     META_MACHINE,
     META_SOFTWARE,
+    META_SPANS,
     file_kind,
     is_evidence_topic,
     is_frames_topic,
@@ -75,6 +77,7 @@ from service.storage.reader import (
     scan_file,
 )
 from service.storage.record_codec import decode_record_message
+from service.storage.retention import read_removals
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -207,6 +210,12 @@ class AuditReport:
     evidence_mismatches: int = 0
     evidence_unverified: int = 0
     evidence_examples: list[str] = field(default_factory=list)
+    #: Logged records (and evidence snapshots) whose window's frames the retention policy
+    #: removed (its removal log): not checked, a pass unless ``strict``.
+    removed_by_retention: int = 0
+    evidence_removed_by_retention: int = 0
+    #: Frames files removed by retention (the removal log's entries).
+    files_removed: int = 0
 
     def passed(self, strict: bool = False) -> bool:
         """True when no value mismatches, no file was refused and the audit ran to its end
@@ -220,7 +229,11 @@ class AuditReport:
         ):
             return False
         return not strict or (
-            self.unverified == 0 and self.missing == 0 and self.evidence_unverified == 0
+            self.unverified == 0
+            and self.missing == 0
+            and self.evidence_unverified == 0
+            and self.removed_by_retention == 0
+            and self.evidence_removed_by_retention == 0
         )
 
     @property
@@ -243,6 +256,9 @@ class AuditReport:
             f"bit-for-bit equal    {self.records_exact}",
             f"mismatches           {self.mismatches} (tolerance {self.tolerance:g} relative)",
             f"unverified (no frames for the window)  {self.unverified}",
+            f"{self.removed_by_retention} windows not checked: frames removed by retention "
+            f"({self.files_removed} files in the removal log; "
+            f"{self.evidence_removed_by_retention} evidence snapshots)",
             f"missing (recomputed, not logged)       {self.missing}",
             f"health recomputed     {self.health_compared} "
             f"({self.health_exact} bit-for-bit equal, {self.health_mismatches} mismatches)",
@@ -324,6 +340,28 @@ class _Session:
         #: layout with frames apart: their windows are kept until the records are read).
         self.wanted: set[tuple[str, int]] = set()
         self.wanted_windows: dict[tuple[str, int], WindowReady] = {}
+        #: The run anchors of the frames file being read (``META_SPANS``) and the sensors
+        #: already seen in it.
+        self.anchors: dict[str, tuple[int, int]] = {}
+        self.seen: set[str] = set()
+
+    def resume(self, sensor: str) -> list[Any]:
+        """At a sensor's first frame in a frames file: when the file's run anchor says the
+        monitor's run began earlier than the frames read (a removed file before it), restart
+        the sensor's stream on that run's grid; return the old stream's last events."""
+        self.seen.add(sensor)
+        got = self.anchors.get(sensor)
+        if got is None or got[1] <= 0:
+            return []
+        st = self.streams.get(sensor)
+        if st is not None and (st.windower.at(*got) or st.reorderer.pending):
+            return []  # the run continues from the previous file (or is being reordered)
+        out = st.close() if st is not None else []
+        new = self.streams[sensor] = sensor_stream(
+            self.machine, sensor, self.horizon, self.timeout_s
+        )
+        new.windower.resume_at(*got)
+        return out
 
     def keep(self, w: WindowReady) -> None:
         if (w.sensor, w.start_ns) in self.wanted:
@@ -356,6 +394,13 @@ class _Auditor:
         self.report = AuditReport(tolerance=tolerance)
         self.logged: dict[_Key, IndicatorRecord] = {}
         self.recomputed: dict[_Key, _Recomputed] = {}
+        #: Per sensor, the (first, end) times of the frames files retention removed.
+        self.removed_spans: dict[str, list[tuple[int, int]]] = defaultdict(list)
+
+    def removed(self, sensor: str, start_ns: int, window_s: float) -> bool:
+        """Whether a window overlaps frames the retention policy removed."""
+        end = start_ns + round(window_s * 1e9)
+        return any(lo < end and hi > start_ns for lo, hi in self.removed_spans.get(sensor, ()))
 
     # -- recomputation
     def windows(self, sess: _Session, events: list[Any]) -> None:
@@ -409,6 +454,8 @@ class _Auditor:
             or sess.analyzer(frame.sensor, frame.sample_rate_hz) is None
         ):
             return True
+        if frame.sensor not in sess.seen:
+            self.windows(sess, sess.resume(frame.sensor))
         now = publish_ns / 1e9
         if now >= sess.next_stale:
             sess.next_stale = now + _STALE_PERIOD_S
@@ -426,6 +473,9 @@ class _Auditor:
         if w is None:
             w = sess.wanted_windows.get((rec.sensor, rec.window_start_ns))
         where = f"{rec.machine}/{rec.sensor}/{rec.bearing} @ {rec.window_start_ns}"
+        if w is None and self.removed(rec.sensor, rec.window_start_ns, rec.window_s):
+            rep.evidence_removed_by_retention += 1
+            return
         if w is None or rec.machine != sess.machine.machine:
             rep.evidence_unverified += 1
             if len(rep.evidence_examples) < MAX_REPORTED:
@@ -532,6 +582,9 @@ class _Auditor:
 
     def finish(self) -> AuditReport:
         rep = self.report
+        for key in [k for k, r in self.logged.items() if self.removed(k[1], k[3], r.window_s)]:
+            del self.logged[key]
+            rep.removed_by_retention += 1
         rep.unverified = len(self.logged)
         rep.missing = len(self.recomputed)
         for (m, s, b, t), _rec in list(self.logged.items())[:10]:
@@ -604,6 +657,13 @@ def _audit_health(
                     )
 
 
+def _file_index(meta: dict[str, dict[str, str]]) -> int:
+    try:
+        return int(meta.get(META_SOFTWARE, {}).get("file_index", "0"))
+    except ValueError:
+        return 0
+
+
 def _session_key(meta: dict[str, dict[str, str]], path: Path) -> tuple[str, str]:
     sw = meta.get(META_SOFTWARE, {})
     machine = meta.get(META_MACHINE, {}).get("machine", "")
@@ -650,16 +710,27 @@ def audit(
     # group files by (machine, session), keeping the order within a group
     groups: dict[tuple[str, str], list[Path]] = defaultdict(list)
     configs: dict[Path, tuple[MachineConfig, dict[str, Any]]] = {}
+    configs_meta: dict[Path, dict[str, dict[str, str]]] = {}
     for p in files:
         try:
-            meta = read_metadata(p)
+            meta = configs_meta[p] = read_metadata(p)
             configs[p] = read_log_config(p, meta)
             groups[_session_key(meta, p)].append(p)
         except (LogReadError, SchemaError) as exc:
             raise AuditInputError(f"{p}: cannot audit: {exc}") from None
     aud = _Auditor(tolerance)
+    for mdir in sorted({p.parent for p in files}):
+        for entry in read_removals(mdir):
+            if entry.get("kind") != "frames":
+                continue
+            aud.report.files_removed += 1
+            for sensor, (lo, hi) in entry.get("spans", {}).items():
+                aud.removed_spans[sensor].append((int(lo), int(hi)))
     logger.info("auditing %d file(s) of %s", len(files), path_or_dir)
     for _key, paths in groups.items():
+        # a session's files in the order it opened them (names sort by second, then by a
+        # counter that does not sort past 9 within one second)
+        paths = sorted(paths, key=lambda q: _file_index(configs_meta[q]))
         machine, params = configs[paths[0]]
         sess = _Session(machine, params)
         if any(file_kind(p.name) == "records" for p in paths):
@@ -679,6 +750,15 @@ def audit(
                 break
             res = ScanResult(p)
             aud.report.files += 1
+            sess.seen = set()
+            sess.anchors = {}
+            if file_kind(p.name) == "frames":
+                for sensor, text in configs_meta[p].get(META_SPANS, {}).items():
+                    try:
+                        d = json.loads(text)
+                        sess.anchors[sensor] = (int(d["anchor_ns"]), int(d["offset_samples"]))
+                    except (ValueError, KeyError, TypeError):
+                        logger.warning("%s: unreadable %s of %s", p, META_SPANS, sensor)
             invalid = 0
             items = scan_file(p, res, stop=stop)
             for ch, msg in items:  # type: ignore[misc]

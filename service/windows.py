@@ -297,6 +297,17 @@ class RunWindower:
         self._sz = WindowSizes(1, 1, 1)
         # chunks: (run offset, samples of channel 0, seq, rpm)
         self._chunks: list[tuple[int, np.ndarray, int, float | None]] = []
+        self._resume: tuple[int, int] | None = None
+
+    def resume_at(self, anchor_ns: int, offset_samples: int) -> None:
+        """Start the next run as the continuation of one that began at ``anchor_ns`` with
+        ``offset_samples`` samples before the next frame (the audit of the frames kept after
+        removed ones: the window grid of the monitor's run, windows started before skipped)."""
+        self._resume = (int(anchor_ns), int(offset_samples))
+
+    def at(self, anchor_ns: int, offset_samples: int) -> bool:
+        """Whether the open run began at ``anchor_ns`` and holds ``offset_samples`` samples."""
+        return self._active and self._start_ns == anchor_ns and self._total == offset_samples
 
     @property
     def active(self) -> bool:
@@ -361,6 +372,11 @@ class RunWindower:
         self._ch = frame.n_channels
         self._start_ns = frame.start_ns
         self._sz = self._sizes(self._fs)
+        resume, self._resume = self._resume, None
+        if resume is not None and resume[1] > 0 and resume[0] < frame.start_ns:
+            self._start_ns, self._total = resume
+            self._k = -(-self._total // self._sz.hop)
+            self._windows = self._k  # not a short record's only window
 
     def update(self, frame: Frame, gap: str | None = None) -> list[Event]:
         """Append one in-order frame; return gap, skip and window events.

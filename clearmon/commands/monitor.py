@@ -86,6 +86,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "postgresql://host/db; docs/historian.md), buffered: a historian that is down never "
         "stops the monitor; the trend history is rebuilt from it at start",
     )
+    parser.add_argument(
+        "--raw-max-age-h",
+        type=float,
+        default=None,
+        metavar="H",
+        help="delete raw frames files older than H hours (overrides [retention] "
+        "raw_max_age_h; frames near state changes and hourly snapshots are kept; "
+        "docs/storage.md, 'Retention')",
+    )
+    parser.add_argument(
+        "--raw-max-bytes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="delete the oldest raw frames files beyond N bytes in all (overrides "
+        "[retention] raw_max_bytes)",
+    )
     add_transport_arguments(parser)
 
 
@@ -120,7 +137,16 @@ def run(args: argparse.Namespace) -> int:
         history_max_points=args.history_max_points or None,
         allow_reset=args.allow_reset,
         historian_url=args.historian,
+        raw_max_age_h=args.raw_max_age_h,
+        raw_max_bytes=args.raw_max_bytes,
     )
+    for flag, value in (
+        ("--raw-max-age-h", args.raw_max_age_h),
+        ("--raw-max-bytes", args.raw_max_bytes),
+    ):
+        if value is not None and not value > 0:
+            print(f"clearmon monitor: {flag} must be > 0, got {value}", file=sys.stderr)
+            return 2
     if args.history_max_points < 0:
         print("clearmon monitor: --history-max-points must be >= 0", file=sys.stderr)
         return 2

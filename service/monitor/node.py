@@ -24,6 +24,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from schemas import keys
@@ -51,6 +52,9 @@ from service.monitor.persistence import (
 )
 from service.monitor.queue import FrameQueue
 from service.monitor.settings import MonitorSettings
+from service.storage.errors import LogReadError
+from service.storage.reader import iter_records
+from service.storage.retention import Retention, RetentionPolicy
 from service.zenoh_io import Node, QueryRequest, TransportOptions
 
 log = logging.getLogger(__name__)
@@ -118,6 +122,7 @@ class Monitor:
         self._storage_error: str | None = None
         #: The historian writer (``settings.historian_url``), None without a historian.
         self.historian: BufferedHistorianWriter | None = None
+        self.retention: Retention | None = None
         #: Monotonic time of the first frame received (None before), for benchmarks.
         self.first_frame_at: float | None = None
         #: Monotonic time the worker last finished a frame.
@@ -163,13 +168,26 @@ class Monitor:
             resumed = resume_health(s.log_dir, m)
             if resumed is not None:
                 self.core.resume(resumed)
+        policy = RetentionPolicy.from_config(m.retention, s.raw_max_age_h, s.raw_max_bytes)
+        if s.log_dir is not None and policy.limits_raw:
+            self.retention = Retention(Path(s.log_dir) / m.machine, policy)
+            self.retention.window_ns = round(m.indicator.window_s * 1e9)
+            try:
+                if self.retention.machine_dir.is_dir():
+                    self.retention.observe(iter_records(self.retention.machine_dir))
+            except (LogReadError, OSError) as exc:
+                log.error("retention: the logged state changes cannot be read: %s", exc)
         self._storage = open_storage(
             s.log_dir,
             m,
             self._info_params(),
             s,
             extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
+            on_frames_closed=(
+                (lambda _p: self._apply_retention()) if self.retention is not None else None
+            ),
         )
+        self._apply_retention()
         self.core.on_reset = self._log_reset
         if s.historian_url is not None:
             url = s.historian_url
@@ -300,6 +318,8 @@ class Monitor:
             self._emit(records)
 
     def _emit(self, records: list[IndicatorRecord]) -> None:
+        if self.retention is not None:
+            self.retention.observe(records)
         for rec in records:
             self.history.add(rec)
             self.evidence.observe(rec)
@@ -328,7 +348,19 @@ class Monitor:
                 log.error("storage error: %s", exc)
             self._storage_error = str(exc)
 
+    def _apply_retention(self) -> None:
+        """Remove the closed files the retention policy no longer keeps (worker thread)."""
+        ret = self.retention
+        if ret is None:
+            return
+        st = self._storage
+        try:
+            ret.apply([getattr(st, "frames_path", None), getattr(st, "path", None)])
+        except Exception as exc:  # retention must never stop the monitor
+            log.error("retention: %s: %s", type(exc).__name__, exc)
+
     def _periodic(self) -> None:
+        self._apply_retention()
         with self._logged_lock:
             self._logged.clear()
         log.info("counters: %s", self._counter_line())
@@ -378,6 +410,9 @@ class Monitor:
                 "historian_queued": hs.queued,
                 "historian_lost": hs.lost,
             }
+        if self.retention is not None:
+            hist["retention_removed_files"] = self.retention.removed_files
+            hist["retention_removed_bytes"] = self.retention.removed_bytes
         return MonitorStatus(
             monitor=self.settings.monitor_id,
             machine=self.machine.machine,

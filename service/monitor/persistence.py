@@ -76,6 +76,7 @@ def open_storage(
     params: dict[str, Any],
     settings: MonitorSettings,
     extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
+    on_frames_closed: Callable[[Path], None] | None = None,
 ) -> Storage:
     """Open the MCAP writer, or a :class:`NullStorage` carrying the reason it is unavailable."""
     if log_dir is None:
@@ -85,6 +86,9 @@ def open_storage(
         "monitor_id": settings.monitor_id,
         "extra_metadata": extra_metadata,
     }
+    if on_frames_closed is not None:  # a retention policy: frames apart from records
+        kwargs["split_frames"] = True
+        kwargs["on_frames_closed"] = on_frames_closed
     if settings.rotate_bytes is not None:
         kwargs["rotate_bytes"] = settings.rotate_bytes
     if settings.rotate_s is not None:

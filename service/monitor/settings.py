@@ -68,6 +68,10 @@ class MonitorSettings:
         Historian (``sqlite:///PATH`` or ``postgresql://...``, ``docs/historian.md``) that
         receives every record through a :class:`~service.historian.buffered.BufferedHistorianWriter`
         and from which the trend history is rebuilt at start; None (default): no historian.
+    raw_max_age_h, raw_max_bytes : optional
+        Raw-frame limits overriding the machine's ``[retention]`` (``clearmon monitor
+        --raw-max-age-h/--raw-max-bytes``); with any raw limit the logs are split and the
+        retention policy applied (docs/storage.md, "Retention").
     historian_close_s : float
         Longest wait at shutdown for the historian's queue to be written (s).
     historian_max_records : int
@@ -93,6 +97,8 @@ class MonitorSettings:
     allow_reset: bool = False
     historian_url: str | None = None
     historian_close_s: float = 10.0
+    raw_max_age_h: float | None = None
+    raw_max_bytes: int | None = None
     historian_max_records: int = 100_000
 
     def frames_key(self, machine: str) -> str:

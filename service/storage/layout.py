@@ -31,6 +31,13 @@ MAX_FRAME_MESSAGE_BYTES = MAX_FRAME_BYTES + 4096
 #: writer never writes one; a crafted file of tiny invalid messages would flood the log).
 MAX_INVALID_MESSAGES = 100
 
+#: Written at the end of a split file (``split_frames=True``): per sensor of a frames file, a
+#: JSON ``{"first_ns", "end_ns", "frames", "anchor_ns", "offset_samples"}`` (the run anchor:
+#: where the window grid of the run holding the file's first frame starts, and the samples of
+#: that run before it); in a records file, ``records`` with the first and last log times.
+META_SPANS = "clearmon.spans"
+#: The removal log of the retention policy, next to the files (one JSON object a line).
+REMOVAL_LOG = "retention.jsonl"
 #: Names of the metadata records written at the start of every file.
 META_MACHINE = "clearmon.machine"
 META_SOFTWARE = "clearmon.software"

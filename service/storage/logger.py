@@ -50,6 +50,7 @@ from service.storage.layout import (
     META_MACHINE,
     META_PARAMETERS,
     META_SOFTWARE,
+    META_SPANS,
     RECORD_SCHEMA_NAME,
     RECORDS_FILE_SUFFIX,
     evidence_topic,
@@ -69,6 +70,11 @@ def _utc_stamp(t_ns: int) -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(t_ns / 1e9))
 
 
+def _spans_metadata(spans: dict[str, list[int]]) -> dict[str, str]:
+    keys = ("first_ns", "end_ns", "frames", "anchor_ns", "offset_samples")
+    return {k: json.dumps(dict(zip(keys, v, strict=True))) for k, v in spans.items()}
+
+
 class _Stream:
     """One series of rotated files (records, or frames) and the state of its open file."""
 
@@ -81,6 +87,8 @@ class _Stream:
         self.schemas: dict[str, int] = {}
         self.seq: dict[int, int] = {}
         self.opened_mono = 0.0
+        #: split layout: what the open file holds, written as ``META_SPANS`` at its end
+        self.spans: dict[str, list[int]] = {}
 
 
 class McapLogger:
@@ -204,6 +212,9 @@ class McapLogger:
         self._on_frames_closed = on_frames_closed
         self._rec = _Stream(RECORDS_FILE_SUFFIX if split_frames else ".mcap")
         self._frm = _Stream(FRAMES_FILE_SUFFIX) if split_frames else self._rec
+        #: per sensor, the run of contiguous frames logged: [anchor_ns, samples, next seq,
+        #: rate, channels] (the window grid's rule, docs/CONTRACTS.md)
+        self._runs: dict[str, list[Any]] = {}
         self._last_flush_mono = 0.0
         self._retry_at = 0.0
         self._closed = False
@@ -253,6 +264,7 @@ class McapLogger:
             logger.error("cannot encode frame %s/%s: %s", frame.sensor, frame.seq, exc)
             self.messages_dropped += 1
             return False
+        span = self._run_span(frame) if self.split_frames else None
         return self._write(
             self._frm,
             frames_topic(frame.sensor),
@@ -264,7 +276,28 @@ class McapLogger:
             data,
             receive_ns,
             int(frame.seq),
+            span,
         )
+
+    def _run_span(self, frame: Any) -> tuple[str, int, int, int, int]:
+        """``(sensor, start_ns, end_ns, anchor_ns, offset_samples)`` of a frame: the run of
+        contiguous frames it belongs to, cut as the window grid cuts runs."""
+        sensor, start, fs = str(frame.sensor), int(frame.start_ns), float(frame.sample_rate_hz)
+        n, nch, seq = int(frame.n_samples), int(frame.n_channels), int(frame.seq)
+        run = self._runs.get(sensor)
+        if run is not None:
+            expected = run[0] + round(run[1] / fs * 1e9) if fs == run[3] else None
+            tol = 0.5e9 / fs + 1_000_000
+            if expected is None or seq != run[2] or nch != run[4] or abs(start - expected) > tol:
+                run = None
+        if run is None:
+            run = self._runs[sensor] = [start, 0, seq, fs, nch]
+        anchor, offset = int(run[0]), int(run[1])
+        run[1] += n
+        run[2] = seq + 1
+        if frame.end_of_record:
+            del self._runs[sensor]
+        return sensor, start, start + round(n / fs * 1e9), anchor, offset
 
     def write_record(self, rec: IndicatorRecord, receive_ns: int | None = None) -> bool:
         """Log one indicator record on ``/<bearing>/indicators``.
@@ -399,6 +432,7 @@ class McapLogger:
         data: bytes,
         receive_ns: int | None,
         sequence: int | None,
+        span: tuple[str, int, int, int, int] | None = None,
     ) -> bool:
         if st.writer is None and not self._ensure_open(st=st):
             self.messages_dropped += 1
@@ -430,6 +464,13 @@ class McapLogger:
             self.messages_dropped += 1
             return False
         self.messages_written += 1
+        if self.split_frames:
+            key, lo, hi = (span[0], span[1], span[2]) if span else ("records", log_time, log_time)
+            got = st.spans.get(key)
+            if got is None:
+                st.spans[key] = [lo, hi, 1, span[3] if span else lo, span[4] if span else 0]
+            else:
+                got[0], got[1], got[2] = min(got[0], lo), max(got[1], hi), got[2] + 1
         self._after_write(st)
         return True
 
@@ -505,6 +546,7 @@ class McapLogger:
         st.channels.clear()
         st.schemas.clear()
         st.seq.clear()
+        st.spans = {}
         st.opened_mono = self._last_flush_mono = time.monotonic()
         self.files.append(path)
         self.files_opened += 1
@@ -565,6 +607,8 @@ class McapLogger:
         if writer is None or fh is None:
             return
         try:
+            if self.split_frames and st.spans:
+                writer.add_metadata(META_SPANS, _spans_metadata(st.spans))
             writer.finish()
             fh.flush()
             if self.fsync:
