@@ -403,6 +403,9 @@ class RetentionConfig(_Strict):
     #: The frames file holding the first frame of every interval of this length is kept as
     #: long as the records (hours; 0: no snapshots).
     snapshot_every_h: float = Field(default=1.0, ge=0)
+    #: Longest a frames file stays open when a raw limit is set (s): files are removed or
+    #: kept whole, so a snapshot keeps about this much signal.
+    frames_file_s: float = Field(default=60.0, gt=0)
     #: Record files whose last message is older than this are removed (days); None: forever.
     records_max_age_d: float | None = Field(default=None, gt=0)
 

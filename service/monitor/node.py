@@ -186,6 +186,7 @@ class Monitor:
             on_frames_closed=(
                 (lambda _p: self._apply_retention()) if self.retention is not None else None
             ),
+            frames_rotate_s=m.retention.frames_file_s,
         )
         self._apply_retention()
         self.core.on_reset = self._log_reset

@@ -77,6 +77,7 @@ def open_storage(
     settings: MonitorSettings,
     extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
     on_frames_closed: Callable[[Path], None] | None = None,
+    frames_rotate_s: float | None = None,
 ) -> Storage:
     """Open the MCAP writer, or a :class:`NullStorage` carrying the reason it is unavailable."""
     if log_dir is None:
@@ -89,6 +90,7 @@ def open_storage(
     if on_frames_closed is not None:  # a retention policy: frames apart from records
         kwargs["split_frames"] = True
         kwargs["on_frames_closed"] = on_frames_closed
+        kwargs["frames_rotate_s"] = frames_rotate_s
     if settings.rotate_bytes is not None:
         kwargs["rotate_bytes"] = settings.rotate_bytes
     if settings.rotate_s is not None:

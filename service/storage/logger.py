@@ -87,6 +87,7 @@ class _Stream:
         self.schemas: dict[str, int] = {}
         self.seq: dict[int, int] = {}
         self.opened_mono = 0.0
+        self.rotate_s = 3600.0
         #: split layout: what the open file holds, written as ``META_SPANS`` at its end
         self.spans: dict[str, list[int]] = {}
 
@@ -137,6 +138,9 @@ class McapLogger:
     on_frames_closed : callable, optional
         ``on_frames_closed(path)`` after a frames file was closed at a rotation (the monitor
         applies its retention policy there); exceptions are logged, never raised.
+    frames_rotate_s : float, optional
+        With ``split_frames``, the age at which a frames file is rotated (default
+        ``rotate_s``): retention removes or keeps whole files, so they are kept short.
 
     Attributes
     ----------
@@ -173,6 +177,7 @@ class McapLogger:
         extra_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
         split_frames: bool = False,
         on_frames_closed: Callable[[Path], None] | None = None,
+        frames_rotate_s: float | None = None,
     ) -> None:
         if rotate_bytes <= 0 or rotate_s <= 0 or flush_s < 0 or chunk_size <= 0:
             raise ValueError("rotate_bytes, rotate_s and chunk_size must be > 0, flush_s >= 0")
@@ -187,6 +192,8 @@ class McapLogger:
         self.params = dict(params)
         self.rotate_bytes = int(rotate_bytes)
         self.rotate_s = float(rotate_s)
+        if frames_rotate_s is not None and not frames_rotate_s > 0:
+            raise ValueError(f"frames_rotate_s must be > 0, got {frames_rotate_s}")
         self.flush_s = float(flush_s)
         self.monitor_id = monitor_id
         self.chunk_size = int(chunk_size)
@@ -212,6 +219,8 @@ class McapLogger:
         self._on_frames_closed = on_frames_closed
         self._rec = _Stream(RECORDS_FILE_SUFFIX if split_frames else ".mcap")
         self._frm = _Stream(FRAMES_FILE_SUFFIX) if split_frames else self._rec
+        self._frm.rotate_s = float(frames_rotate_s or rotate_s) if split_frames else self.rotate_s
+        self._rec.rotate_s = self.rotate_s
         #: per sensor, the run of contiguous frames logged: [anchor_ns, samples, next seq,
         #: rate, channels] (the window grid's rule, docs/CONTRACTS.md)
         self._runs: dict[str, list[Any]] = {}
@@ -371,7 +380,7 @@ class McapLogger:
             return
         rotated = False
         for st in self._streams():
-            if st.writer is not None and now - st.opened_mono >= self.rotate_s:
+            if st.writer is not None and now - st.opened_mono >= st.rotate_s:
                 self._rotate(st)
                 rotated = True
         if not rotated and now - self._last_flush_mono >= self.flush_s:
@@ -477,7 +486,7 @@ class McapLogger:
     def _after_write(self, st: _Stream) -> None:
         now = time.monotonic()
         size = st.file.tell() if st.file is not None else 0  # chunks written
-        if size >= self.rotate_bytes or now - st.opened_mono >= self.rotate_s:
+        if size >= self.rotate_bytes or now - st.opened_mono >= st.rotate_s:
             self._rotate(st)
         elif now - self._last_flush_mono >= self.flush_s:
             self.flush()
