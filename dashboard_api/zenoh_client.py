@@ -13,12 +13,12 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from schemas import keys
 from schemas.alarms import AlarmCommand, AlarmCommandReply, AlarmList
@@ -34,6 +34,9 @@ from schemas.records import (
 )
 
 log = logging.getLogger(__name__)
+
+#: A reply model (:func:`parse_replies`).
+R = TypeVar("R", bound=BaseModel)
 
 #: Largest reply payload accepted from a monitor (bytes).
 MAX_REPLY_BYTES = 32 * 1024 * 1024
@@ -425,21 +428,30 @@ class MonitorClient:
         replies = self._collect(
             key, self._ask(key, None, timeout_s, payload=request.model_dump_json().encode())
         )
-        out: list[HealthResetReply] = []
-        errors: list[str] = []
-        for rkey, payload, err in replies:
-            if err is not None or payload is None:
-                errors.append(err or "empty reply")
-                continue
-            try:
-                out.append(HealthResetReply.model_validate_json(payload))
-            except (ValidationError, ValueError):
-                errors.append(f"malformed health reset reply on {rkey}")
+        out, errors = parse_replies(replies, HealthResetReply, "health reset reply")
         if not out and errors:
             if all(e.startswith(RESET_REFUSED) for e in errors):
                 raise ResetRefused("; ".join(errors))
             raise MonitorReplyError("; ".join(errors))
         return sorted(out, key=lambda r: r.monitor)
+
+
+def parse_replies(
+    replies: Iterable[tuple[str, bytes | None, str | None]], model: type[R], what: str
+) -> tuple[list[R], list[str]]:
+    """The valid answers of ``replies`` as ``model``, and the error messages: an error reply's
+    own, ``empty reply``, or ``malformed <what> on <key>``."""
+    out: list[R] = []
+    errors: list[str] = []
+    for key, payload, err in replies:
+        if err is not None or payload is None:
+            errors.append(err or "empty reply")
+            continue
+        try:
+            out.append(model.model_validate_json(payload))
+        except (ValidationError, ValueError):
+            errors.append(f"malformed {what} on {key}")
+    return out, errors
 
 
 def _best_evidence(
@@ -453,19 +465,10 @@ def _best_evidence(
     NoEvidence, MonitorReplyError
         If every answer was an error (all of them "no evidence": NoEvidence).
     """
-    best: EvidenceRecord | EvidenceSummary | None = None
-    errors: list[str] = []
-    for key, payload, err in replies:
-        if err is not None or payload is None:
-            errors.append(err or "empty reply")
-            continue
-        try:
-            rep = model.model_validate_json(payload)
-        except (ValidationError, ValueError):
-            errors.append(f"malformed evidence reply on {key}")
-            continue
-        if best is None or rep.window_start_ns > best.window_start_ns:
-            best = rep
+    answers, errors = parse_replies(replies, model, "evidence reply")
+    best: EvidenceRecord | EvidenceSummary | None = max(
+        answers, key=lambda r: r.window_start_ns, default=None
+    )
     if best is None and errors:
         if all(e.startswith(NO_EVIDENCE) for e in errors):
             raise NoEvidence("; ".join(errors))
@@ -526,16 +529,8 @@ def notifier_alarms(
     """Ask every notifier for its alarms (``params``: the filters of
     :class:`schemas.alarms.AlarmList`); the valid answers and the error messages."""
     key = keys.notify_alarms()
-    out: list[AlarmList] = []
-    errors: list[str] = []
-    for rkey, payload, err in client._collect(key, client._ask(key, params, timeout_s)):
-        if err is not None or payload is None:
-            errors.append(err or "empty reply")
-            continue
-        try:
-            out.append(AlarmList.model_validate_json(payload))
-        except (ValidationError, ValueError):
-            errors.append(f"malformed alarm list on {rkey}")
+    replies = client._collect(key, client._ask(key, params, timeout_s))
+    out, errors = parse_replies(replies, AlarmList, "alarm list")
     return sorted(out, key=lambda r: r.notifier), errors
 
 
@@ -546,14 +541,5 @@ def notifier_command(
     notifiers that hold the alarm answer it, the others answer an error."""
     key = keys.notify_ack() if command.action == "ack" else keys.notify_shelve()
     body = command.model_dump_json().encode()
-    out: list[AlarmCommandReply] = []
-    errors: list[str] = []
-    for rkey, payload, err in client._collect(key, client._ask(key, None, timeout_s, body)):
-        if err is not None or payload is None:
-            errors.append(err or "empty reply")
-            continue
-        try:
-            out.append(AlarmCommandReply.model_validate_json(payload))
-        except (ValidationError, ValueError):
-            errors.append(f"malformed alarm command reply on {rkey}")
-    return out, errors
+    replies = client._collect(key, client._ask(key, None, timeout_s, body))
+    return parse_replies(replies, AlarmCommandReply, "alarm command reply")
