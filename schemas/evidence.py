@@ -75,7 +75,7 @@ class EvidenceData(BaseModel):
     carrier_band_hz: tuple[float, float] | None = None
     diagnosis: dict[str, Any] = Field(
         description="fault, confidence, band_hz, harmonics (order, frequencies, amplitude, "
-        "snr_db), family scores: service.dsp.diagnosis.Diagnosis.to_dict()"
+        "snr_db), family scores: service.dsp.faults.Diagnosis.to_dict()"
     )
 
 

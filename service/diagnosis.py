@@ -19,8 +19,9 @@ from numpy.typing import ArrayLike
 from schemas.machine import MachineConfig
 from service.analysis import WindowAnalyzer, window_starts
 from service.batch import iso_utc, sensor_records
-from service.dsp.diagnosis import Diagnosis, diagnose
+from service.dsp.diagnosis import diagnose
 from service.dsp.evidence import EvidenceSnapshot, evidence_snapshot
+from service.dsp.faults import Diagnosis
 
 log = logging.getLogger(__name__)
 

@@ -20,8 +20,10 @@ from schemas.kinematics import BearingOrders, bearing_orders
 from schemas.machine import load_machine
 from service.analysis import WindowAnalyzer
 from service.diagnosis import window_evidence
-from service.dsp.diagnosis import LINE_SNR, diagnose, family_lines, log10_gamma_sf
+from service.dsp.diagnosis import diagnose
 from service.dsp.evidence import MAX_BINS, evidence_snapshot, max_pool
+from service.dsp.faults import LINE_SNR, family_lines
+from service.dsp.harmonic_sums import log10_gamma_sf
 from service.dsp.kurtogram import band_kurtosis, fast_kurtogram
 from service.dsp.segments import blocked_pairs
 from service.dsp.whitening import cepstral_prewhiten, discrete_power_fraction

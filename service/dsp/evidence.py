@@ -22,7 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import fft as sp_fft
 from scipy import signal as sp_signal
 
-from service.dsp.diagnosis import Diagnosis, FaultFrequencies, _diagnose, _r, family_lines
+from service.dsp.diagnosis import analysed_signal, diagnose
+from service.dsp.faults import Diagnosis, FaultFrequencies, family_lines, round6
+from service.dsp.harmonic_sums import squared_envelope_spectrum
 from service.dsp.segments import blocked_pairs
 
 __all__ = [
@@ -51,7 +53,11 @@ class Marker:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready values."""
-        return {"family": self.family, "order": self.order, "frequency_hz": _r(self.frequency_hz)}
+        return {
+            "family": self.family,
+            "order": self.order,
+            "frequency_hz": round6(self.frequency_hz),
+        }
 
 
 @dataclass(frozen=True)
@@ -70,10 +76,10 @@ class SidebandLine:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready values."""
         return {
-            "carrier_hz": _r(self.carrier_hz),
+            "carrier_hz": round6(self.carrier_hz),
             "order": self.order,
-            "lower_hz": _r(self.lower_hz),
-            "upper_hz": _r(self.upper_hz),
+            "lower_hz": round6(self.lower_hz),
+            "upper_hz": round6(self.upper_hz),
             "excluded": self.excluded,
         }
 
@@ -101,7 +107,7 @@ class PooledSpectrum:
         """JSON-ready: ``method`` (``max-pool``), ``df_hz``, ``pool``, ``values`` (6 digits)."""
         return {
             "method": "max-pool",
-            "df_hz": _r(self.df_hz),
+            "df_hz": round6(self.df_hz),
             "pool": self.pool,
             "values": [float(f"{v:.6g}") for v in self.values.tolist()],
         }
@@ -149,14 +155,14 @@ class EvidenceSnapshot:
         return {
             "fs_hz": self.fs_hz,
             "n_samples": self.n_samples,
-            "shaft_hz": _r(self.shaft_hz),
+            "shaft_hz": round6(self.shaft_hz),
             "spectrum": self.spectrum.to_dict(),
             "envelope_spectrum": self.envelope_spectrum.to_dict(),
             "markers": [m.to_dict() for m in self.markers],
             "sidebands": [s.to_dict() for s in self.sidebands],
             "carrier_band_hz": None
             if self.carrier_band_hz is None
-            else [_r(self.carrier_band_hz[0]), _r(self.carrier_band_hz[1])],
+            else [round6(self.carrier_band_hz[0]), round6(self.carrier_band_hz[1])],
             "diagnosis": self.diagnosis.to_dict(),
         }
 
@@ -207,7 +213,7 @@ def fault_markers(freqs: FaultFrequencies, harmonics: int = 3) -> tuple[Marker, 
     Returns
     -------
     tuple of Marker
-        In :func:`service.dsp.diagnosis.family_lines` order, then ``shaft``.
+        In :func:`service.dsp.faults.family_lines` order, then ``shaft``.
     """
     out = [
         Marker(f.family, h, h * f.fundamental_hz)
@@ -267,7 +273,6 @@ def evidence_snapshot(
     fs_hz: float,
     freqs: FaultFrequencies,
     *,
-    bands_hz: Sequence[tuple[float, float]] = (),
     carriers_hz: Sequence[float] = (),
     mesh_lines_hz: Sequence[float] = (),
     segment_s: float = 1.0,
@@ -280,14 +285,10 @@ def evidence_snapshot(
 
     Parameters
     ----------
-    x : array_like, shape (n,)
-        The window (sensor unit).
-    fs_hz : float
-        Sample rate (Hz).
-    freqs : FaultFrequencies
-        The bearing's frequencies at the window's speed (Hz).
-    bands_hz : sequence of (float, float)
-        Configured demodulation bands (Hz), as for :func:`service.dsp.diagnosis.diagnose`.
+    x, fs_hz, freqs, **diagnose_kw
+        The window, its sample rate (Hz), the bearing's frequencies at its speed (Hz) and
+        further keywords (``bands_hz``, ...), as :func:`service.dsp.diagnosis.diagnose` takes
+        them.
     carriers_hz : sequence of float
         MSB-SE carriers, harmonics included (Hz); empty for a carrier band.
     mesh_lines_hz : sequence of float
@@ -300,23 +301,24 @@ def evidence_snapshot(
         Harmonics of each marker family and of the MSB-SE pairs.
     max_bins : int
         Bound on each spectrum's length (at most :data:`MAX_BINS`).
-    **diagnose_kw
-        Further keywords of :func:`service.dsp.diagnosis.diagnose`.
 
     Returns
     -------
     EvidenceSnapshot
     """
-    diag, work = _diagnose(x, fs_hz, freqs, bands_hz=bands_hz, **diagnose_kw)
+    diag = diagnose(x, fs_hz, freqs, **diagnose_kw)
     xr = np.asarray(x, dtype=np.float64)
     w = sp_signal.get_window("hann", xr.size)
     amp = np.abs(sp_fft.rfft((xr - xr.mean()) * w)) * (2.0 / float(w.sum()))
     amp[0] *= 0.5
     spectrum = max_pool(amp, fs_hz / xr.size, max_bins)
-    band = next(b for b in work.bands if b.band_hz == diag.band_hz)
+    # the answer's band again, on the signal the diagnosis read (the same numbers)
+    env_amp, env_df = squared_envelope_spectrum(
+        analysed_signal(xr, diag.prewhitened), fs_hz, diag.band_hz
+    )
     width = diag.band_hz[1] - diag.band_hz[0]
-    n_env = min(band.amp.size, int(width / band.df_hz) + 1)
-    envelope = max_pool(band.amp[:n_env], band.df_hz, max_bins)
+    n_env = min(env_amp.size, int(width / env_df) + 1)
+    envelope = max_pool(env_amp[:n_env], env_df, max_bins)
     return EvidenceSnapshot(
         fs_hz=float(fs_hz),
         n_samples=int(xr.size),
