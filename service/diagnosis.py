@@ -84,18 +84,10 @@ def window_evidence(
 
     Parameters
     ----------
-    machine : MachineConfig
-        The machine.
+    machine, bearing_id, x, fs_hz, rpm
+        As for :func:`diagnose_window`.
     sensor_id : str
         The sensor the window comes from (its indicator plan gives the segment length).
-    bearing_id : str
-        The bearing.
-    x : array_like, shape (n,)
-        The window's samples (sensor unit).
-    fs_hz : float
-        Their sample rate (Hz).
-    rpm : float, optional
-        Reference-shaft speed (rpm); default the configured speed.
     max_bins : int
         Bound on each spectrum's length (float32 bins).
     """
@@ -126,13 +118,7 @@ def window_evidence(
 
 
 def diagnose_paths(
-    paths: Iterable[str],
-    machine: MachineConfig,
-    *,
-    sensor: str | None = None,
-    channel: int | None = None,
-    fs_hz: float | None = None,
-    rpm: float | None = None,
+    paths: Iterable[str], machine: MachineConfig, **selection: Any
 ) -> Iterator[dict[str, Any]]:
     """Yield one row per window, sensor and watched bearing over every record of ``paths``.
 
@@ -145,8 +131,9 @@ def diagnose_paths(
         Files or directories (see :mod:`service.readers`).
     machine : MachineConfig
         The machine.
-    sensor, channel, fs_hz, rpm
-        As for :func:`service.batch.analyze_paths`.
+    **selection
+        ``sensor``, ``channel``, ``fs_hz`` (Hz), ``rpm``: as for
+        :func:`service.batch.sensor_records`.
 
     Yields
     ------
@@ -156,13 +143,11 @@ def diagnose_paths(
 
     Raises
     ------
-    ReaderError
-        For unreadable input.
-    KeyError
-        For an unknown sensor.
+    ReaderError, KeyError
+        As :func:`service.batch.sensor_records` raises them (unreadable input, unknown sensor).
     """
     ind = machine.indicator
-    for sr in sensor_records(paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm):
+    for sr in sensor_records(paths, machine, **selection):
         x_all = np.asarray(sr.record.data[:, sr.column], dtype=np.float64)
         window = round(ind.window_s * sr.fs_hz)
         hop = max(1, round(ind.hop_s * sr.fs_hz))

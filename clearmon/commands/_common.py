@@ -11,7 +11,12 @@ the network do not load Zenoh).
 from __future__ import annotations
 
 import argparse
-from typing import Any
+import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from schemas.machine import MachineConfig
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -96,6 +101,54 @@ def recording_problem(args: Any, *, max_samples: bool = False) -> str | None:
     if args.channel is not None and args.channel < 0:
         return f"--channel must be >= 0, got {args.channel}"
     return None
+
+
+def run_recording_command(
+    args: Any,
+    command: str,
+    emit: Callable[[MachineConfig, dict[str, Any]], None],
+    *,
+    max_samples: bool = False,
+    errors: tuple[type[Exception], ...] = (),
+) -> int:
+    """The frame of a command that reads recordings offline (``analyze``, ``diagnose``).
+
+    Checks the flags of :func:`add_recording_arguments` (:func:`recording_problem`), loads
+    ``--machine`` and calls ``emit(machine, selection)``, ``selection`` the keywords
+    ``sensor``, ``channel``, ``fs_hz`` and ``rpm`` of the readers. A bad flag, a bad machine,
+    a ``ReaderError``, an ``AnalysisError``, one of ``errors`` or an unknown sensor
+    (``KeyError``) prints one line ``clearmon <command>: <problem>`` to stderr.
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 2 after such a line.
+    """
+    from schemas.errors import ConfigError
+    from schemas.machine import load_machine
+    from service.analysis import AnalysisError
+    from service.readers import ReaderError
+
+    def fail(problem: object) -> int:
+        print(f"clearmon {command}: {problem}", file=sys.stderr)
+        return 2
+
+    problem = recording_problem(args, max_samples=max_samples)
+    if problem is not None:
+        return fail(problem)
+    try:
+        machine = load_machine(args.machine)
+    except ConfigError as exc:
+        return fail(exc)
+    selection = {"sensor": args.sensor, "channel": args.channel, "fs_hz": args.fs, "rpm": args.rpm}
+    caught: tuple[type[Exception], ...] = (ReaderError, AnalysisError, *errors)
+    try:
+        emit(machine, selection)
+    except caught as exc:
+        return fail(exc)
+    except KeyError as exc:
+        return fail(f"unknown sensor {exc.args[0]!r}")
+    return 0
 
 
 def add_max_samples_argument(parser: argparse.ArgumentParser) -> None:

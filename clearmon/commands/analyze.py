@@ -6,18 +6,16 @@ import argparse
 import json
 import logging
 import sys
+from typing import Any
 
 from clearmon.commands._common import (
     add_max_samples_argument,
     add_recording_arguments,
-    recording_problem,
+    run_recording_command,
 )
-from schemas.errors import ConfigError
-from schemas.machine import load_machine
+from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES
-from service.analysis import AnalysisError
 from service.batch import analyze_paths
-from service.readers import ReaderError
 
 NAME = "analyze"
 HELP = "compute bearing indicators over windows of recorded data"
@@ -37,26 +35,11 @@ def _table_header(bearings: list[str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the analysis and print rows; exit 2 with one line on unreadable input."""
-    problem = recording_problem(args, max_samples=True)
-    if problem is not None:
-        print(f"clearmon analyze: {problem}", file=sys.stderr)
-        return 2
-    try:
-        machine = load_machine(args.machine)
-    except ConfigError as exc:
-        print(f"clearmon analyze: {exc}", file=sys.stderr)
-        return 2
-    out = sys.stdout
-    header_done = False
-    try:
-        for row in analyze_paths(
-            args.paths,
-            machine,
-            sensor=args.sensor,
-            channel=args.channel,
-            fs_hz=args.fs,
-            rpm=args.rpm,
-        ):
+
+    def emit(machine: MachineConfig, selection: dict[str, Any]) -> None:
+        out = sys.stdout
+        header_done = False
+        for row in analyze_paths(args.paths, machine, **selection):
             if args.json:
                 out.write(json.dumps(row) + "\n")
                 continue
@@ -71,13 +54,5 @@ def run(args: argparse.Namespace) -> int:
                     for k in INDICATOR_NAMES
                 ]
                 out.write(" ".join(cells) + "\n")
-    except ReaderError as exc:
-        print(f"clearmon analyze: {exc}", file=sys.stderr)
-        return 2
-    except KeyError as exc:
-        print(f"clearmon analyze: unknown sensor {exc.args[0]!r}", file=sys.stderr)
-        return 2
-    except AnalysisError as exc:
-        print(f"clearmon analyze: {exc}", file=sys.stderr)
-        return 2
-    return 0
+
+    return run_recording_command(args, NAME, emit, max_samples=True)

@@ -5,13 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
-from clearmon.commands._common import add_recording_arguments, recording_problem
-from schemas.errors import ConfigError
-from schemas.machine import load_machine
-from service.analysis import AnalysisError
+from clearmon.commands._common import add_recording_arguments, run_recording_command
+from schemas.machine import MachineConfig
 from service.diagnosis import diagnose_paths
-from service.readers import ReaderError
 
 NAME = "diagnose"
 HELP = "diagnose the faulty part of each bearing (outer/inner race, rolling element, cage)"
@@ -42,32 +40,11 @@ def _row_text(row: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Diagnose and print rows; exit 2 with one line on unreadable input."""
-    problem = recording_problem(args)
-    if problem is not None:
-        print(f"clearmon diagnose: {problem}", file=sys.stderr)
-        return 2
-    try:
-        machine = load_machine(args.machine)
-    except ConfigError as exc:
-        print(f"clearmon diagnose: {exc}", file=sys.stderr)
-        return 2
-    out = sys.stdout
-    try:
+
+    def emit(machine: MachineConfig, selection: dict[str, Any]) -> None:
         if not args.json:
-            out.write(_HEADER + "\n")
-        for row in diagnose_paths(
-            args.paths,
-            machine,
-            sensor=args.sensor,
-            channel=args.channel,
-            fs_hz=args.fs,
-            rpm=args.rpm,
-        ):
-            out.write((json.dumps(row) if args.json else _row_text(row)) + "\n")
-    except (ReaderError, AnalysisError, ValueError) as exc:
-        print(f"clearmon diagnose: {exc}", file=sys.stderr)
-        return 2
-    except KeyError as exc:
-        print(f"clearmon diagnose: unknown sensor {exc.args[0]!r}", file=sys.stderr)
-        return 2
-    return 0
+            sys.stdout.write(_HEADER + "\n")
+        for row in diagnose_paths(args.paths, machine, **selection):
+            sys.stdout.write((json.dumps(row) if args.json else _row_text(row)) + "\n")
+
+    return run_recording_command(args, NAME, emit, errors=(ValueError,))

@@ -23,7 +23,7 @@ from scipy import fft as sp_fft
 from scipy import signal as sp_signal
 
 from service.dsp.diagnosis import analysed_signal, diagnose
-from service.dsp.faults import Diagnosis, FaultFrequencies, family_lines, round6
+from service.dsp.faults import Diagnosis, FaultFrequencies, RoundedRecord, family_lines, round6
 from service.dsp.harmonic_sums import squared_envelope_spectrum
 from service.dsp.segments import blocked_pairs
 
@@ -44,24 +44,16 @@ MAX_BINS = 4096
 
 
 @dataclass(frozen=True)
-class Marker:
+class Marker(RoundedRecord):
     """A predicted line: family (a fault family or ``shaft``), harmonic order, frequency (Hz)."""
 
     family: str
     order: int
     frequency_hz: float
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready values."""
-        return {
-            "family": self.family,
-            "order": self.order,
-            "frequency_hz": round6(self.frequency_hz),
-        }
-
 
 @dataclass(frozen=True)
-class SidebandLine:
+class SidebandLine(RoundedRecord):
     """One MSB-SE pair: carrier ``fc`` (Hz) and its sidebands ``fc -+ h BPFO`` (Hz).
 
     ``excluded``: the indicator leaves the pair out (a sideband on an unresolved mesh line).
@@ -72,16 +64,6 @@ class SidebandLine:
     lower_hz: float
     upper_hz: float
     excluded: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready values."""
-        return {
-            "carrier_hz": round6(self.carrier_hz),
-            "order": self.order,
-            "lower_hz": round6(self.lower_hz),
-            "upper_hz": round6(self.upper_hz),
-            "excluded": self.excluded,
-        }
 
 
 @dataclass(frozen=True)

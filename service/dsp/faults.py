@@ -9,7 +9,7 @@ answer for one window (:class:`Diagnosis`), each with a JSON-ready ``to_dict``. 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol
 
 __all__ = [
@@ -21,8 +21,10 @@ __all__ = [
     "FamilyScore",
     "FaultFrequencies",
     "Line",
+    "RoundedRecord",
     "family_lines",
     "round6",
+    "rounded_fields",
 ]
 
 #: Fault families, in the order they are reported.
@@ -95,8 +97,16 @@ def family_lines(freqs: FaultFrequencies) -> tuple[FamilyLines, ...]:
     )
 
 
+class RoundedRecord:
+    """A flat dataclass record whose ``to_dict`` rounds its ``float`` fields to 6 digits."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready values (floats rounded to 6 significant digits)."""
+        return rounded_fields(self)
+
+
 @dataclass(frozen=True)
-class Line:
+class Line(RoundedRecord):
     """One line of a family in the squared-envelope spectrum.
 
     Attributes
@@ -124,18 +134,6 @@ class Line:
     frequency_hz: float
     amplitude: float
     snr_db: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready values (floats rounded to 6 significant digits)."""
-        return {
-            "family": self.family,
-            "kind": self.kind,
-            "order": self.order,
-            "predicted_hz": round6(self.predicted_hz),
-            "frequency_hz": round6(self.frequency_hz),
-            "amplitude": round6(self.amplitude),
-            "snr_db": round6(self.snr_db),
-        }
 
 
 @dataclass(frozen=True)
@@ -262,3 +260,18 @@ def round6(v: float) -> float:
     if not math.isfinite(v) or v == 0.0:
         return v
     return round(v, 5 - math.floor(math.log10(abs(v))))
+
+
+def rounded_fields(record: Any) -> dict[str, Any]:
+    """The fields of a dataclass record in order, those typed ``float`` through :func:`round6`.
+
+    Parameters
+    ----------
+    record : dataclass instance
+        A flat record (:class:`Line`, :class:`service.dsp.evidence.Marker`, ...).
+    """
+    return {
+        f.name: round6(v) if f.type == "float" else v
+        for f in fields(record)
+        for v in (getattr(record, f.name),)
+    }

@@ -76,14 +76,10 @@ def squared_envelope_spectrum(
 
     Parameters
     ----------
-    x : array_like, shape (n,)
-        Signal (any unit).
-    fs_hz : float
-        Sample rate (Hz).
-    band_hz : (float, float)
-        Demodulation band (Hz).
-    spectrum : ndarray, optional
-        ``scipy.fft.rfft(x)``, shared by several bands.
+    x, fs_hz, band_hz, spectrum
+        The signal (any unit), its sample rate (Hz), the demodulation band (Hz) and
+        optionally its ``rfft`` (shared by several bands), as for
+        :func:`service.dsp.envelope.band_envelope`.
 
     Returns
     -------
