@@ -386,16 +386,19 @@ class HealthConfig(_Strict):
 class RetentionConfig(_Strict):
     """The ``[retention]`` section: how long raw frames and records are kept (all optional).
 
-    With no raw limit (``raw_max_age_h`` and ``raw_max_bytes`` both unset, the default) the
-    monitor logs in the earlier single-file layout and deletes nothing. With either, frames are
-    logged apart from records (``docs/storage.md``, "Retention") and a closed frames file is
-    deleted once it is older than ``raw_max_age_h`` or the frames files exceed
-    ``raw_max_bytes``, unless it overlaps a bearing state change (its window +-
-    ``keep_around_changes_s``) or holds the first window of a ``snapshot_every_h`` interval.
+    The default keeps raw frames 24 h (``raw_max_age_h``), the frames around every state
+    change (``keep_around_changes_s``) and one frames file per hour (``snapshot_every_h``) as
+    long as the records, and the records forever. Frames are then logged apart from records
+    (``docs/storage.md``, "Retention") and a closed frames file is deleted once it is older than
+    ``raw_max_age_h`` or the frames files exceed ``raw_max_bytes``, unless it overlaps a
+    bearing state change (its window +- ``keep_around_changes_s``) or holds the first window of
+    a ``snapshot_every_h`` interval. ``raw_max_age_h = 0`` with no ``raw_max_bytes`` keeps
+    every frame (the earlier single-file layout, nothing deleted; ``clearmon monitor
+    --keep-raw``).
     """
 
-    #: Frames files whose last frame is older than this are removed (hours).
-    raw_max_age_h: float | None = Field(default=None, gt=0)
+    #: Frames files whose last frame is older than this are removed (hours; 0: no age limit).
+    raw_max_age_h: float = Field(default=24.0, ge=0)
     #: Frames files beyond this many bytes in total are removed, oldest first.
     raw_max_bytes: int | None = Field(default=None, gt=0)
     #: Frames files overlapping a state change's window +- this margin are kept (s).
@@ -406,13 +409,14 @@ class RetentionConfig(_Strict):
     #: Longest a frames file stays open when a raw limit is set (s): files are removed or
     #: kept whole, so a snapshot keeps about this much signal.
     frames_file_s: float = Field(default=60.0, gt=0)
-    #: Record files whose last message is older than this are removed (days); None: forever.
+    #: Records older than this are removed from the record files and the historian (days);
+    #: None: forever.
     records_max_age_d: float | None = Field(default=None, gt=0)
 
     @property
     def limits_raw(self) -> bool:
         """Whether a raw limit is configured (the monitor then splits frames from records)."""
-        return self.raw_max_age_h is not None or self.raw_max_bytes is not None
+        return self.raw_max_age_h > 0 or self.raw_max_bytes is not None
 
 
 class SupportConfig(_Strict):

@@ -127,10 +127,22 @@ def test_sigkill_loop(tmp_path):
                     (r.bearing, r.window_start_ns) for r in load_history(log_dir, "stream-rig")
                 }
                 proc = clearmon(
-                    "monitor", "--machine", str(machine_file), "--log-dir", str(log_dir),
-                    "--monitor-id", mid, "--status-interval", "0.5",
-                    "--flush-s", str(FLUSH_S), "--connect", ep, output=subprocess.DEVNULL,
-                )  # fmt: skip
+                    "monitor",
+                    "--machine",
+                    str(machine_file),
+                    "--log-dir",
+                    str(log_dir),
+                    "--monitor-id",
+                    mid,
+                    "--status-interval",
+                    "0.5",
+                    "--flush-s",
+                    str(FLUSH_S),
+                    "--connect",
+                    ep,
+                    "--keep-raw",
+                    output=subprocess.DEVNULL,
+                )  # fmt: skip  (--keep-raw: one file per run, frames and records together)
                 try:
                     assert wait_for(lambda mid=mid: statuses[mid] > 0, 30.0), f"{mid} not up"
                     # the history is rebuilt from the logs before the monitor serves

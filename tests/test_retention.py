@@ -21,7 +21,7 @@ from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
 from service.audit import audit
 from service.monitor import Monitor, MonitorSettings
-from service.storage.layout import META_SPANS, REMOVAL_LOG
+from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
 from service.storage.reader import iter_records, log_files, read_metadata
 from service.storage.retention import Retention, RetentionPolicy, read_removals, read_spans
 from service.zenoh_io import loopback_options, open_node
@@ -39,14 +39,20 @@ def _with(section: dict) -> dict:
 def test_section_validated_with_file_field_and_rule():
     cfg = machine_from_dict(_with({"raw_max_age_h": 24, "snapshot_every_h": 0.5}), "m.toml")
     assert cfg.retention.limits_raw and cfg.retention.keep_around_changes_s == 600.0
-    assert not load_machine("paper-spur").retention.limits_raw  # default: nothing deleted
+    default = load_machine("paper-spur").retention  # default: raw 24 h, snapshots, changes
+    assert default.limits_raw and default.raw_max_age_h == 24.0
+    assert default.snapshot_every_h == 1.0 and default.records_max_age_d is None
+    keep = machine_from_dict(_with({"raw_max_age_h": 0}), "m.toml").retention
+    assert not keep.limits_raw  # raw_max_age_h = 0: nothing deleted
+    assert RetentionPolicy.from_config(keep).raw_max_age_s is None
+    assert not RetentionPolicy.from_config(default, keep_raw=True).limits_raw  # --keep-raw
     # the section survives the TOML written into every log file
     again = machine_from_dict(tomllib.loads(machine_to_toml(cfg)))
     assert again.retention == cfg.retention
     with pytest.raises(ConfigError) as e:
         machine_from_dict(_with({"raw_max_age_h": -1, "raw_max_bytez": 5}), "m.toml")
     msg = str(e.value)
-    assert "m.toml: retention.raw_max_age_h: Input should be greater than 0" in msg
+    assert "m.toml: retention.raw_max_age_h: Input should be greater than or equal to 0" in msg
     assert "m.toml: retention.raw_max_bytez: Extra inputs are not permitted" in msg
     pol = RetentionPolicy.from_config(cfg.retention, raw_max_bytes=10)
     assert pol.raw_max_age_s == 24 * 3600 and pol.raw_max_bytes == 10  # flags override
@@ -206,6 +212,32 @@ def test_monitor_applies_retention_at_rotation(tmp_path, port):
         "not checked",
         rep.removed_by_retention,
     )
+
+
+def test_monitor_default_policy_splits_and_keep_raw_keeps_one_file(tmp_path, port):
+    """A monitor that logs applies the default policy (raw 24 h: frames apart from records);
+    keep_raw logs frames and records in one file and deletes nothing."""
+    x = gear_signal(int(4 * FS), FS)
+    kinds = {}
+    for keep in (False, True):
+        d = tmp_path / ("keep" if keep else "default")
+        settings = MonitorSettings(
+            monitor_id="d1", log_dir=d, status_interval_s=0.3, flush_s=0.1, keep_raw=keep
+        )
+        with open_node(loopback_options(port, serve=False)) as client:
+            with Monitor(STREAM_RIG, loopback_options(port, serve=True), settings) as mon:
+                pub = client.publisher(keys.frames("stream-rig", "acc1"))
+                assert wait_for(lambda pub=pub: pub.matching)
+                for raw in frames_of(x):
+                    pub.put(raw)
+                assert wait_for(lambda mon=mon: mon.core.counters.windows_computed == 7)
+                assert (mon.retention is None) == keep
+                assert (mon.status().retention_removed_files is None) == keep
+        kinds[keep] = sorted(file_kind(p.name) for p in (d / "stream-rig").glob("*.mcap"))
+        n_rec = sum(1 for _ in iter_records(d))
+        assert n_rec == 7 * len(STREAM_RIG.sensor_bearings("acc1"))
+        assert audit(d).records_exact == n_rec  # nothing removed: every window checked
+    assert kinds == {False: ["frames", "records"], True: ["mixed"]}
 
 
 @pytest.fixture

@@ -92,8 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="H",
         help="delete raw frames files older than H hours (overrides [retention] "
-        "raw_max_age_h; frames near state changes and hourly snapshots are kept; "
-        "docs/storage.md, 'Retention')",
+        "raw_max_age_h, default 24; 0: no age limit; frames near state changes and hourly "
+        "snapshots are kept; docs/storage.md, 'Retention')",
     )
     parser.add_argument(
         "--raw-max-bytes",
@@ -102,6 +102,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="delete the oldest raw frames files beyond N bytes in all (overrides "
         "[retention] raw_max_bytes)",
+    )
+    parser.add_argument(
+        "--keep-raw",
+        action="store_true",
+        help="keep every raw frame (no raw limit whatever [retention] says; one file holds "
+        "frames and records, nothing is deleted)",
     )
     add_transport_arguments(parser)
 
@@ -139,14 +145,20 @@ def run(args: argparse.Namespace) -> int:
         historian_url=args.historian,
         raw_max_age_h=args.raw_max_age_h,
         raw_max_bytes=args.raw_max_bytes,
+        keep_raw=args.keep_raw,
     )
-    for flag, value in (
-        ("--raw-max-age-h", args.raw_max_age_h),
-        ("--raw-max-bytes", args.raw_max_bytes),
-    ):
-        if value is not None and not value > 0:
-            print(f"clearmon monitor: {flag} must be > 0, got {value}", file=sys.stderr)
-            return 2
+    if args.raw_max_age_h is not None and not args.raw_max_age_h >= 0:
+        print(
+            f"clearmon monitor: --raw-max-age-h must be >= 0, got {args.raw_max_age_h}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.raw_max_bytes is not None and not args.raw_max_bytes > 0:
+        print(
+            f"clearmon monitor: --raw-max-bytes must be > 0, got {args.raw_max_bytes}",
+            file=sys.stderr,
+        )
+        return 2
     if args.history_max_points < 0:
         print("clearmon monitor: --history-max-points must be >= 0", file=sys.stderr)
         return 2

@@ -168,7 +168,9 @@ class Monitor:
             resumed = resume_health(s.log_dir, m)
             if resumed is not None:
                 self.core.resume(resumed)
-        policy = RetentionPolicy.from_config(m.retention, s.raw_max_age_h, s.raw_max_bytes)
+        policy = RetentionPolicy.from_config(
+            m.retention, s.raw_max_age_h, s.raw_max_bytes, keep_raw=s.keep_raw
+        )
         if s.log_dir is not None and policy.limits_raw:
             self.retention = Retention(Path(s.log_dir) / m.machine, policy)
             self.retention.window_ns = round(m.indicator.window_s * 1e9)

@@ -71,7 +71,11 @@ class MonitorSettings:
     raw_max_age_h, raw_max_bytes : optional
         Raw-frame limits overriding the machine's ``[retention]`` (``clearmon monitor
         --raw-max-age-h/--raw-max-bytes``); with any raw limit the logs are split and the
-        retention policy applied (docs/storage.md, "Retention").
+        retention policy applied (docs/storage.md, "Retention"). The machine's default
+        keeps raw frames 24 h; ``raw_max_age_h=0`` removes the age limit.
+    keep_raw : bool
+        Keep every raw frame whatever the machine's ``[retention]`` says (``clearmon monitor
+        --keep-raw``): the single-file layout, nothing deleted.
     historian_close_s : float
         Longest wait at shutdown for the historian's queue to be written (s).
     historian_max_records : int
@@ -99,6 +103,7 @@ class MonitorSettings:
     historian_close_s: float = 10.0
     raw_max_age_h: float | None = None
     raw_max_bytes: int | None = None
+    keep_raw: bool = False
     historian_max_records: int = 100_000
 
     def frames_key(self, machine: str) -> str:

@@ -49,12 +49,27 @@ class RetentionPolicy:
         cfg: RetentionConfig,
         raw_max_age_h: float | None = None,
         raw_max_bytes: int | None = None,
+        keep_raw: bool = False,
     ) -> RetentionPolicy:
-        """The policy of the ``[retention]`` section, the flags given overriding it."""
+        """The policy of the ``[retention]`` section, the flags given overriding it.
+
+        Parameters
+        ----------
+        cfg : RetentionConfig
+            The machine's ``[retention]`` section.
+        raw_max_age_h : float, optional
+            Overrides ``cfg.raw_max_age_h`` (hours; 0: no age limit).
+        raw_max_bytes : int, optional
+            Overrides ``cfg.raw_max_bytes`` (bytes).
+        keep_raw : bool
+            Keep every raw frame whatever the limits (``clearmon monitor --keep-raw``).
+        """
         age_h = raw_max_age_h if raw_max_age_h is not None else cfg.raw_max_age_h
         size = raw_max_bytes if raw_max_bytes is not None else cfg.raw_max_bytes
+        if keep_raw:
+            age_h, size = 0.0, None
         return cls(
-            raw_max_age_s=None if age_h is None else age_h * 3600.0,
+            raw_max_age_s=None if not age_h else age_h * 3600.0,
             raw_max_bytes=size,
             keep_around_changes_s=cfg.keep_around_changes_s,
             snapshot_every_s=cfg.snapshot_every_h * 3600.0,
