@@ -104,8 +104,8 @@ def run(quick: bool = False) -> dict:
     pooled = total / (time.perf_counter() - t)
 
     from schemas.machine import load_machine
+    from simulator.machine_model import train_model
     from simulator.physics.geartrain import simulate_train
-    from simulator.signature import train_model
 
     tp, rpm, _, _ = train_model(load_machine("huddersfield-2stage"))
     simulate_train(tp, 20e-6, duration_s=0.05, fs_hz=FS, speed_rpm=rpm)  # compile

@@ -4,9 +4,9 @@ Three models behind one request (:class:`PhysicsRequest`, :func:`physics_run`):
 
 - ``paper-spur`` (default): the paper's 14-DOF model (:func:`simulator.physics.simulate`);
 - a geared machine with ``stage`` / ``bearing``: its model reduced to one stage, seen from one
-  bearing (:func:`simulator.signature.stage_model`); the speed defaults to the stage driver's;
+  bearing (:func:`simulator.machine_model.stage_model`); the speed defaults to the stage driver's;
 - any other geared machine: the coupled model of the whole machine
-  (:func:`simulator.signature.train_model`, :mod:`simulator.physics.geartrain`), one column
+  (:func:`simulator.machine_model.train_model`, :mod:`simulator.physics.geartrain`), one column
   per bearing, ``clearance_um`` one value or one per bearing.
 
 Bad input raises :class:`PhysicsUsageError` whose message names the flag; the model's own
@@ -24,9 +24,9 @@ import numpy as np
 
 from schemas.errors import ConfigError
 from schemas.machine import MachineConfig, load_machine
+from simulator.machine_model import stage_model, train_model
 from simulator.physics import ACCEL_COLUMNS, GearboxParams, simulate
 from simulator.physics.geartrain import simulate_train
-from simulator.signature import stage_model, train_model
 
 __all__ = ["MACHINES", "PhysicsRequest", "PhysicsRun", "PhysicsUsageError", "physics_run"]
 

@@ -143,7 +143,7 @@ class SynthParams:
     signature : str
         ``"paper-spur"``: every bearing's sidebands from the paper-spur model (6205, 1500 rpm,
         625 Hz mesh), by absolute clearance. ``"own"``: each (bearing, carrier stage) from the
-        coupled model of this machine (:func:`simulator.signature.fit_train_signatures`,
+        coupled model of this machine (:func:`simulator.machine_signature.fit_train_signatures`,
         golden file ``simulator/data/signature_<machine>.json``).
     """
 

@@ -22,9 +22,9 @@ import pytest
 from clearmon.cli import main
 from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
+from simulator.machine_model import PINION_REF, stage_model, support_params, train_model
 from simulator.physics import GearboxParams
 from simulator.physics.mesh_stiffness import mesh_geometry, mesh_stiffness_table
-from simulator.signature import PINION_REF, stage_model, support_params, train_model
 
 RIG = load_machine("huddersfield-2stage")
 #: The rig as a plain dict (what a TOML file parses to), to edit per test.

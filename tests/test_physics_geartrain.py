@@ -9,9 +9,9 @@ import pytest
 
 from clearmon.cli import main
 from schemas.machine import load_machine
+from simulator.machine_model import train_model
 from simulator.physics import GearboxParams, InvalidParameterError, simulate
 from simulator.physics.geartrain import TrainParams, TrainStage, paper_train, simulate_train
-from simulator.signature import train_model
 
 M = load_machine("huddersfield-2stage")
 

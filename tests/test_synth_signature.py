@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from schemas.machine import load_machine
-from simulator.signature import fit_train_signatures, load_machine_signatures, stage_model
+from simulator.machine_model import stage_model
+from simulator.machine_signature import fit_train_signatures
+from simulator.signature import load_machine_signatures
 from simulator.synth import SynthParams, _path_response, synth_record
 
 M = load_machine("huddersfield-2stage")

@@ -2,10 +2,10 @@
 
 ``--machine paper-spur`` (default) runs the paper's model. Any other geared machine (a preset
 or a TOML file) runs the coupled model of the whole machine
-(:func:`simulator.signature.train_model`, :mod:`simulator.physics.geartrain`): one column per
+(:func:`simulator.machine_model.train_model`, :mod:`simulator.physics.geartrain`): one column per
 bearing, ``--clearance-um`` one value or one per bearing, the speed the reference shaft's.
 With ``--stage`` / ``--bearing`` it runs instead the model reduced to one stage, seen from one
-bearing (:func:`simulator.signature.stage_model`); the speed then defaults to the stage
+bearing (:func:`simulator.machine_model.stage_model`); the speed then defaults to the stage
 driver's. The run itself is :func:`simulator.physics_run.physics_run`.
 """
 
