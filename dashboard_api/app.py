@@ -18,6 +18,7 @@ from dashboard_api.historian import HistorianHolder
 from dashboard_api.models import READ_BODIES
 from dashboard_api.routes import (
     alarms,
+    changes,
     dashboard,
     events,
     evidence,
@@ -138,6 +139,7 @@ def create_app(
     app.include_router(machines.router, dependencies=guarded)
     app.include_router(trend.router, dependencies=guarded)
     app.include_router(health.router, dependencies=guarded)
+    app.include_router(changes.router, dependencies=guarded)
     app.include_router(evidence.router, dependencies=guarded)
     app.include_router(events.router, dependencies=guarded)
     app.include_router(alarms.router, dependencies=guarded)

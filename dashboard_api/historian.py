@@ -5,11 +5,15 @@ error: the requests that need it get 503 until it is back)."""
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from typing import TypeVar
 
 from dashboard_api.errors import BadParameter, Unavailable
 from service.historian.errors import HistorianConfigError, HistorianUnavailable
 from service.historian.sql import SqlHistorian
 from service.historian.url import open_historian
+
+T = TypeVar("T")
 
 
 class HistorianHolder:
@@ -46,3 +50,21 @@ class HistorianHolder:
             if self._historian is not None:
                 self._historian.close()
                 self._historian = None
+
+    def ask(self, query: Callable[[SqlHistorian], T]) -> T:
+        """``query(historian)``, its errors mapped: unavailable is 503, refused is 422.
+
+        Raises
+        ------
+        Unavailable
+            (503) if the historian cannot be reached.
+        BadParameter
+            (422) if the URL or the query is refused.
+        """
+        h = self.get()
+        try:
+            return query(h)
+        except HistorianUnavailable as exc:
+            raise Unavailable(f"historian unavailable: {exc}"[:2000]) from None
+        except HistorianConfigError as exc:
+            raise BadParameter(str(exc)) from None

@@ -19,7 +19,13 @@ from _postgres import PostgresServer, postgres_server
 
 from clearmon.cli import main as clearmon_main
 from schemas.machine import load_machine
-from schemas.records import HEALTH_SERIES, INDICATOR_NAMES, IndicatorRecord
+from schemas.records import (
+    HEALTH_SERIES,
+    HEALTH_STATES,
+    INDICATOR_NAMES,
+    RUL_SOURCES,
+    IndicatorRecord,
+)
 from service.historian.errors import HistorianConfigError
 from service.historian.model import RAW, Historian
 from service.historian.sql import SqlHistorian
@@ -267,6 +273,56 @@ class TestQueries:
         for series in HEALTH_SERIES:
             t = h.trend("rig-a", "B2", series, max_points=5)
             assert t.resolution_s == 3600
+
+    def test_coded_series_raw_rolled_and_latest(
+        self, h: SqlHistorian, records: list[IndicatorRecord]
+    ) -> None:
+        """``state`` and ``rul_source`` codes per window; above the budget, per bucket of the
+        health series' resolution, numpy's count/min/mean/max of the codes."""
+        mine = {r.window_start_ns: r.health for r in records if r.bearing == "B2"}
+        t_ns = np.array(sorted(mine))
+        codes = {
+            "state": [float(HEALTH_STATES.index(mine[t].state)) for t in t_ns],
+            "rul_source": [
+                math.nan if mine[t].rul_source is None else RUL_SOURCES.index(mine[t].rul_source)
+                for t in t_ns
+            ],
+        }
+        assert len(set(codes["state"])) > 1
+        rs = np.array(codes["rul_source"], dtype=float)  # prior, and none while learning
+        assert (rs == 0).any() and np.isnan(rs).any()
+        for series, c in codes.items():
+            t = h.trend("rig-a", "B2", series, max_points=10_000)
+            assert t.resolution_s == RAW and t.sensor is None
+            assert [p.t_ns for p in t.points] == list(t_ns)
+            got = [math.nan if p.mean is None else p.mean for p in t.points]
+            assert np.array_equal(got, c, equal_nan=True)
+            roll = h.trend("rig-a", "B2", series, max_points=200)
+            hi = h.trend("rig-a", "B2", "health_index", max_points=200)
+            assert roll.resolution_s == hi.resolution_s == 60
+            assert [p.t_ns for p in roll.points] == [p.t_ns for p in hi.points]
+            b = t_ns // (60 * 10**9)
+            v = np.array(c, dtype=float)
+            for p in roll.points:
+                sel = v[(b == p.t_ns // (60 * 10**9)) & ~np.isnan(v)]
+                assert p.count == sel.size
+                if sel.size:
+                    assert (p.min, p.max) == (sel.min(), sel.max())
+                    assert p.mean == pytest.approx(sel.mean(), rel=1e-12)
+                else:
+                    assert p.min is p.max is p.mean is None
+            # the latest 50 windows, and the count of all
+            last, total = h.series_values("rig-a", "B2", series, last=50)
+            assert total == len(t_ns) and [x for x, _ in last] == list(t_ns[-50:])
+            got = [math.nan if y is None else y for _, y in last]
+            assert np.array_equal(got, c[-50:], equal_nan=True)
+        vals, total = h.series_values("rig-a", "B1", "rms", sensor="acc2")
+        want = [
+            (r.window_start_ns, r.indicators.rms)
+            for r in sorted(unique(records).values(), key=lambda r: r.window_start_ns)
+            if r.bearing == "B1" and r.sensor == "acc2"
+        ]
+        assert vals == want and total == len(want)
 
     def test_state_changes(self, h: SqlHistorian, records: list[IndicatorRecord]) -> None:
         for bearing in ("B1", "B2"):

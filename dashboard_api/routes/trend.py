@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime, timedelta
 from typing import Annotated, Literal
 
@@ -10,7 +11,7 @@ from pydantic import ConfigDict, Field
 
 from dashboard_api.cache import cached_answer
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
-from dashboard_api.errors import BadParameter, Unavailable
+from dashboard_api.errors import BadParameter
 from dashboard_api.historian import HistorianHolder
 from dashboard_api.models import (
     CellOut,
@@ -29,7 +30,6 @@ from dashboard_api.zenoh_client import MonitorClient
 from schemas.ids import PART_ID_PATTERN
 from schemas.records import HEALTH_CODED_SERIES, HEALTH_SERIES
 from service.dsp.trend import PAPER_INSTANTS
-from service.historian.errors import HistorianConfigError, HistorianUnavailable
 from service.historian.model import SERIES as HISTORIAN_SERIES
 
 router = APIRouter(prefix="/api/machines/{machine}", tags=["trends"])
@@ -176,8 +176,9 @@ async def get_trend(
     With a historian (``clearmon api --historian URL``) a request without ``cursor`` is
     answered from it, over any range: the raw windows when they fit ``max_points`` (default
     the page size), else the rollup of the finest resolution that fits, each point the
-    bucket's mean with its ``min``, ``max`` and ``count``; ``resolution_s`` says what was
-    served (0: raw windows). The coded series and paging (``cursor``) stay the monitors'.
+    bucket's mean with its ``min``, ``max`` and ``count`` (of the coded series, the bucket's
+    worst code: its ``max``); ``resolution_s`` says what was served (0: raw windows). Paging
+    (``cursor``) stays the monitors'.
     """
     holder: HistorianHolder | None = request.app.state.historian
     return await cached_answer(
@@ -274,15 +275,13 @@ def _historian_trend(
     sensor: str | None,
     per_bearing: bool,
 ) -> Response:
-    """A trend answer from the historian: raw windows within ``budget``, else a rollup."""
-    h = holder.get()
-    try:
-        tr = h.trend(machine, bearing, indicator, start_ns, end_ns, budget, sensor)
-    except HistorianUnavailable as exc:
-        raise Unavailable(f"historian unavailable: {exc}"[:2000]) from None
-    except HistorianConfigError as exc:
-        raise BadParameter(str(exc)) from None
+    """A trend answer from the historian: raw windows within ``budget``, else a rollup (of a
+    coded series, each bucket's worst code is its value: an alarm is never averaged away)."""
+    tr = holder.ask(
+        lambda h: h.trend(machine, bearing, indicator, start_ns, end_ns, budget, sensor)
+    )
     pts = tr.points
+    worst = indicator in HEALTH_CODED_SERIES and tr.resolution_s != 0
     return json_response(
         {
             "machine": machine,
@@ -291,7 +290,7 @@ def _historian_trend(
             "points": [
                 {
                     "time": t,
-                    "value": finite(p.mean),
+                    "value": finite(p.max if worst else p.mean),
                     "min": finite(p.min),
                     "max": finite(p.max),
                     "count": p.count,
@@ -326,15 +325,39 @@ async def get_monotonicity(
     instants: Instants = 0,
 ) -> Response:
     """Monotonicity (0..1) over the trend's latest ``max_series`` points (default 50 000);
-    ``instants=15`` reads it as the paper's Table 11 does (block means)."""
+    ``instants=15`` reads it as the paper's Table 11 does (block means). With a historian
+    (``clearmon api --historian``) the series is read from it (the bearing's first sensor in
+    sorted order), else from the monitors."""
+    holder: HistorianHolder | None = request.app.state.historian
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine, bearing),
         lambda: json_response(
-            _monotonicity(client, settings, machine, bearing, indicator, method, smooth, instants)
+            _monotonicity(
+                client, settings, machine, bearing, indicator, method, smooth, instants, holder
+            )
         ),
     )
+
+
+def _values(
+    client: MonitorClient,
+    settings: Settings,
+    machine: str,
+    bearing: str,
+    indicator: str,
+    holder: HistorianHolder | None,
+) -> list[float]:
+    """The latest ``settings.max_series`` values of a series, oldest first (NaN where
+    absent): from the historian when the API has one, else from the monitors."""
+    if holder is not None:
+        pairs, _ = holder.ask(
+            lambda h: h.series_values(machine, bearing, indicator, last=settings.max_series)
+        )
+        return [math.nan if v is None else v for _, v in pairs]
+    points, _ = fetch_series(client, settings, machine, bearing, indicator)
+    return [p.value for p in points]
 
 
 def _monotonicity(
@@ -346,12 +369,12 @@ def _monotonicity(
     method: Literal["sign", "rank"],
     smooth: int,
     instants: int = 0,
+    holder: HistorianHolder | None = None,
 ) -> BearingMonotonicityOut:
     view = machine_view(client, machine)
     view.check_bearing(bearing)
     view.check_indicator(indicator)
-    points, _ = fetch_series(client, settings, machine, bearing, indicator)
-    values = [p.value for p in points]
+    values = _values(client, settings, machine, bearing, indicator, holder)
     return BearingMonotonicityOut(
         machine=machine,
         bearing=bearing,
@@ -383,13 +406,17 @@ async def get_comparison(
 
     By default the paper's method: Eq. (30) over 15 instants, each the mean of one of 15
     equal consecutive blocks of windows (``service.dsp.trend.block_means``, the
-    ``mon15blk`` of ``clearmon synth --evaluate``); ``instants=0`` over every window.
+    ``mon15blk`` of ``clearmon synth --evaluate``); ``instants=0`` over every window. With a
+    historian the series are read from it.
     """
+    holder: HistorianHolder | None = request.app.state.historian
     return await cached_answer(
         request,
         request.app.state.cache,
         lambda: client.record_version(machine),
-        lambda: json_response(_comparison(client, settings, machine, method, smooth, instants)),
+        lambda: json_response(
+            _comparison(client, settings, machine, method, smooth, instants, holder)
+        ),
     )
 
 
@@ -400,6 +427,7 @@ def _comparison(
     method: Literal["sign", "rank"],
     smooth: int,
     instants: int = PAPER_INSTANTS,
+    holder: HistorianHolder | None = None,
 ) -> Table11Out:
     view = machine_view(client, machine)
     indicators = [i for i in COMPARED_INDICATORS if i in view.indicators]
@@ -407,8 +435,7 @@ def _comparison(
     for b in view.config.bearings:
         cells = {}
         for ind in indicators:
-            points, _ = fetch_series(client, settings, machine, b.id, ind)
-            values = [p.value for p in points]
+            values = _values(client, settings, machine, b.id, ind, holder)
             cells[ind] = CellOut(
                 value=monotonicity_of(values, method, smooth, instants or None),
                 n=sum(1 for v in values if finite(v) is not None),

@@ -62,6 +62,10 @@ class SqliteBackend:
     def sql(self, text: str) -> str:
         return text
 
+    def json_text(self, column: str, key: str) -> str:
+        """SQL of the text at ``key`` of the JSON object in ``column``."""
+        return f"json_extract({column}, '$.{key}')"
+
     def begin(self, machines: Sequence[str]) -> None:
         assert self.conn is not None
         self.conn.execute("BEGIN IMMEDIATE")  # the write lock, before reading what exists
@@ -145,6 +149,10 @@ class PostgresBackend:
 
     def sql(self, text: str) -> str:
         return text.replace("%", "%%").replace("?", "%s")
+
+    def json_text(self, column: str, key: str) -> str:
+        """SQL of the text at ``key`` of the JSON object in ``column``."""
+        return f"(({column})::json ->> '{key}')"
 
     def begin(self, machines: Sequence[str]) -> None:
         assert self.conn is not None

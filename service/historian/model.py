@@ -6,15 +6,15 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from schemas.records import HEALTH_SERIES, INDICATOR_NAMES, IndicatorRecord
+from schemas.records import HEALTH_CODED_SERIES, HEALTH_SERIES, INDICATOR_NAMES, IndicatorRecord
 
 #: Rollup resolutions kept by default (s): 1 min, 1 h, 1 day.
 DEFAULT_RESOLUTIONS_S: tuple[int, ...] = (60, 3600, 86400)
 #: Default point budget of a trend answer.
 DEFAULT_MAX_POINTS = 1000
 #: Series a trend may name: the indicators (one series per sensor), then the health series
-#: (one per bearing).
-SERIES: tuple[str, ...] = INDICATOR_NAMES + HEALTH_SERIES
+#: and the coded health series (``state``, ``rul_source``; one per bearing).
+SERIES: tuple[str, ...] = INDICATOR_NAMES + HEALTH_SERIES + HEALTH_CODED_SERIES
 #: Resolution reported for a trend of raw windows (no rollup).
 RAW = 0
 

@@ -14,8 +14,11 @@ from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
 from schemas.records import (
+    HEALTH_CODED_SERIES,
     HEALTH_SERIES,
+    HEALTH_STATES,
     INDICATOR_NAMES,
+    RUL_SOURCES,
     BearingHealth,
     BearingIndicators,
     IndicatorRecord,
@@ -71,6 +74,7 @@ class Backend(Protocol):
     def describe(self) -> str: ...
     def connect(self) -> None: ...
     def sql(self, text: str) -> str: ...
+    def json_text(self, column: str, key: str) -> str: ...
     def begin(self, machines: Sequence[str]) -> None: ...
     def commit(self) -> None: ...
     def rollback(self) -> None: ...
@@ -552,12 +556,16 @@ class SqlHistorian:
         machine, bearing : str
             The bearing.
         series : str
-            An indicator (one series per sensor) or a health series (:data:`SERIES`).
+            An indicator (one series per sensor), a health series or a coded health series
+            (``state``: 0 learning .. 3 alarm; ``rul_source``: 0 prior, 1 model) (:data:`SERIES`).
         start_ns, end_ns : int, optional
             Half-open range of window starts (ns since the epoch); default: everything.
         max_points : int, optional
             Point budget: raw windows when they fit, else the finest rollup whose number of
-            buckets over the range fits (the coarsest if none does). None: always raw.
+            buckets over the range fits (the coarsest if none does). None: always raw. The
+            coded series have no rollup table: at the resolution the health series would be
+            served at, their buckets are computed from the windows in the range (a cost that
+            grows with the range).
         sensor : str, optional
             Indicators only; default the bearing's first sensor in sorted order.
 
@@ -580,7 +588,8 @@ class SqlHistorian:
         lo, hi = _range(start_ns, end_ns)
         if hi <= lo:
             raise HistorianConfigError("end_ns", f"must be greater than start_ns ({lo})", hi)
-        health = series in HEALTH_SERIES
+        coded = series in HEALTH_CODED_SERIES
+        health = series in HEALTH_SERIES or coded
         if health and sensor is not None:
             raise HistorianConfigError(
                 "sensor", "the health series are one per bearing: give no sensor", sensor
@@ -612,13 +621,40 @@ class SqlHistorian:
                         break
                 if chosen is None:
                     chosen = self.resolutions_s[-1]
+            value = self._code_sql(series) if coded else series
             if chosen == RAW:
                 rows = self._guard(
                     self._backend.execute,
-                    f"SELECT window_start_ns, {series} {raw_sql} ORDER BY window_start_ns",
+                    f"SELECT window_start_ns, {value} {raw_sql} ORDER BY window_start_ns",
                     (*kpar, lo, hi),
                 )
-                pts = tuple(TrendBucket(int(t), v, v, v, 0 if v is None else 1) for t, v in rows)
+                pts = tuple(
+                    TrendBucket(int(t), f, f, f, 0 if v is None else 1)
+                    for t, v in rows
+                    for f in (None if v is None else float(v),)
+                )
+            elif coded:  # no rollup of codes: the health windows grouped into the buckets
+                step = chosen * 10**9
+                ((t_min,),) = self._guard(
+                    self._backend.execute, f"SELECT MIN(window_start_ns) {raw_sql}", (*kpar, lo, hi)
+                )
+                first = (int(t_min if t_min is not None else lo) // step) * step
+                rows = self._guard(
+                    self._backend.execute,
+                    f"SELECT (window_start_ns - ?) / ?, COUNT({value}), SUM({value}), "
+                    f"MIN({value}), MAX({value}) {raw_sql} GROUP BY 1 ORDER BY 1",
+                    (first, step, *kpar, lo, hi),
+                )
+                pts = tuple(
+                    TrendBucket(
+                        first + int(k) * step,
+                        None if mn is None else float(mn),
+                        None if not n else float(sm) / n,
+                        None if mx is None else float(mx),
+                        int(n),
+                    )
+                    for k, n, sm, mn, mx in rows
+                )
             else:
                 rows = self._guard(
                     self._backend.execute,
@@ -631,6 +667,67 @@ class SqlHistorian:
                     for t, n, s, mn, mx in rows
                 )
         return Trend(machine, bearing, series, chosen, pts, sensor, sensors, max_points)
+
+    def _code_sql(self, series: str) -> str:
+        """SQL of a coded health series' value per window (``HEALTH_CODED_SERIES``): the state
+        (0 learning .. 3 alarm) or the RUL's source (0 prior, 1 model, NULL without a RUL)."""
+        if series == "state":
+            col, names = "state", HEALTH_STATES
+        else:
+            col, names = self._backend.json_text("detail", "rul_source"), RUL_SOURCES
+        cases = " ".join(f"WHEN '{n}' THEN {i}" for i, n in enumerate(names))
+        return f"(CASE {col} {cases} END)"
+
+    def series_values(
+        self,
+        machine: str,
+        bearing: str,
+        series: str,
+        last: int | None = None,
+        sensor: str | None = None,
+    ) -> tuple[list[tuple[int, float | None]], int]:
+        """The raw windows of one series, the latest ``last`` of them (oldest first), and how
+        many windows the series has in all.
+
+        Parameters
+        ----------
+        machine, bearing : str
+            The bearing.
+        series : str
+            An indicator, a health series or a coded health series (:data:`SERIES`).
+        last : int, optional
+            Most windows returned (the latest); None: every window.
+        sensor : str, optional
+            Indicators only; default the bearing's first sensor in sorted order.
+
+        Returns
+        -------
+        list of (int, float or None), int
+            ``(window start in ns, value)`` pairs, and the number of windows of the series.
+        """
+        if series not in SERIES:
+            raise HistorianConfigError("series", f"must be one of {', '.join(SERIES)}", series)
+        coded = series in HEALTH_CODED_SERIES
+        kpar: tuple[str, ...]
+        if coded or series in HEALTH_SERIES:
+            table, key, kpar = "health", "machine = ? AND bearing = ?", (machine, bearing)
+        else:
+            if sensor is None:
+                sensors = self.sensors(machine, bearing)
+                if not sensors:
+                    return [], 0
+                sensor = sensors[0]
+            table = "records"
+            key, kpar = "machine = ? AND bearing = ? AND sensor = ?", (machine, bearing, sensor)
+        value = self._code_sql(series) if coded else series
+        lim = "" if last is None else f" LIMIT {max(0, int(last))}"
+        rows = self._query(
+            f"SELECT window_start_ns, {value} FROM {table} WHERE {key} "
+            f"ORDER BY window_start_ns DESC{lim}",
+            kpar,
+        )
+        ((total,),) = self._query(f"SELECT COUNT(*) FROM {table} WHERE {key}", kpar)
+        return [(int(t), None if v is None else float(v)) for t, v in reversed(rows)], int(total)
 
     @staticmethod
     def _roll_where(table: str, key: str) -> str:
