@@ -2,18 +2,20 @@
 
 This package imports nothing else of the project (a test walks the imports).
 
-============== ================================================================
-``errors``     the exception tree: :class:`SchemaError`, :class:`ConfigError`
-``kinematics`` bearing fault orders and mesh frequencies (pure functions)
-``machine``    the machine configuration (TOML, pydantic) and presets
-``presets/``   ``paper-spur``, ``huddersfield-2stage``, ``cwru-de``, ``femto``, ``ims``
-``records``    indicator records, trend replies and monitor status (JSON)
-``ids``        the id grammar of machines and parts (sensors, bearings, monitors)
-``keys``       the Zenoh key expressions
-``frames``     the binary accelerometer frame format
-``dataset``    the manifest of a run-to-failure dataset directory
-``version``    clearmon's installed version, as every process reports it
-============== ================================================================
+==================== ================================================================
+``errors``           the exception tree: :class:`SchemaError`, :class:`ConfigError`
+``kinematics``       bearing fault orders and mesh frequencies (pure functions)
+``machine``          the machine configuration (TOML, pydantic), presets, loading and writing
+``machine_parts``    its parts: gear stages, bearings, sensors
+``machine_settings`` its sections: ``[indicator]``, ``[health]``, ``[retention]``, ``[physics]``
+``presets/``         ``paper-spur``, ``huddersfield-2stage``, ``cwru-de``, ``femto``, ``ims``
+``records``          indicator records, trend replies and monitor status (JSON)
+``ids``              the id grammar of machines and parts (sensors, bearings, monitors)
+``keys``             the Zenoh key expressions
+``frames``           the binary accelerometer frame format
+``dataset``          the manifest of a run-to-failure dataset directory
+``version``          clearmon's installed version, as every process reports it
+==================== ================================================================
 """
 
 from schemas.errors import ConfigError, SchemaError

@@ -17,7 +17,8 @@ from dataclasses import replace
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from schemas.machine import MachineConfig, StageConfig
+    from schemas.machine import MachineConfig
+    from schemas.machine_parts import StageConfig
     from simulator.physics import BearingParams, GearboxParams, GearParams, SupportParams
     from simulator.physics.geartrain import TrainParams
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from schemas.machine import IndicatorConfig
+from schemas.machine_settings import IndicatorConfig
 from service.windows import WindowSizes
 
 #: Fewest samples a window may have to be analysed at all.
