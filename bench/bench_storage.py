@@ -14,7 +14,7 @@ Figures (each beside its baseline from the same run):
   messages and same zstd compression (the library's level 3; the hand-written one also at
   level 1, what the logger used with it), interleaved repeats. The hand-written writer is
   kept in the logger only if it logs >= 1.5x faster (issue #14); it was not.
-- ``audit``: :func:`service.audit.audit` of a log written by the monitor core with the
+- ``audit``: :func:`service.offline.audit.audit` of a log written by the monitor core with the
   ``paper-spur`` preset (two 20.48 kHz sensors), in seconds of signal (all sensors) per
   second of wall time.
 
@@ -272,7 +272,7 @@ def bench_audit(
     quick: bool, work: Path, logged: tuple[list[tuple[Any, ...]], Any] | None = None
 ) -> dict[str, Any]:
     """Audit speed in x real time over a monitor-core log of the paper-spur preset."""
-    from service.audit import audit
+    from service.offline.audit import audit
     from service.storage.logger import McapLogger
 
     machine = load_machine("paper-spur")

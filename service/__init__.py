@@ -29,9 +29,9 @@ Offline:
 
 ================= ===========================================================================
 ``readers/``      recorded files, one module per format (limits checked from headers)
-``batch``         what ``clearmon analyze`` computes, as rows
-``audit``         recompute every logged indicator and evidence snapshot and compare
-``replay``        republish a log's raw frames
+``offline/``      the tools beside the monitor: ``batch`` (what ``clearmon analyze``
+                  computes, as rows), ``audit`` (recompute every logged record and evidence
+                  snapshot and compare), ``replay`` (republish a log's raw frames)
 ``evaluation/``   health, alarm leads and RUL scores on runs to failure; Table 11
 ================= ===========================================================================
 

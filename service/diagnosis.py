@@ -18,10 +18,10 @@ from numpy.typing import ArrayLike
 
 from schemas.machine import MachineConfig
 from service.analysis import WindowAnalyzer, window_starts
-from service.batch import iso_utc, sensor_records
 from service.dsp.diagnosis import diagnose
 from service.dsp.evidence import EvidenceSnapshot, evidence_snapshot
 from service.dsp.faults import Diagnosis
+from service.offline.batch import iso_utc, sensor_records
 
 log = logging.getLogger(__name__)
 

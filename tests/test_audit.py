@@ -17,7 +17,7 @@ import pytest
 from clearmon.cli import main
 from schemas.frames import encode_frame
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
-from service.audit import AuditInputError, audit
+from service.offline.audit import AuditInputError, audit
 from service.storage.logger import McapLogger
 
 T0 = 1_700_000_000 * 10**9

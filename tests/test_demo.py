@@ -92,7 +92,7 @@ def test_make_demo_until_done(tmp_path):
     # The streamed trend equals `clearmon analyze` on the same synthesized dataset, exactly,
     # with the demo's machine file (the preset with the demo's baseline).
     from schemas.machine import load_machine
-    from service.batch import analyze_paths
+    from service.offline.batch import analyze_paths
 
     dataset = next((data / "datasets").iterdir())
     machine = load_machine(str(data / "run" / "huddersfield-2stage.toml"))

@@ -215,7 +215,7 @@ def test_bounded_queue_and_samples():
 
 
 def test_audit_recomputes_every_logged_snapshot_bit_for_bit(run):
-    from service.audit import audit
+    from service.offline.audit import audit
 
     rep = audit(run["log_dir"])
     assert rep.evidence_logged == len(run["logged"]) >= 3
@@ -226,7 +226,7 @@ def test_audit_recomputes_every_logged_snapshot_bit_for_bit(run):
 
 
 def test_audit_comparison_finds_one_changed_value(run):
-    from service.audit import compare_evidence
+    from service.offline.audit import compare_evidence
 
     rec = run["logged"][0]
     assert compare_evidence(rec, rec, 1e-9) == ([], True)

@@ -17,9 +17,9 @@ import pytest
 from schemas.frames import encode_frame
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
 from schemas.records import HealthReset
-from service.audit import audit
 from service.health import META_HEALTH, META_HEALTH_RESET
 from service.monitor import MonitorCore, resume_health
+from service.offline.audit import audit
 from service.storage.logger import McapLogger
 from service.storage.reader import iter_records, read_metadata
 

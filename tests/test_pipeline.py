@@ -210,7 +210,7 @@ def test_frames_of_records_keep_times_and_mark_record_ends(dataset):
 
 
 def test_parse_rate():
-    from service.replay import parse_rate
+    from service.offline.replay import parse_rate
 
     assert parse_rate("realtime") == 1.0 and parse_rate("max") is None
     assert parse_rate("60") == 60.0

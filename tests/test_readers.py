@@ -14,7 +14,7 @@ from clearmon.cli import main
 from schemas.dataset import DatasetRecord, Manifest, write_manifest
 from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
-from service.batch import analyze_paths
+from service.offline.batch import analyze_paths
 from service.readers import (
     ReaderError,
     femto_condition,

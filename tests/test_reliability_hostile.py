@@ -412,7 +412,7 @@ def test_running_monitor_survives_hostile_peer(tmp_path, caplog):
     assert topics["/acc3/frames"] == n_flood
 
     # replaying the log offline reproduces every indicator, bit for bit
-    from service.audit import audit
+    from service.offline.audit import audit
 
     report = audit(tmp_path)
     assert report.passed(strict=True) and report.bit_identical, report.summary()

@@ -6,8 +6,8 @@ import pytest
 from _util import free_port, wait_for
 
 from clearmon.cli import main
-from service.audit import audit
-from service.replay import Pacer, parse_rate
+from service.offline.audit import audit
+from service.offline.replay import Pacer, parse_rate
 from service.storage.reader import iter_frames, iter_records
 from tests.test_audit import short_machine, write_log
 

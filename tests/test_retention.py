@@ -19,8 +19,8 @@ from test_monitor import FS, frames_of
 from schemas import keys
 from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
-from service.audit import audit
 from service.monitor import Monitor, MonitorSettings
+from service.offline.audit import audit
 from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
 from service.storage.reader import iter_records, log_files, read_metadata
 from service.storage.retention import Retention, RetentionPolicy, read_removals, read_spans

@@ -7,7 +7,7 @@ import shutil
 
 from test_audit import short_machine, write_log
 
-from service.audit import audit
+from service.offline.audit import audit
 from service.storage.layout import file_kind
 from service.storage.reader import ScanResult, iter_frames, iter_records, load_history, log_files
 

@@ -15,7 +15,7 @@ from clearmon.commands._common import (
 )
 from schemas.machine import MachineConfig
 from schemas.records import INDICATOR_NAMES
-from service.batch import analyze_paths
+from service.offline.batch import analyze_paths
 
 NAME = "analyze"
 HELP = "compute bearing indicators over windows of recorded data"

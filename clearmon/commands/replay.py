@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     """Replay; exit 2 on unreadable input, a refused file or bad flags, 130 when interrupted."""
     import time
 
-    from service.replay import parse_rate, replay_log
+    from service.offline.replay import parse_rate, replay_log
     from service.storage.errors import LogReadError
     from service.zenoh_io import open_node
 

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     """Publish until the source ends (or SIGTERM/SIGINT)."""
     from schemas.errors import SchemaError
     from schemas.machine import load_machine
-    from service.replay import parse_rate
+    from service.offline.replay import parse_rate
     from simulator.publisher import (
         PublishError,
         dataset_records,

@@ -15,9 +15,9 @@ import numpy as np
 
 from schemas.machine import MachineConfig
 from schemas.records import HEALTH_STATES, BearingIndicators
-from service.batch import analyze_paths
 from service.dsp.trend import PAPER_INSTANTS
 from service.health import MachineHealth
+from service.offline.batch import analyze_paths
 from service.prognostics.fit import RunHistory
 from service.prognostics.life import equivalent_ages
 from service.prognostics.params import Priors

@@ -25,11 +25,11 @@ from scipy import fft as sp_fft
 from schemas.dataset import read_manifest
 from schemas.machine import MachineConfig
 from service.analysis import WindowAnalyzer
-from service.batch import analyze_paths
 from service.dsp.envelope import band_envelope
 from service.dsp.indicators import line_amplitudes
 from service.dsp.spectra import mean0, segment_spectra
 from service.dsp.trend import PAPER_INSTANTS, monotonicity, spearman
+from service.offline.batch import analyze_paths
 
 TABLE11_INDICATORS = ("msb_se", "bpfo_envelope", "bpfo_envelope_fair", "rms", "kurtosis")
 #: Number of time instants of the paper's Table 11 (its values are multiples of 1/14).

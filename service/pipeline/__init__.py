@@ -1,5 +1,5 @@
 """One path from a window of samples to indicator records with health, shared by the monitor,
-``clearmon analyze`` (:mod:`service.batch`), ``clearmon audit`` and ``clearmon evaluate``.
+``clearmon analyze`` (:mod:`service.offline.batch`), ``clearmon audit`` and ``clearmon evaluate``.
 
 - :mod:`~service.pipeline.sizes`: :func:`~service.pipeline.sizes.window_sizes`, the window
   grid in samples of a sample rate (pure: no analyzer is built to learn it), and

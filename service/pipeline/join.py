@@ -3,7 +3,7 @@
 :class:`WindowJoin` groups, in a stream, the windows of the several sensors that watch one
 bearing, so that each window's health fuses all of them: a group is complete when every
 sensor has given its window or has moved past it. The monitor feeds it frame by frame;
-:mod:`service.batch` feeds it a record's windows and flushes it at the record's end.
+:mod:`service.offline.batch` feeds it a record's windows and flushes it at the record's end.
 :func:`logged_groups` is its inverse on a log: the monitor writes each released group's
 records together, so consecutive records of one bearing and window are one group.
 """
