@@ -37,6 +37,9 @@ class IndicatorConfig(StrictModel):
     #: Shortest and longest automatic segment (s); see ``service.dsp.segments``.
     min_segment_s: float = Field(default=0.25, gt=0)
     max_segment_s: float = Field(default=4.0, gt=0)
+    #: Lower edge of the high band whose mean square is ``hf_energy`` (Hz; up to Nyquist);
+    #: None: a quarter of the sensor's sample rate (6.4 kHz at FEMTO's 25.6 kHz).
+    hf_cutoff_hz: float | None = Field(default=None, gt=0)
 
 
 class HealthConfig(StrictModel):

@@ -21,6 +21,7 @@ INDICATOR_NAMES: tuple[str, ...] = (
     "crest_factor",
     "peak",
     "velocity_rms",
+    "hf_energy",
 )
 
 
@@ -28,8 +29,9 @@ class BearingIndicators(BaseModel):
     """Indicators of one bearing over one window (units of the sensor where dimensional).
 
     Every value is finite: NaN and infinity are rejected, so a record's JSON is always
-    valid JSON that reads back into the same record. ``velocity_rms`` alone may be absent
-    (None), for sensors that do not measure acceleration.
+    valid JSON that reads back into the same record. ``velocity_rms`` may be absent (None),
+    for sensors that do not measure acceleration, and ``hf_energy`` for sensors whose Nyquist
+    frequency is not above the high band's lower edge (and in records written before it).
     """
 
     model_config = ConfigDict(frozen=True, allow_inf_nan=False)
@@ -46,6 +48,12 @@ class BearingIndicators(BaseModel):
         ge=0,
         description="broadband vibration velocity RMS, 10-1000 Hz (mm/s, ISO 10816-3); None "
         "when the sensor's unit is not an acceleration (g, m/s^2, mm/s^2)",
+    )
+    hf_energy: float | None = Field(
+        default=None,
+        ge=0,
+        description="mean square of the window above [indicator] hf_cutoff_hz (unit^2; "
+        "default a quarter of the sample rate); None when Nyquist is not above the cutoff",
     )
 
 

@@ -19,6 +19,7 @@ from scipy import fft as sp_fft
 
 from schemas.machine import MachineConfig
 from schemas.records import BearingIndicators
+from service.dsp.bands import band_mean_square
 from service.dsp.envelope import band_envelope
 from service.dsp.indicators import (
     line_amplitudes,
@@ -126,6 +127,12 @@ class WindowAnalyzer:
         self.bearing_ids = machine.sensor_bearings(sensor_id)
         #: Size of the sensor's unit in m/s^2 (None: not an acceleration, no velocity RMS).
         self.unit_m_s2 = unit_to_m_s2(machine.sensor(sensor_id).unit)
+        cut = machine.indicator.hf_cutoff_hz
+        cut = self.fs_hz / 4.0 if cut is None else float(cut)
+        #: The high band of ``hf_energy`` (Hz): cutoff to Nyquist (None: cutoff not below it).
+        self.hf_band_hz: tuple[float, float] | None = (
+            (cut, self.fs_hz / 2.0) if cut < self.fs_hz / 2.0 else None
+        )
         cache: dict[tuple[str, float], BearingPlan] = {} if plan_cache is None else plan_cache
         self.plans: dict[str, BearingPlan] = {}
         for b in self.bearing_ids:
@@ -242,6 +249,7 @@ class WindowAnalyzer:
             "overlap": ind.overlap,
             "decimation": self.decimation,
             "velocity_band_hz": list(ISO10816_BAND_HZ) if self.unit_m_s2 is not None else None,
+            "hf_band_hz": None if self.hf_band_hz is None else list(self.hf_band_hz),
             "bearings": {
                 b: {
                     "nperseg": p.nperseg,
@@ -298,6 +306,8 @@ class WindowAnalyzer:
         del y
         if self.unit_m_s2 is not None:
             td["velocity_rms"] = velocity_rms_mm_s(full, n, self.fs_hz, self.unit_m_s2)
+        if self.hf_band_hz is not None:
+            td["hf_energy"] = band_mean_square(full, n, self.fs_hz, (self.hf_band_hz[0], None))
         q = self.decimation
         if q > 1:
             m = n // q

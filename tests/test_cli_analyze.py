@@ -43,6 +43,7 @@ def test_json_lines(am_file, capsys):
         "crest_factor",
         "peak",
         "velocity_rms",
+        "hf_energy",
         "health",
     }
     # one window: the baseline is still learning, so no health index and no RUL yet

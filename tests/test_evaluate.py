@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _ci import require
+from _femto import ALARM_LEAD_PCT, NUISANCE, WATCH_LEAD_PCT
 from conftest import SHARED_DATA
 
 from clearmon.cli import main
@@ -109,7 +110,13 @@ class TestEvaluateSynthetic:
         assert len(rul["estimates"]) == 3 * len(CHALLENGE_FRACTIONS + EXTRA_FRACTIONS)
         for x in rul["estimates"]:
             assert x["score"] == pytest.approx(phm2012_score(x["percent_error"]))
-            assert x["rul_low_s"] <= x["rul_s"] <= x["rul_high_s"]
+        # golden (this test's own runs, seed 0): three runs are too few for priors that
+        # generalise; the figures catch any change of the leave-one-out path
+        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.05995, abs=1e-5)
+        assert sum(x["in_band"] for x in rul["estimates"]) == 3
+        assert sum(x["rul_source"] == "model" for x in rul["estimates"]) == 28
+        run2 = [round(x["rul_s"], 1) for x in rul["estimates"] if x["run"] == "run2"]
+        assert run2 == [2.4, 0.0, 0.0, 0.0, 4.4, 8.2, 1.3, 0.3, 1.3, 2.6, 1.3, 15.1, 10.2, 0.0, 0.0]
 
     def test_table_and_fitted_priors(self, synthetic):
         machine, paths = synthetic
@@ -280,15 +287,18 @@ class TestEvaluateFemto:
         assert femto_report["summary"]["hours"] == pytest.approx(20.911, abs=0.01)
 
     def test_alarm_figures(self, femto_report):
-        # measured (README "Bearing health"): leads 10.5, 82.1, 83.1, 73.9, 3.3, 2.9 % of
-        # life, median 42.2 %; one nuisance episode over 20.9 h (0.478 per 10 h)
+        # measured (README "Bearing health"; the same figures from the stored inputs in
+        # tests/test_femto_health.py)
         s = femto_report["summary"]
         assert s["alarm_on_every_run"] is True
-        for e in femto_report["runs"]:
-            assert e["alarm"]["lead_h"] > 0.0, e["run"]
-        assert s["median_alarm_lead_pct"] >= 6.0
-        assert s["nuisance_alarm_per_10h"] <= 1.0
-        assert s["median_watch_lead_pct"] >= s["median_alarm_lead_pct"]
+        per = {e["run"]: e for e in femto_report["runs"]}
+        for name, a, w, n in zip(SNAPSHOTS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, strict=True):
+            assert per[name]["alarm"]["lead_pct"] == pytest.approx(a, abs=0.05), name
+            assert per[name]["watch"]["lead_pct"] == pytest.approx(w, abs=0.05), name
+            assert per[name]["alarm"]["nuisance_episodes"] == n, name
+        assert s["median_alarm_lead_pct"] == pytest.approx(42.2, abs=0.05)
+        assert s["median_watch_lead_pct"] == pytest.approx(55.1, abs=0.05)
+        assert s["nuisance_alarm_per_10h"] == pytest.approx(0.478, abs=5e-4)
 
     def test_rul_scores(self, femto_report):
         rul = femto_report["rul"]
@@ -296,9 +306,10 @@ class TestEvaluateFemto:
         assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
         # measured: 0.163 with the ISO 281 equivalent age for the life and the episode priors
         # (0.144 for the life alone, 0.108 pooled in plain time), the actual RUL inside the
-        # 10-90 % band in 73 % of the 90 estimates
-        assert 0.15 <= rul["mean_score_challenge_fractions"] <= 1.0
-        assert rul["band_coverage"] >= 0.65
+        # 10-90 % band in 66 of the 90 estimates (73 %)
+        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1626, abs=5e-5)
+        assert rul["band_coverage"] == pytest.approx(66 / 90)
+        assert sum(x["rul_source"] == "model" for x in ch) == 8
         assert rul["mean_score_challenge_fractions"] == pytest.approx(
             np.mean([x["score"] for x in ch])
         )
@@ -312,14 +323,15 @@ class TestEvaluateFemto:
             # truncated at fraction f of the life: the actual RUL is (1 - f) life, to a window
             life_s = hours[x["run"]] * 3600.0
             assert x["actual_rul_s"] == pytest.approx((1 - x["fraction"]) * life_s, abs=10.0)
-            assert x["rul_source"] in ("prior", "model")
 
     def test_health_index_trend_is_reported(self, femto_report):
+        # measured: Eq. (30) over 15 block means per run, and across runs; the index is
+        # flat for most of each life (docs/health.md), so its trendability is near 0
         across = femto_report["across_runs"]
-        assert "health_index" in across and "rms@horiz" in across
-        for e in femto_report["runs"]:
-            hi = e["indicators"]["health_index"]
-            assert 0.0 <= hi["monotonicity"] <= 1.0 and 0.0 <= hi["monotonicity_15"] <= 1.0
+        assert across["health_index"]["trendability"] == pytest.approx(0.0137, abs=5e-5)
+        assert across["rms@horiz"]["trendability"] == pytest.approx(0.1349, abs=5e-5)
+        m15 = [e["indicators"]["health_index"]["monotonicity_15"] for e in femto_report["runs"]]
+        assert m15 == pytest.approx([6 / 14, 0.0, 4 / 14, 2 / 14, 0.0, 2 / 14])
 
 
 class TestSelectStates:

@@ -1,6 +1,7 @@
-"""Priors fitted by the evaluation keep the machine's configured failure criterion: the
-leave-one-out folds and ``--actual-rul`` with fitted priors both fit through
-:func:`service.evaluation.fit_machine_priors`'s path."""
+"""Priors fitted by the evaluation: each leave-one-out fold's priors come from the other runs
+only, and both the folds (:func:`service.evaluation.fold_priors`) and ``--actual-rul`` with
+fitted priors (:func:`service.evaluation.fit_machine_priors`) keep the machine's configured
+failure criterion."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import numpy as np
 import pytest
 
 from schemas.machine import HealthConfig, load_machine
-from service.evaluation import RunData, fit_machine_priors
+from service.evaluation import RunData, fit_machine_priors, fold_priors
 from service.health import health_priors
+from service.prognostics.life import fit_weibull
 
 
 def run_to_failure(name: str, n: int, onset: int, rate: float) -> RunData:
@@ -35,6 +37,9 @@ def run_to_failure(name: str, n: int, onset: int, rate: float) -> RunData:
 
 
 RUNS = [run_to_failure("r1", 60, 30, 0.12), run_to_failure("r2", 80, 50, 0.1)]
+#: Three runs of distinct lives (590, 790, 1190 s at 1800 rpm: the femto preset's first
+#: operating point, so equivalent time is plain time).
+THREE = [*RUNS, run_to_failure("r3", 120, 70, 0.08)]
 
 
 @pytest.mark.parametrize(
@@ -49,6 +54,33 @@ def test_fitted_priors_keep_the_configured_failure_criterion(criterion):
     priors = fit_machine_priors(RUNS, machine, "B1")
     assert priors.indicator_failure is not None
     assert priors.indicator_failure == health_priors(cfg).indicator_failure
+    folds = fold_priors(THREE, machine, "B1")
+    assert set(folds) == {"r1", "r2", "r3"}
+    for p in folds.values():
+        assert p.indicator_failure == health_priors(cfg).indicator_failure
+
+
+def test_a_folds_priors_exclude_the_held_out_run():
+    """Fold r3's life prior is the Weibull of r1's and r2's lives alone (590 s and 790 s),
+    not of all three; its failure level the median of theirs; its source names the run left
+    out."""
+    machine = load_machine("femto")
+    folds = fold_priors(THREE, machine, "B1")
+    lives = {"r1": 590.0, "r2": 790.0, "r3": 1190.0}
+    for held, p in folds.items():
+        others = [v for k, v in lives.items() if k != held]
+        scale, shape = fit_weibull(others)
+        assert p.life.scale_s == pytest.approx(scale, rel=1e-12)
+        assert p.life.shape == pytest.approx(shape, rel=1e-12)
+        assert p.degradation.source == f"leave-one-out: all runs but {held}"
+    # the held-out life moves the fit: with it, the scale is not fold r3's
+    scale_all, _ = fit_weibull(list(lives.values()))
+    assert abs(folds["r3"].life.scale_s - scale_all) > 50.0
+    # equal to a fit on the two other runs by the path --actual-rul uses
+    two = fit_machine_priors(THREE[:2], machine, "B1")
+    for a, b in ((folds["r3"].life, two.life), (folds["r3"].after_onset, two.after_onset)):
+        assert (a.scale_s, a.shape) == (b.scale_s, b.shape)
+    assert folds["r3"].degradation.mean == two.degradation.mean
 
 
 def test_without_a_criterion_the_fitted_priors_have_none():

@@ -17,7 +17,8 @@ def test_query_json_equals_the_model():
     rng = np.random.default_rng(0)
     recs = []
     for i in range(50):
-        v = rng.random(8) * 10.0 ** rng.integers(-9, 3, 8)
+        k = len(BearingIndicators.model_fields)
+        v = rng.random(k) * 10.0 ** rng.integers(-9, 3, k)
         values = dict(zip(BearingIndicators.model_fields, map(float, v), strict=True))
         if i % 5 == 0:
             values["velocity_rms"] = None  # a sensor that is no accelerometer: null points

@@ -148,9 +148,11 @@ class TestRoundTrip:
         assert "$defs" not in json.dumps(schema) and "$ref" not in json.dumps(schema)
         props = schema["properties"]["indicators"]["properties"]
         vel = props.pop("velocity_rms")
+        hf = props.pop("hf_energy")
         assert all(p["type"] == "number" for p in props.values())
         assert len(props) == 7
         assert {t["type"] for t in vel["anyOf"]} == {"number", "null"}  # absent: no accelerometer
+        assert {t["type"] for t in hf["anyOf"]} == {"number", "null"}  # absent: band above fs/2
 
     def test_frame_with_samples_not_at_the_end_keeps_raw(self, tmp_path, machine):
         rng = np.random.default_rng(2)

@@ -9,6 +9,7 @@ module            what it holds
 ``indicators``    MSB-SE of lines and bands, envelope line sums, time statistics
 ``segments``      the segment-length rule and the MSB-SE pairs left out
 ``velocity``      ISO 10816-3 velocity RMS from an acceleration spectrum
+``bands``         the mean square of a window in a frequency band (the high band ``hf_energy``)
 ``trend``         monotonicity, trendability, prognosability
 ``kurtogram``     spectral kurtosis of bands and the fast kurtogram (Antoni 2007)
 ``whitening``     cepstral pre-whitening and the share of power in discrete lines

@@ -9,8 +9,9 @@ Rooms:
   (the truncated runs' file) and :func:`ground_truth_path` (a synthesized dataset's sidecar).
 - :mod:`~service.evaluation.scores`: :func:`evaluate_runs` (monotonicity, trendability,
   prognosability, alarm leads, nuisance episodes, leave-one-run-out RUL with the IEEE PHM 2012
-  score), :func:`score_truncated` (the challenge's own scoring), :func:`fit_machine_priors` and
-  :func:`priors_toml` (priors fitted on all runs, for a machine's ``[health]``).
+  score), :func:`fold_priors` (each leave-one-out fold's priors), :func:`score_truncated` (the
+  challenge's own scoring), :func:`fit_machine_priors` and :func:`priors_toml` (priors fitted
+  on all runs, for a machine's ``[health]``).
 - :mod:`~service.evaluation.clearance`: :func:`clearance_report`, a synthesized run's health
   against its true clearances.
 - :mod:`~service.evaluation.tuning`: :func:`tune_states`, the leave-one-run-out choice of the
@@ -39,6 +40,7 @@ from service.evaluation.scores import (
     N_INSTANTS,
     evaluate_runs,
     fit_machine_priors,
+    fold_priors,
     priors_toml,
     score_truncated,
 )
@@ -62,6 +64,7 @@ __all__ = [
     "clearance_report",
     "evaluate_runs",
     "fit_machine_priors",
+    "fold_priors",
     "ground_truth_path",
     "health_of",
     "history",

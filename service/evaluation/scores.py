@@ -153,14 +153,28 @@ def evaluate_runs(
     return {"bearing": b, "summary": summary, "runs": per_run, "across_runs": across, "rul": rul}
 
 
+def fold_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> dict[str, Priors]:
+    """The leave-one-out folds' priors: for each run, the priors fitted on all the others
+    (what :func:`evaluate_runs` scores that run with); lives in equivalent time where the
+    machine has operating points, the machine's configured failure criterion kept."""
+    hist = {r.name: history(r, bearing, machine=machine) for r in runs}
+    return {
+        r.name: _fit(
+            [hist[o.name] for o in runs if o.name != r.name],
+            machine,
+            f"leave-one-out: all runs but {r.name}",
+        )
+        for r in runs
+    }
+
+
 def _leave_one_out(
     runs: Sequence[RunData], machine: MachineConfig, b: str, fractions: Sequence[float]
 ) -> dict[str, Any]:
-    hist = {r.name: history(r, b, machine=machine) for r in runs}
+    folds = fold_priors(runs, machine, b)
     rows = []
     for r in runs:
-        others = [hist[o.name] for o in runs if o.name != r.name]
-        priors = _fit(others, machine, f"leave-one-out: all runs but {r.name}")
+        priors = folds[r.name]
         h = [w[b] for w in health_of(r, machine, priors)]
         age = np.array([w["age_s"] for w in h])
         life = float(age[-1])

@@ -29,6 +29,13 @@ TUNING_GRID: dict[str, tuple[Any, ...]] = {
 MAX_NUISANCE_PER_10H = 1.0
 #: Median leads closer than this (percentage points) are a tie, broken by fewer nuisances.
 LEAD_TIE_PCT = 1.0
+#: Statistics of the leads over the training runs a rule may maximise: the median (the rule
+#: the first defaults were chosen by) and the lower quartile (``q25``: it does not reward a
+#: setting that suits half the runs; the criterion of the nested leave one out).
+LEAD_STATISTICS: dict[str, Any] = {
+    "median": np.median,
+    "q25": lambda x: np.percentile(x, 25.0),
+}
 
 
 def _alarm_figures(
@@ -41,14 +48,18 @@ def _alarm_figures(
 
 
 def select_states(
-    figures: dict[Any, dict[str, tuple[float | None, int, float]]], names: Sequence[str]
+    figures: dict[Any, dict[str, tuple[float | None, int, float]]],
+    names: Sequence[str],
+    statistic: str = "median",
 ) -> Any:
-    """The setting with the largest median alarm lead over the runs ``names``, among those that
-    alarm on every run and make at most :data:`MAX_NUISANCE_PER_10H` nuisance episodes per
-    10 h; leads within :data:`LEAD_TIE_PCT` tie, broken by fewer nuisance episodes.
+    """The setting with the largest median (or ``statistic``: a key of
+    :data:`LEAD_STATISTICS`) alarm lead over the runs ``names``, among those that alarm on
+    every run and make at most :data:`MAX_NUISANCE_PER_10H` nuisance episodes per 10 h; leads
+    within :data:`LEAD_TIE_PCT` tie, broken by fewer nuisance episodes.
 
     Returns None if no setting qualifies.
     """
+    stat = LEAD_STATISTICS[statistic]
     ok = []
     for g, per in figures.items():
         leads = [v for n in names if (v := per[n][0]) is not None]
@@ -56,7 +67,7 @@ def select_states(
         nuis = sum(per[n][1] for n in names)
         if len(leads) < len(names) or 10.0 * nuis / hours > MAX_NUISANCE_PER_10H:
             continue
-        ok.append((float(np.median(leads)), nuis, g))
+        ok.append((float(stat(leads)), nuis, g))
     if not ok:
         return None
     top = max(m for m, _, _ in ok)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from schemas.records import HEALTH_SERIES, INDICATOR_NAMES
 
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
 
 #: Columns of ``records``, in order (the staging table ``incoming`` has the same).
 RECORD_COLUMNS: tuple[str, ...] = (

@@ -111,6 +111,7 @@ def _record_row(r: IndicatorRecord) -> tuple[Any, ...]:
         ind.crest_factor,
         ind.peak,
         ind.velocity_rms,
+        ind.hf_energy,
     )
 
 

@@ -1,0 +1,79 @@
+"""Mean square of a signal in a frequency band, from the spectrum of its window (Parseval).
+
+The high band (``hf_energy``: by default above a quarter of the sample rate, 6.4 kHz on
+FEMTO) is where a rolling-element bearing's impacts excite the structure before the broadband
+level moves: on the FEMTO learning runs its alarm comes earlier than that of the RMS and peak
+on two of six runs, later on none (``docs/health.md``, "Detectors for unseen runs").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["band_mean_square"]
+
+
+def band_mean_square(
+    spectrum: NDArray[np.complexfloating],
+    n_samples: int,
+    fs_hz: float,
+    band_hz: tuple[float, float | None],
+) -> float:
+    """Mean square (unit^2) of the part of a window that lies in ``band_hz``.
+
+    Parameters
+    ----------
+    spectrum : ndarray, complex
+        ``numpy.fft.rfft`` of the window (``n_samples`` samples), unscaled.
+    n_samples : int
+        Samples in the window.
+    fs_hz : float
+        Sample rate (Hz).
+    band_hz : (float, float or None)
+        Band ``[low, high)`` (Hz), ``0 <= low``; ``high`` None: up to and including the
+        Nyquist bin. Bins of ``low`` and above count.
+
+    Returns
+    -------
+    float
+        ``sum |X_k|^2 w_k / n^2`` over the band's bins, ``w_k = 2`` except for DC and the
+        Nyquist bin (1): the one-sided Parseval sum, so that the band ``[0, None)`` gives the
+        window's mean square. 0 when the band holds no bin.
+
+    Raises
+    ------
+    ValueError
+        If ``low`` is negative or ``high`` is not above ``low``.
+
+    Examples
+    --------
+    A sine of amplitude 2 at 8 kHz has mean square 2; above 6.4 kHz it is all there, below
+    none of it is:
+
+    >>> fs, n = 25600.0, 2560
+    >>> x = 2.0 * np.sin(2 * np.pi * 8000.0 * np.arange(n) / fs)
+    >>> round(band_mean_square(np.fft.rfft(x), n, fs, (6400.0, None)), 6)
+    2.0
+    >>> round(band_mean_square(np.fft.rfft(x), n, fs, (0.0, 6400.0)), 6)
+    0.0
+    """
+    lo, hi = float(band_hz[0]), band_hz[1]
+    if not lo >= 0.0 or (hi is not None and not float(hi) > lo):
+        raise ValueError(f"band must satisfy 0 <= low < high, got {band_hz}")
+    df = fs_hz / n_samples
+    n_bins = n_samples // 2 + 1
+    k_lo = max(0, math.ceil(lo / df - 1e-9))
+    k_hi = n_bins if hi is None else min(n_bins, math.ceil(float(hi) / df - 1e-9))
+    if k_hi <= k_lo:
+        return 0.0
+    a = spectrum[k_lo:k_hi]
+    p = a.real.astype(np.float64) ** 2 + a.imag.astype(np.float64) ** 2
+    w = np.full(p.size, 2.0)
+    if k_lo == 0:
+        w[0] = 1.0
+    if n_samples % 2 == 0 and k_hi == n_bins:
+        w[-1] = 1.0
+    return float(np.dot(w, p)) / (n_samples * n_samples)

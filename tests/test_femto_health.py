@@ -1,0 +1,101 @@
+"""The health layer's figures on the six FEMTO learning runs, from their stored inputs
+(``tests/data/femto_learning_inputs.npz``: the fused indicators of every window as the
+pipeline computes them), in seconds: the femto preset's priors are those that
+``clearmon evaluate --fit-priors`` fits on the six runs, and the alarm and leave-one-out RUL
+figures of README "Bearing health" and docs/health.md, to their printed precision.
+
+Regenerate the stored inputs with ``nice -n 10 .venv/bin/python -m bench.femto_health_inputs``
+and the figures with ``clearmon evaluate ../shared/data/femto/learning/*.npz --json
+--fit-priors`` (the test at the end checks that the stored inputs are still the pipeline's).
+"""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from _ci import require
+from _femto import (
+    ALARM_LEAD_PCT,
+    BEARING,
+    INPUTS,
+    NUISANCE,
+    RUNS,
+    SENSORS,
+    WATCH_LEAD_PCT,
+    femto_runs,
+)
+from conftest import SHARED_DATA
+
+from schemas.machine import load_machine
+from service.evaluation import evaluate_runs, fit_machine_priors, priors_toml
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return load_machine("femto")
+
+
+@pytest.fixture(scope="module")
+def runs(machine):
+    return femto_runs(machine)
+
+
+@pytest.fixture(scope="module")
+def report(runs, machine):
+    return evaluate_runs(runs, machine)
+
+
+def test_preset_priors_are_the_fit_on_the_six_runs(runs, machine):
+    """The femto preset's [health] priors equal --fit-priors on the six runs (as printed)."""
+    fitted = tomllib.loads(priors_toml(fit_machine_priors(runs, machine, BEARING)))
+    preset = machine.health.model_dump()
+    assert fitted["priors_source"] == "learned from " + ", ".join(RUNS)
+    for k, v in fitted.items():
+        if k != "priors_source":
+            assert preset[k] == pytest.approx(v, rel=1e-5), k
+    assert preset["priors_source"] == fitted["priors_source"]
+
+
+def test_alarm_and_watch_figures(report):
+    per = {e["run"]: e for e in report["runs"]}
+    for name, a, w, n in zip(RUNS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, strict=True):
+        assert per[name]["alarm"]["lead_pct"] == pytest.approx(a, abs=0.05), name
+        assert per[name]["watch"]["lead_pct"] == pytest.approx(w, abs=0.05), name
+        assert per[name]["alarm"]["nuisance_episodes"] == n, name
+    s = report["summary"]
+    assert s["median_alarm_lead_pct"] == pytest.approx(42.2, abs=0.05)
+    assert s["median_watch_lead_pct"] == pytest.approx(55.1, abs=0.05)
+    assert s["nuisance_alarm_per_10h"] == pytest.approx(0.478, abs=5e-4)
+    assert s["nuisance_watch_per_10h"] == pytest.approx(0.478, abs=5e-4)
+
+
+def test_leave_one_out_rul_figures(report):
+    """Leave one run out, at the challenge's 11 fractions (66 estimates) and 4 more (90)."""
+    rul = report["rul"]
+    ch = [x for x in rul["estimates"] if x["challenge"]]
+    assert len(ch) == 66 and len(rul["estimates"]) == 90
+    assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1626, abs=5e-5)
+    assert rul["band_coverage"] == pytest.approx(66 / 90)  # 0.733
+    assert sum(x["in_band"] for x in ch) == 51  # 77 % of the challenge's fractions
+    assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 37  # late: 56 %
+    assert sum(x["rul_source"] == "model" for x in ch) == 8
+    by = rul["mean_score_by_condition"]
+    assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.136, 0.217, 0.134)
+
+
+@pytest.mark.data
+def test_stored_inputs_are_the_pipelines(machine):
+    """Bearing3_1 (515 windows, a few seconds) analysed again gives the stored values."""
+    from service.evaluation import read_run
+
+    path = SHARED_DATA / "femto" / "learning" / "Bearing3_1.npz"
+    require(path.is_file(), f"the datasets are not present ({SHARED_DATA})")
+    run = read_run(str(path), machine)
+    z = np.load(INPUTS)
+    assert np.array_equal(z["Bearing3_1/run_time_s"], run.run_time_s)
+    for s in SENSORS:
+        for k in ("rms", "peak", "hf_energy"):
+            got = np.array([getattr(w[BEARING][s], k) for w in run.indicators])
+            assert np.allclose(z[f"Bearing3_1/{s}/{k}"], got, rtol=1e-12, atol=0), (s, k)
