@@ -13,6 +13,7 @@ This package imports nothing else of the project (a test walks the imports).
 ``ids``              the id grammar of machines and parts (sensors, bearings, monitors)
 ``keys``             the Zenoh key expressions
 ``frames``           the binary accelerometer frame format
+``frame_errors``     its error tree: one class and counter key per rule
 ``dataset``          the manifest of a run-to-failure dataset directory
 ``version``          clearmon's installed version, as every process reports it
 ==================== ================================================================

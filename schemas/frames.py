@@ -5,8 +5,8 @@ sensor id, unit) and the samples as little-endian float32, ``samples x channels`
 interleaved (sample 0 of every channel, then sample 1, ...). It is produced by
 :func:`encode_frame` and read back by :func:`decode_frame`, which trusts nothing: every field is
 checked and each broken rule raises its own subclass of :class:`FrameError` (itself a
-:class:`schemas.errors.SchemaError`) carrying a stable short ``reason`` that monitors use as a
-counter key.
+:class:`schemas.errors.SchemaError`; the tree is :mod:`schemas.frame_errors`) carrying a stable
+short ``reason`` that monitors use as a counter key.
 
 Layout of version 1 (all integers little-endian)::
 
@@ -63,8 +63,66 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from schemas.errors import SchemaError
+from schemas.frame_errors import (
+    FRAME_ERRORS,
+    BadChannelCount,
+    BadFlags,
+    BadHeaderLength,
+    BadIdentifier,
+    BadMagic,
+    BadRecordIndex,
+    BadRpm,
+    BadSampleCount,
+    BadSampleRate,
+    BadTimestamp,
+    BadUnit,
+    FrameError,
+    FrameTooLarge,
+    NonFiniteSamples,
+    PayloadSizeMismatch,
+    TruncatedHeader,
+    UnsupportedDtype,
+    UnsupportedVersion,
+)
 from schemas.ids import MACHINE_ID_RULE, PART_ID_RULE, is_machine_id, is_part_id
+
+__all__ = [
+    "DTYPE_FLOAT32_LE",
+    "FIXED_HEADER_BYTES",
+    "FLAG_END_OF_RECORD",
+    "FLAG_HAS_RECORD_INDEX",
+    "FRAME_ERRORS",
+    "MAGIC",
+    "MAX_CHANNELS",
+    "MAX_FRAME_BYTES",
+    "MAX_ID_LEN",
+    "MAX_RPM",
+    "MAX_SAMPLES",
+    "MAX_SAMPLE_RATE_HZ",
+    "MAX_UNIT_LEN",
+    "VERSION",
+    "BadChannelCount",
+    "BadFlags",
+    "BadHeaderLength",
+    "BadIdentifier",
+    "BadMagic",
+    "BadRecordIndex",
+    "BadRpm",
+    "BadSampleCount",
+    "BadSampleRate",
+    "BadTimestamp",
+    "BadUnit",
+    "Frame",
+    "FrameError",
+    "FrameTooLarge",
+    "NonFiniteSamples",
+    "PayloadSizeMismatch",
+    "TruncatedHeader",
+    "UnsupportedDtype",
+    "UnsupportedVersion",
+    "decode_frame",
+    "encode_frame",
+]
 
 MAGIC = b"CMFR"
 VERSION = 1
@@ -97,141 +155,6 @@ FIXED_HEADER_BYTES = _HEADER.size
 assert FIXED_HEADER_BYTES == 56
 
 _UNIT_RE = re.compile(r"[!-~]{0,32}")  # printable ASCII without space
-
-
-# ---- errors -------------------------------------------------------------------------------
-class FrameError(SchemaError):
-    """A frame breaks a rule of the wire format; ``reason`` names the rule (a counter key)."""
-
-    reason = "malformed"
-
-    def __init__(self, detail: str):
-        self.detail = detail
-        super().__init__(f"{self.reason}: {detail}")
-
-
-class FrameTooLarge(FrameError):
-    """The frame is larger than the size limit."""
-
-    reason = "too_large"
-
-
-class TruncatedHeader(FrameError):
-    """The frame is shorter than its header."""
-
-    reason = "truncated_header"
-
-
-class BadMagic(FrameError):
-    """The frame does not start with the magic bytes."""
-
-    reason = "bad_magic"
-
-
-class UnsupportedVersion(FrameError):
-    """The header version is not one this code reads."""
-
-    reason = "unsupported_version"
-
-
-class UnsupportedDtype(FrameError):
-    """The sample type code is unknown (version 1: float32 LE only)."""
-
-    reason = "unsupported_dtype"
-
-
-class BadFlags(FrameError):
-    """Unknown flag bits are set."""
-
-    reason = "bad_flags"
-
-
-class BadHeaderLength(FrameError):
-    """``header_len`` disagrees with the string lengths, or the reserved byte is not 0."""
-
-    reason = "bad_header_length"
-
-
-class BadIdentifier(FrameError):
-    """The machine or sensor id is empty, too long or has forbidden characters."""
-
-    reason = "bad_identifier"
-
-
-class BadUnit(FrameError):
-    """The unit string is too long or not printable ASCII."""
-
-    reason = "bad_unit"
-
-
-class BadSampleRate(FrameError):
-    """The sample rate is not finite, not positive or above 1 MHz."""
-
-    reason = "bad_sample_rate"
-
-
-class BadSampleCount(FrameError):
-    """The frame holds no samples, or more than the limit."""
-
-    reason = "bad_sample_count"
-
-
-class BadChannelCount(FrameError):
-    """The channel count is 0 or above the limit."""
-
-    reason = "bad_channel_count"
-
-
-class BadRpm(FrameError):
-    """The shaft speed is present but not a finite positive value within limits."""
-
-    reason = "bad_rpm"
-
-
-class BadTimestamp(FrameError):
-    """The start time is negative."""
-
-    reason = "bad_timestamp"
-
-
-class BadRecordIndex(FrameError):
-    """The record index disagrees with its flag, or is negative."""
-
-    reason = "bad_record_index"
-
-
-class PayloadSizeMismatch(FrameError):
-    """The sample bytes are not exactly ``sample_count x channel_count x 4``."""
-
-    reason = "payload_size_mismatch"
-
-
-class NonFiniteSamples(FrameError):
-    """A sample is NaN or infinite."""
-
-    reason = "non_finite_samples"
-
-
-#: Every frame error class, for documentation and counters.
-FRAME_ERRORS: tuple[type[FrameError], ...] = (
-    FrameTooLarge,
-    TruncatedHeader,
-    BadMagic,
-    UnsupportedVersion,
-    UnsupportedDtype,
-    BadFlags,
-    BadHeaderLength,
-    BadIdentifier,
-    BadUnit,
-    BadSampleRate,
-    BadSampleCount,
-    BadChannelCount,
-    BadRpm,
-    BadTimestamp,
-    BadRecordIndex,
-    PayloadSizeMismatch,
-    NonFiniteSamples,
-)
 
 
 # ---- the frame ----------------------------------------------------------------------------

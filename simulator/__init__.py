@@ -15,6 +15,7 @@ Room map:
 ``machine_signature`` each bearing's signatures of a machine, fitted on those models
 ``data``              golden files (the stored clearance signatures)
 ``synth``             run-to-failure dataset synthesis built on the signature
+``synth_params``      its settings, the honest variant and the C3 clearance ranges
 ``evaluate``          Table 11 on a dataset with ground truth
 ``publisher``         replay / live publishers of records (dataset, recording, physics)
 ===================== =================================================================

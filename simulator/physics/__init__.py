@@ -14,6 +14,7 @@ Room map:
 ``frequencies``        shaft, mesh, BPFO/BPFI/BSF/FTF lines of an operating point
 ``modes``              single-mass values and linearised coupled modes
 ``geartrain``          the model generalised to a chain of stages with any bearings
+``train_params``       its stages, bearings, train and result; the paper's pair as a train
 ``errors``             ``PhysicsError`` and its subclasses
 ====================== ===================================================================
 

@@ -39,6 +39,10 @@ X. Tian, *Dynamic simulation for system response of gearbox including localized 
 MSc thesis, U. Alberta, 2004; Z. Chen, Y. Shao, Eng. Fail. Anal. 18 (2011) 2149-2164;
 P. Sainsot, P. Velex, O. Duverger, J. Mech. Des. 126 (2004) 748-752;
 F. Chaari, W. Baccar, M. S. Abbes, M. Haddar, Eur. J. Mech. A 27 (2008) 691-705 (spalling).
+
+Size: about 530 lines of one derivation (tooth geometry -> section compliances -> pair
+stiffness -> helical slices -> the table the integrator reads), whose steps share private
+kernels and the spall model; split apart they would only be read together.
 """
 
 from __future__ import annotations
