@@ -163,6 +163,48 @@ class TestWrite:
                 assert n == v.size and (mn, mx) == (v.min(), v.max())
                 assert s / n == pytest.approx(v.mean(), rel=1e-12)
 
+    def test_prune_by_age(self, url: str, records: list[IndicatorRecord]) -> None:
+        """``prune(before)`` (records_max_age_d) deletes the windows before the cutoff and the
+        rollup buckets that end by then; what is left equals a historian fed only the records
+        at or after the cutoff, except the buckets that straddle it, which keep their whole
+        aggregate; writing goes on as before."""
+        cutoff = T0 + 333 * HOP_NS + HOP_NS // 3  # not on a bucket boundary
+        old = [r for r in records if r.window_start_ns < cutoff]
+        new = [r for r in records if r.window_start_ns >= cutoff]
+        with open_(url) as h:
+            h.write(records)
+            before = {t: len(h.table_rows(t)) for t in ("records", "health", "state_changes")}
+            counts = h.prune(cutoff)
+            n_old = len(unique(old))
+            assert counts["records"] == n_old == before["records"] - len(unique(new))
+            assert counts["health"] == len({(r.bearing, r.window_start_ns) for r in old})
+            assert sorted((r[1], r[2], r[3]) for r in h.table_rows("records")) == sorted(
+                (r.bearing, r.sensor, r.window_start_ns) for r in unique(new).values()
+            )
+            assert min(r[2] for r in h.table_rows("health")) >= cutoff
+            assert all(r[2] >= cutoff for r in h.table_rows("state_changes"))
+            # rollups: a bucket is gone iff it ends by the cutoff; the others are untouched
+            rows = h.table_rows("rollups")
+            for res in h.resolutions_s:
+                r_ns = res * 10**9
+                want = expected_rollups(records, res)
+                kept = {k: v for k, v in want.items() if k[3] + r_ns > cutoff}
+                got = {(r[0], r[1], r[2], r[4]): r for r in rows if r[3] == res}
+                assert set(got) == set(kept), res
+                for key, stats in kept.items():
+                    n, _, mn, mx = got[key][5:9]  # the first indicator's n, sum, min, max
+                    wn, wmn, _, wmx = stats[INDICATOR_NAMES[0]]
+                    assert (n, mn, mx) == (wn, wmn, wmx), key
+            n_roll = sum(len(expected_rollups(records, res)) for res in h.resolutions_s)
+            assert counts["rollups"] == n_roll - len(rows)
+            t = h.trend("rig-a", "B1", "rms", max_points=10_000)
+            assert t.points[0].t_ns >= cutoff and len(t.points) == len(
+                {r.window_start_ns for r in new if r.bearing == "B1" and r.sensor == "acc1"}
+            )
+            assert h.prune(cutoff) == dict.fromkeys(counts, 0)  # nothing more
+            assert h.write(old[:10]) == 10  # a late backfill is stored again (not refused)
+            print("pruned", counts)
+
     def test_concurrent_writers_of_the_same_records(
         self, url: str, records: list[IndicatorRecord]
     ) -> None:
@@ -464,3 +506,23 @@ class TestConfig:
         assert "historian url: scheme must be one of" in capsys.readouterr().err
         assert clearmon_main(["historian", "import", str(tmp_path), "--db", u, "--batch", "0"]) == 2
         assert "historian batch: must be >= 1" in capsys.readouterr().err
+
+    def test_cli_prune(
+        self, tmp_path: Path, records: list[IndicatorRecord], capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        u = f"sqlite:///{tmp_path}/p.db"
+        with open_(u) as h:
+            h.write(records)
+        argv = ["historian", "prune", "--db", u, "--older-than-d"]
+        assert clearmon_main([*argv, "0"]) == 2
+        assert "historian --older-than-d: must be > 0 (days)" in capsys.readouterr().err
+        # the records are from 2023: a day's age keeps none of another machine's ...
+        assert clearmon_main([*argv, "1", "--machine", "rig-z"]) == 0
+        assert "deleted: records 0, health 0" in capsys.readouterr().out
+        # ... and deletes every one of rig-a's
+        assert clearmon_main([*argv, "1", "--machine", "rig-a"]) == 0
+        n = len(unique(records))
+        assert f"deleted: records {n}, health {n // 2}" in capsys.readouterr().out
+        with open_(u) as h:
+            assert h.table_rows("records") == [] and h.table_rows("rollups") == []
+            assert h.latest() == []

@@ -5,6 +5,7 @@ in ``/readyz`` and in ``/metrics``."""
 from __future__ import annotations
 
 import logging
+import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -411,3 +412,34 @@ def test_api_health_series_changes_and_monotonicity_from_the_historian(tmp_path:
             assert h["rows"][0]["cells"]["rms"]["n"] == len(v) == 19
         finally:
             client.close()
+
+
+def test_monitor_prunes_its_historian_by_records_max_age(tmp_path: Path) -> None:
+    """``[retention] records_max_age_d``: the monitor's historian writer deletes the
+    machine's windows older than the age (every ``historian_prune_every_s``): of two runs a
+    day apart, with the cutoff between them, only the second run's records stay."""
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    day = 86_400 * 10**9
+    cutoff = T0 + day // 2
+    age_d = (time.time_ns() - cutoff) / day  # the cutoff moves on by the test's seconds only
+    machine = MACHINE.model_copy(
+        update={"retention": MACHINE.retention.model_copy(update={"records_max_age_d": age_d})}
+    )
+    port = free_port()
+    settings = monitor_mod.MonitorSettings(
+        monitor_id="hp", status_interval_s=0.3, historian_url=url, historian_prune_every_s=0.5
+    )
+    first, second = frames(10.0), frames(10.0, t0=T0 + day, seq0=1000)
+    with monitor_mod.Monitor(machine, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+        feed(port, first)
+        assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 38)
+        time.sleep(0.6)  # the next write prunes
+        feed(port, second)
+        assert wait_for(lambda: mon.core.counters.windows_computed == 38)
+        assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 76)
+    with open_historian(url) as h:
+        t = sorted(r[3] for r in h.table_rows("records"))
+        assert len(t) == 38 and t[0] >= T0 + day  # the second run's 19 windows x 2 bearings
+        assert all(r[2] >= T0 + day for r in h.table_rows("health"))
+        assert h.trend("stream-rig", "B1", "rms", max_points=None).points[0].t_ns == t[0]
+        assert all(r[4] + r[3] * 10**9 > cutoff for r in h.table_rows("rollups"))

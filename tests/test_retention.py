@@ -162,6 +162,44 @@ def test_snapshot_and_size_rules(tmp_path):
     assert Retention(mdir, RetentionPolicy()).apply(now_ns=FAR_FUTURE) == []
 
 
+def test_records_max_age_removes_record_files_and_frames_kept_as_long_as_them(tmp_path):
+    """records_max_age_d: whole closed record files whose last record is older go, and the
+    frames files older than it too, snapshots and state changes included (they are kept as
+    long as the records, not longer); the records left are exactly those of the kept files."""
+    n = write_log(
+        tmp_path, MACHINE, n_frames=120, split_frames=True, rotate_bytes=12_000, chunk_size=3000
+    )
+    mdir = tmp_path / MACHINE.machine
+    rec_files = sorted(log_files(tmp_path, "records"), key=lambda p: read_spans(p)[0]["records"])
+    frames = log_files(tmp_path, "frames")
+    assert len(rec_files) >= 3 and len(frames) >= 10
+    per_file = [sum(1 for _ in iter_records(p)) for p in rec_files]
+    assert sum(per_file) == n
+    ends = [read_spans(p)[0]["records"][1] for p in rec_files]
+    age_s = 86400.0
+    k = len(rec_files) // 2  # files 0..k-1 end before the cutoff
+    now = ends[k - 1] + round(age_s * 1e9) + 1
+    ret = Retention(
+        mdir,
+        RetentionPolicy(raw_max_age_s=None, snapshot_every_s=3600.0, records_max_age_s=age_s),
+    )
+    ret.changes.append((T0, T0 + 1))  # a state change at the start: kept by the raw rules only
+    f_ends = {p: max(hi for _, hi in read_spans(p)[0].values()) for p in frames}
+    removed = ret.apply(now_ns=now)
+    gone = {r.path for r in removed}
+    cutoff = now - round(age_s * 1e9)
+    assert gone == set(rec_files[:k]) | {p for p, e in f_ends.items() if e < cutoff}
+    assert all("records_max_age_d (1 d)" in r.reason for r in removed)
+    left = sum(1 for _ in iter_records(tmp_path))
+    assert left == n - sum(per_file[:k]) == sum(per_file[k:])
+    log = read_removals(mdir)
+    assert sorted(e["path"] for e in log) == sorted(p.name for p in gone)
+    assert {e["kind"] for e in log} == {"records", "frames"}
+    assert ret.apply(now_ns=now) == []  # nothing more
+    print("records", n, "per file", per_file, "removed", k, "record files,", len(gone) - k,
+          "frames files; left", left)  # fmt: skip
+
+
 def test_monitor_applies_retention_at_rotation(tmp_path, port):
     x = gear_signal(int(12 * FS), FS)
     settings = MonitorSettings(

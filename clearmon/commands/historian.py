@@ -1,5 +1,6 @@
 """``clearmon historian import LOGDIR... --db URL``: rebuild or backfill the historian from
-MCAP logs (the ground truth), idempotently."""
+MCAP logs (the ground truth), idempotently; ``clearmon historian prune --db URL
+--older-than-d D``: delete what is older than a records age."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 NAME = "historian"
-HELP = "the historian database: import (rebuild or backfill) from MCAP logs"
+HELP = "the historian database: import (rebuild or backfill) from MCAP logs, prune by age"
 log = logging.getLogger(__name__)
 
 
@@ -34,6 +35,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     imp.add_argument(
         "--batch", type=int, default=5000, metavar="N", help="records per transaction (5000)"
     )
+    pr = sub.add_parser(
+        "prune",
+        help="delete the windows older than an age, and the rollup buckets that end by then "
+        "(what a monitor with [retention] records_max_age_d does every hour)",
+    )
+    pr.add_argument("--db", required=True, metavar="URL", help="historian URL")
+    pr.add_argument(
+        "--older-than-d", type=float, required=True, metavar="D", help="age in days (> 0)"
+    )
+    pr.add_argument("--machine", default=None, help="only this machine (default: all)")
 
 
 @dataclass
@@ -92,9 +103,50 @@ def import_logs(paths: list[Path], url: str, batch: int = 5000) -> ImportReport:
     return report
 
 
+def prune(url: str, older_than_d: float, machine: str | None = None) -> dict[str, int]:
+    """Delete the historian's windows older than ``older_than_d`` days (from now).
+
+    Parameters
+    ----------
+    url : str
+        Historian URL.
+    older_than_d : float
+        Age (days, > 0).
+    machine : str, optional
+        Only this machine.
+
+    Returns
+    -------
+    dict of str to int
+        Rows deleted per table (:meth:`SqlHistorian.prune`).
+    """
+    import time
+
+    from service.historian.errors import HistorianConfigError
+    from service.historian.url import open_historian
+
+    if not older_than_d > 0:
+        raise HistorianConfigError("--older-than-d", "must be > 0 (days)", older_than_d)
+    with open_historian(url) as historian:
+        return historian.prune(time.time_ns() - round(older_than_d * 86400e9), machine)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Exit 0 when every file was read, 1 when the database failed, 2 on bad input."""
+    """Exit 0 when every file was read (or the prune done), 1 when the database failed, 2 on
+    bad input."""
     from service.historian.errors import HistorianConfigError, HistorianUnavailable
+
+    if args.historian_command == "prune":
+        try:
+            out = prune(args.db, args.older_than_d, args.machine)
+        except HistorianConfigError as exc:
+            print(f"clearmon historian: {exc}", file=sys.stderr)
+            return 2
+        except HistorianUnavailable as exc:
+            print(f"clearmon historian: database unavailable: {exc}", file=sys.stderr)
+            return 1
+        print("deleted: " + ", ".join(f"{k} {v}" for k, v in out.items()))
+        return 0
 
     try:
         report = import_logs(args.paths, args.db, batch=args.batch)

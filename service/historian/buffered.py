@@ -69,6 +69,12 @@ class BufferedHistorianWriter:
         Most records per :meth:`Historian.write`.
     retry_s : float
         Wait after a failed write before the next attempt (s).
+    maintain : callable, optional
+        ``maintain(historian)``, run in the thread after the first successful write and then
+        at most every ``maintain_every_s`` (e.g. pruning by ``records_max_age_d``); its
+        errors are logged, never counted as write failures.
+    maintain_every_s : float
+        Least time between two ``maintain`` calls (s).
 
     Notes
     -----
@@ -82,6 +88,8 @@ class BufferedHistorianWriter:
         max_records: int = DEFAULT_MAX_RECORDS,
         batch: int = DEFAULT_BATCH,
         retry_s: float = 1.0,
+        maintain: Callable[[Historian], object] | None = None,
+        maintain_every_s: float = 3600.0,
     ) -> None:
         if max_records < 1:
             raise HistorianConfigError("max_records", "must be >= 1", max_records)
@@ -106,6 +114,11 @@ class BufferedHistorianWriter:
         self._last_loss_log = -LOSS_LOG_S
         self._unlogged_loss = 0
         self._historian: Historian | None = None
+        if not maintain_every_s > 0:
+            raise HistorianConfigError("maintain_every_s", "must be > 0 (s)", maintain_every_s)
+        self._maintain = maintain
+        self.maintain_every_s = float(maintain_every_s)
+        self._next_maintain = -1.0  # monotonic time of the next maintain call
         self._thread = threading.Thread(target=self._run, name="historian-writer", daemon=True)
         self._thread.start()
 
@@ -239,6 +252,12 @@ class BufferedHistorianWriter:
                     logger.info("historian: writing again (%d record(s) queued)", len(self._queue))
                 self._ok, self._error = True, None
                 self._cond.notify_all()
+            if self._maintain is not None and time.monotonic() >= self._next_maintain:
+                self._next_maintain = time.monotonic() + self.maintain_every_s
+                try:
+                    self._maintain(self._historian)
+                except Exception as exc:  # maintenance never stops the writing
+                    logger.warning("historian: maintenance failed: %s: %s", type(exc).__name__, exc)
 
     def _failed(self, batch: list[IndicatorRecord], exc: Exception) -> None:
         with self._cond:

@@ -150,6 +150,11 @@ class Historian(Protocol):
         """The latest record of every bearing (of one machine, or of all)."""
         ...
 
+    def prune(self, before_ns: int, machine: str | None = None) -> dict[str, int]:
+        """Delete the windows older than ``before_ns`` (ns), and the rollup buckets that end
+        by then; return the rows deleted per table."""
+        ...
+
     def records(
         self,
         machine: str,

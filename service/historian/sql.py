@@ -360,6 +360,74 @@ class SqlHistorian:
             raise
         return int(n)
 
+    def prune(self, before_ns: int, machine: str | None = None) -> dict[str, int]:
+        """Delete what is older than ``before_ns`` (``records_max_age_d``), in one transaction.
+
+        Records, health rows and state changes whose window starts before ``before_ns`` go,
+        and every rollup bucket that ends at or before it (``bucket_ns + resolution <=
+        before_ns``); a bucket that straddles ``before_ns`` keeps its aggregate whole (it
+        goes at a later prune). A bearing's ``latest`` row goes with its last record.
+
+        Parameters
+        ----------
+        before_ns : int
+            The cutoff (ns since the epoch): windows starting earlier are deleted.
+        machine : str, optional
+            Only this machine's rows (default: every machine's).
+
+        Returns
+        -------
+        dict of str to int
+            Rows deleted per table.
+
+        Raises
+        ------
+        HistorianUnavailable
+            The database could not be written; nothing was deleted.
+        """
+        with self._lock:
+            out: dict[str, int] = self._guard(self._prune, int(before_ns), machine)
+        return out
+
+    def _prune(self, before_ns: int, machine: str | None) -> dict[str, int]:
+        b = self._backend
+        msel, mpar = ("", ()) if machine is None else (" AND machine = ?", (machine,))
+        machines = (
+            [machine]
+            if machine is not None
+            else [m for (m,) in b.execute("SELECT DISTINCT machine FROM latest ORDER BY 1")]
+        )
+        out: dict[str, int] = {}
+        b.begin(machines)
+        try:
+            for table in ("records", "health", "state_changes", "latest"):
+                where = f"WHERE window_start_ns < ?{msel}"
+                ((n,),) = b.execute(f"SELECT COUNT(*) FROM {table} {where}", (before_ns, *mpar))
+                if n:
+                    b.execute(f"DELETE FROM {table} {where}", (before_ns, *mpar))
+                out[table] = int(n)
+            for table in ("rollups", "health_rollups"):
+                out[table] = 0
+                for res in self.resolutions_s:
+                    where = f"WHERE resolution_s = ? AND bucket_ns <= ?{msel}"
+                    par = (res, before_ns - res * 10**9, *mpar)
+                    ((n,),) = b.execute(f"SELECT COUNT(*) FROM {table} {where}", par)
+                    if n:
+                        b.execute(f"DELETE FROM {table} {where}", par)
+                    out[table] += int(n)
+            b.commit()
+        except BaseException:
+            b.rollback()
+            raise
+        if any(out.values()):
+            logger.info(
+                "historian: pruned windows before %d ns%s: %s",
+                before_ns,
+                "" if machine is None else f" of {machine}",
+                ", ".join(f"{k} {v}" for k, v in out.items() if v),
+            )
+        return out
+
     def _update_state_changes(self, machine: str, bearing: str, lo: int, hi: int) -> None:
         """Recompute the state changes that new health rows in ``[lo, hi]`` can affect: from
         the stored window before ``lo`` to the one after ``hi``."""

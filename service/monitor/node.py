@@ -38,6 +38,7 @@ from schemas.records import (
 from schemas.version import software_version
 from service.health import META_HEALTH, META_HEALTH_RESET
 from service.historian.buffered import BufferedHistorianWriter
+from service.historian.model import Historian
 from service.historian.url import open_historian
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.monitor.core import MonitorCore
@@ -171,7 +172,7 @@ class Monitor:
         policy = RetentionPolicy.from_config(
             m.retention, s.raw_max_age_h, s.raw_max_bytes, keep_raw=s.keep_raw
         )
-        if s.log_dir is not None and policy.limits_raw:
+        if s.log_dir is not None and (policy.limits_raw or policy.records_max_age_s is not None):
             self.retention = Retention(Path(s.log_dir) / m.machine, policy)
             self.retention.window_ns = round(m.indicator.window_s * 1e9)
             try:
@@ -185,9 +186,7 @@ class Monitor:
             self._info_params(),
             s,
             extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
-            on_frames_closed=(
-                (lambda _p: self._apply_retention()) if self.retention is not None else None
-            ),
+            on_frames_closed=((lambda _p: self._apply_retention()) if policy.limits_raw else None),
             frames_rotate_s=m.retention.frames_file_s,
         )
         self._apply_retention()
@@ -195,7 +194,10 @@ class Monitor:
         if s.historian_url is not None:
             url = s.historian_url
             self.historian = BufferedHistorianWriter(
-                lambda: open_historian(url), max_records=s.historian_max_records
+                lambda: open_historian(url),
+                max_records=s.historian_max_records,
+                maintain=self._historian_pruner(policy.records_max_age_s),
+                maintain_every_s=s.historian_prune_every_s,
             )
         try:
             node = Node(self.transport)
@@ -254,6 +256,14 @@ class Monitor:
         if self._node is not None:
             self._node.close()
         log.info("monitor %s stopped: %s", self.settings.monitor_id, self._counter_line())
+
+    def _historian_pruner(self, max_age_s: float | None) -> Callable[[Historian], object] | None:
+        """What the historian writer runs periodically: delete this machine's windows older
+        than ``records_max_age_d`` (None: records kept forever)."""
+        if max_age_s is None:
+            return None
+        machine, age_ns = self.machine.machine, round(max_age_s * 1e9)
+        return lambda h: h.prune(time.time_ns() - age_ns, machine=machine)
 
     def _close_historian(self) -> None:
         """Write what the historian writer holds (up to ``historian_close_s``), then close it."""

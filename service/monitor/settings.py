@@ -78,6 +78,9 @@ class MonitorSettings:
         --keep-raw``): the single-file layout, nothing deleted.
     historian_close_s : float
         Longest wait at shutdown for the historian's queue to be written (s).
+    historian_prune_every_s : float
+        How often the historian writer deletes this machine's windows older than the
+        machine's ``[retention] records_max_age_d`` (s; only when that is set).
     historian_max_records : int
         Most records waiting for the historian; beyond it the oldest are dropped and counted
         (``MonitorStatus.historian_lost``).
@@ -105,6 +108,7 @@ class MonitorSettings:
     raw_max_bytes: int | None = None
     keep_raw: bool = False
     historian_max_records: int = 100_000
+    historian_prune_every_s: float = 3600.0
 
     def frames_key(self, machine: str) -> str:
         """Key expression of the subscription."""

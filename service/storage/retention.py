@@ -218,11 +218,21 @@ class Retention:
         opened = {Path(p) for p in open_paths if p is not None}
         out: list[Removal] = []
         pol = self.policy
-        if pol.limits_raw:
+        if pol.limits_raw or pol.records_max_age_s is not None:
             files = self._closed("frames", opened)
             total = sum(f.bytes for f in files)
             for i, f in enumerate(files):
                 reason = None
+                if (
+                    pol.records_max_age_s is not None
+                    and now - f.end_ns > pol.records_max_age_s * 1e9
+                ):
+                    # snapshots and changes are kept as long as the records, not longer
+                    reason = f"older than records_max_age_d ({pol.records_max_age_s / 86400:g} d)"
+                    if self._remove(f, reason):
+                        total -= f.bytes
+                        out.append(Removal(f.path, f.bytes, reason))
+                    continue
                 if pol.raw_max_age_s is not None and now - f.end_ns > pol.raw_max_age_s * 1e9:
                     reason = f"older than raw_max_age_h ({pol.raw_max_age_s / 3600:g} h)"
                 elif pol.raw_max_bytes is not None and total > pol.raw_max_bytes:
