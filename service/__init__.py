@@ -31,7 +31,8 @@ Offline:
 ``readers/``      recorded files, one module per format (limits checked from headers)
 ``offline/``      the tools beside the monitor: ``batch`` (what ``clearmon analyze``
                   computes, as rows), ``audit`` (recompute every logged record and evidence
-                  snapshot and compare), ``replay`` (republish a log's raw frames)
+                  snapshot and compare), ``replay`` (republish a log's raw frames), and the
+                  paced frame publishing replay shares with the simulator
 ``evaluation/``   health, alarm leads and RUL scores on runs to failure; Table 11
 ================= ===========================================================================
 

@@ -16,13 +16,13 @@ Three parts, each usable alone:
   take them). Gaps between records are compressed: only sample time is paced, so an 838-hour
   run of hourly snapshots replays in the time of its samples while keeping its timestamps.
 
-Nothing here imports the monitor; the only ``service`` imports are the readers (lazily) and
-the Zenoh edge used by :func:`publish`.
+Nothing here imports the monitor; the only ``service`` imports are the readers (lazily), the
+Zenoh edge used by :func:`publish`, and the pacing, statistics and drain it shares with
+``clearmon replay`` (:mod:`service.offline.publishing`).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -37,6 +37,13 @@ from schemas import keys
 from schemas.dataset import read_manifest
 from schemas.frames import encode_frame
 from schemas.machine import MachineConfig
+from service.offline.publishing import (
+    Pacer,
+    PublishStats,
+    await_received,
+    frames_received,
+    wait_matching,
+)
 
 log = logging.getLogger(__name__)
 
@@ -287,29 +294,6 @@ def frames_of_records(
 
 
 # ---- publishing -------------------------------------------------------------------------------
-@dataclass
-class PublishStats:
-    """What :func:`publish` sent."""
-
-    frames: int = 0
-    bytes: int = 0
-    groups: int = 0
-    wall_s: float = 0.0
-    data_s: float = 0.0
-
-    def as_dict(self) -> dict[str, Any]:
-        """The figures as a dict, with rates."""
-        w = max(self.wall_s, 1e-9)
-        return {
-            "frames": self.frames,
-            "bytes": self.bytes,
-            "wall_s": round(self.wall_s, 3),
-            "data_s": round(self.data_s, 3),
-            "frames_per_s": round(self.frames / w, 1),
-            "mb_per_s": round(self.bytes / w / 1e6, 2),
-        }
-
-
 def publish(
     frames: Iterable[OutFrame],
     machine: MachineConfig,
@@ -335,10 +319,11 @@ def publish(
         Speed-up factor against sample time (1.0 = real time); None publishes as fast as the
         subscribers take the frames (congestion control BLOCK throttles the publisher).
     wait_s : float
-        Wait up to this long for a subscriber to match before the first frame. With
+        Wait up to this long for a subscriber to match before the first frame (s). With
         ``rate=None`` no subscriber by then is an error; otherwise a warning. 0: do not wait.
     linger_s : float
-        Time left for the last frames to leave before the session closes (s).
+        After the last frame, wait until the monitors have received every frame sent, at most
+        this long without progress (s; :func:`~service.offline.publishing.await_received`).
     stop : threading.Event, optional
         Stops publishing early.
     node : service.zenoh_io.Node, optional
@@ -347,6 +332,7 @@ def publish(
     Returns
     -------
     PublishStats
+        ``received``: what the monitors counted after the drain (None when none answered).
 
     Raises
     ------
@@ -369,20 +355,18 @@ def publish(
             )
     pubs = {s.id: node.publisher(keys.frames(machine.machine, s.id)) for s in machine.sensors}
     if wait_s > 0:
-        deadline = time.monotonic() + wait_s
-        while not any(p.matching for p in pubs.values()):
-            if time.monotonic() > deadline or (stop is not None and stop.is_set()):
-                if rate is None:
-                    raise PublishError(
-                        f"no subscriber matched {keys.frames(machine.machine)} within {wait_s:g} s"
-                    )
-                log.warning("no subscriber yet after %.1f s: publishing anyway", wait_s)
-                break
-            time.sleep(0.02)
-        else:
+        if wait_matching(pubs.values(), wait_s, stop):
             log.info("subscriber matched: publishing")
+        elif rate is None:
+            raise PublishError(
+                f"no subscriber matched {keys.frames(machine.machine)} within {wait_s:g} s"
+            )
+        else:
+            log.warning("no subscriber yet after %.1f s: publishing anyway", wait_s)
     received_before = frames_received(node, machine.machine)
     stats = PublishStats()
+    pacer = Pacer(rate)
+    pacer.start()
     t0 = time.monotonic()
     last_group = -1
     group_dur = 0.0
@@ -391,93 +375,19 @@ def publish(
             break
         if f.group != last_group:
             stats.data_s += group_dur
-            stats.groups += 1
             last_group, group_dur = f.group, f.duration_s
-            if rate is not None:
-                # a frame is "available" once its samples exist: at the end of its duration
-                delay = t0 + (stats.data_s + group_dur) / rate - time.monotonic()
-                if delay > 0:
-                    if stop is not None:
-                        stop.wait(delay)
-                    else:
-                        time.sleep(delay)
+            # a frame is "available" once its samples exist: at the end of its duration
+            pacer.wait_until(stats.data_s + group_dur, stop)
         pub = pubs.get(f.sensor)
         if pub is None:
             pub = pubs[f.sensor] = node.publisher(keys.frames(machine.machine, f.sensor))
         pub.put(f.payload)
-        stats.frames += 1
-        stats.bytes += len(f.payload)
+        stats.count(f.sensor, len(f.payload))
     stats.data_s += group_dur
     stats.wall_s = time.monotonic() - t0
     log.info("published %s", stats.as_dict())
     if linger_s > 0:
-        drain(node, machine.machine, received_before, stats.frames, linger_s, stop)
+        stats.received = await_received(
+            node, machine.machine, received_before, stats.frames, linger_s, stop
+        )
     return stats
-
-
-def frames_received(node: Any, machine: str, timeout_s: float = 1.0) -> dict[str, int]:
-    """Frames each monitor of ``machine`` has received so far, from their info queryables
-    (``{monitor: count}``; empty when none answers)."""
-    out: dict[str, int] = {}
-    for reply in node.get(keys.monitor_info(machine, "*"), timeout_s=timeout_s):
-        if not reply.ok:
-            continue
-        try:
-            data = json.loads(reply.payload)
-            out[str(data["monitor"])] = int(data.get("frames_received", 0))
-        except (ValueError, KeyError, TypeError):
-            continue
-    return out
-
-
-def drain(
-    node: Any,
-    machine: str,
-    before: dict[str, int],
-    sent: int,
-    quiet_s: float,
-    stop: threading.Event | None = None,
-    max_s: float = 120.0,
-) -> bool:
-    """Keep the session open until the monitors have received the frames sent.
-
-    Zenoh gives a publisher no acknowledgement, and closing the session drops what its queues
-    still hold: at ``--rate max`` a busy monitor has been seen to miss the last 2 % of a run.
-    So the publisher waits until the monitors' received counts (their info queryables) have
-    grown by ``sent`` since ``before``, as long as they keep growing (at most ``quiet_s``
-    without progress, and ``max_s`` in all). With no monitor answering it waits ``quiet_s``.
-
-    Parameters
-    ----------
-    before : dict
-        :func:`frames_received` before the first frame.
-    sent : int
-        Frames published.
-    quiet_s : float
-        Longest wait without progress (s).
-    max_s : float
-        Longest wait in all (s).
-
-    Returns
-    -------
-    bool
-        True when every frame sent was received (sharded monitors: the sum of their counts).
-    """
-    t0 = last_progress = time.monotonic()
-    best = -1
-    while True:
-        now_counts = frames_received(node, machine)
-        if not now_counts:
-            (stop.wait if stop is not None else time.sleep)(quiet_s)
-            return False
-        got = sum(n - before.get(m, 0) for m, n in now_counts.items())
-        if got >= sent:
-            log.info("every frame received by the monitors (%d)", got)
-            return True
-        now = time.monotonic()
-        if got > best:
-            best, last_progress = got, now
-        if now - last_progress > quiet_s or now - t0 > max_s or (stop and stop.is_set()):
-            log.warning("the monitors received %d of %d frames before the close", got, sent)
-            return False
-        time.sleep(0.1)

@@ -2,8 +2,9 @@
 
 Zenoh gives a publisher no acknowledgement and closing a session drops what its queues still
 hold; at ``--rate max`` a busy monitor was seen to miss the end of a run (11 754 of 12 000
-frames, none counted as dropped). :func:`simulator.publisher.drain` waits on the monitors'
-received counts instead of a fixed linger.
+frames, none counted as dropped). :func:`service.offline.publishing.drain` (shared by the
+simulator's publisher and ``clearmon replay``) waits on the monitors' received counts instead of
+a fixed linger.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from _fixtures import MACHINE, gear_signal
 from _util import free_port
 
 from service.monitor import Monitor, MonitorSettings
+from service.offline.publishing import drain, frames_received
 from service.zenoh_io import loopback_options, open_node
-from simulator.publisher import SourceRecord, drain, frames_of_records, frames_received, publish
+from simulator.publisher import SourceRecord, frames_of_records, publish
 
 T0 = 1_600_000_000 * 10**9
 FS = 5120.0
@@ -41,6 +43,7 @@ def test_publish_returns_once_the_monitor_has_every_frame(tmp_path: Path) -> Non
             # no waiting here: publish() came back only after the monitor counted them all
             got = mon.core.counters.snapshot()["frames_received"]
             assert stats.frames == len(frames) == got == 40 * 221
+            assert stats.received == got
             assert frames_received(node, MACHINE.machine) == {"drain-1": got}
 
 

@@ -7,7 +7,7 @@ from _util import free_port, wait_for
 
 from clearmon.cli import main
 from service.offline.audit import audit
-from service.offline.replay import Pacer, parse_rate
+from service.offline.replay import parse_rate
 from service.storage.reader import iter_frames, iter_records
 from tests.test_audit import short_machine, write_log
 
@@ -20,25 +20,6 @@ class TestRate:
         for bad in ("0", "-2", "fast", "inf", "nan"):
             with pytest.raises(ValueError):
                 parse_rate(bad)
-
-    def test_pacer_follows_start_times(self):
-        now = [100.0]
-        slept: list[float] = []
-
-        def sleep(s):
-            slept.append(s)
-            now[0] += s
-
-        p = Pacer(10.0, clock=lambda: now[0], sleep=sleep)
-        p.wait(0)
-        p.wait(10**9)  # 1 s of signal at 10x: due 0.1 s after the first
-        assert now[0] == pytest.approx(100.1)
-        p.wait(5 * 10**9)
-        assert now[0] == pytest.approx(100.5)
-        p.wait(2 * 10**9)  # already due: no wait
-        assert now[0] == pytest.approx(100.5)
-        assert all(s <= 0.2 for s in slept)
-        Pacer(None, clock=lambda: 0.0, sleep=lambda s: pytest.fail("no pacing")).wait(10**12)
 
 
 @pytest.mark.slow
@@ -82,6 +63,56 @@ class TestReplayIntoMonitor:
             rep = audit(d)
             assert rep.records_compared == n and rep.passed(strict=True), rep.summary()
             assert rep.bit_identical
+
+    def test_replay_ends_once_the_monitor_has_every_frame(self, tmp_path, capsys):
+        """``--linger`` bounds the wait without progress; it is no fixed wait: with a monitor
+        answering, the replay returns as soon as the monitor counted every frame sent."""
+        import time
+
+        from service.monitor import Monitor, MonitorSettings
+        from service.zenoh_io import loopback_options
+
+        machine = short_machine()
+        log_a = tmp_path / "a"
+        write_log(log_a, machine, n_frames=30)
+        n_frames = len(list(iter_frames(log_a)))
+        linger_s = 20.0
+        port = free_port()
+        settings = MonitorSettings(monitor_id="drained", log_dir=tmp_path / "b")
+        with Monitor(machine, loopback_options(port, serve=True), settings) as mon:
+            capsys.readouterr()
+            t = time.monotonic()
+            argv = ["replay", str(log_a), "--rate", "max", "--connect", f"tcp/127.0.0.1:{port}"]
+            rc = main([*argv, "--wait-subscribers", "10", "--linger", str(linger_s)])
+            took = time.monotonic() - t
+            # counted when main() returns, not after: the replay waited for exactly this
+            assert mon.core.counters.snapshot()["frames_received"] == n_frames == 60
+        out = capsys.readouterr().out
+        assert rc == 0
+        assert f"the monitors received every frame ({n_frames})" in out, out
+        # the fixed linger this replaces would have taken linger_s after the last frame
+        assert took < linger_s / 4, took
+
+    def test_replay_without_a_monitor_waits_the_linger_and_says_so(self, tmp_path, capsys):
+        import time
+
+        from service.zenoh_io import loopback_options, open_node
+
+        machine = short_machine()
+        write_log(tmp_path / "a", machine, n_frames=4)
+        port = free_port()
+        got: list[bytes] = []
+        with open_node(loopback_options(port, serve=True)) as node:
+            node.subscribe("clearmon/**", lambda _key, payload: got.append(payload))
+            t = time.monotonic()
+            argv = ["replay", str(tmp_path / "a"), "--rate", "max", "--linger", "0.5"]
+            rc = main([*argv, "--connect", f"tcp/127.0.0.1:{port}", "--wait-subscribers", "10"])
+            took = time.monotonic() - t
+            assert rc == 0 and wait_for(lambda: len(got) == 8, 10.0), len(got)
+        assert (
+            "no monitor answered: waited 0.5 s for the frames to leave" in capsys.readouterr().out
+        )
+        assert took >= 0.5
 
     def test_replay_bad_input(self, tmp_path):
         assert main(["replay", str(tmp_path / "missing.mcap")]) == 2

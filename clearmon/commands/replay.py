@@ -45,15 +45,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=1.0,
         metavar="S",
-        help="seconds to keep the session open after the last frame (default 1)",
+        help="after the last frame, wait until the monitors have received every frame sent, "
+        "at most S seconds without progress (default 1; with no monitor answering, S "
+        "seconds); 0 closes at once",
     )
     add_transport_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Replay; exit 2 on unreadable input, a refused file or bad flags, 130 when interrupted."""
-    import time
-
     from service.offline.replay import parse_rate, replay_log
     from service.storage.errors import LogReadError
     from service.zenoh_io import open_node
@@ -81,12 +81,11 @@ def run(args: argparse.Namespace) -> int:
                     wait_subscribers_s=max(0.0, args.wait_subscribers),
                     sensors=set(args.sensor) if args.sensor else None,
                     stop=stop,
+                    linger_s=max(0.0, args.linger),
                 )
             except (LogReadError, FileNotFoundError) as exc:
                 print(f"clearmon replay: {exc}", file=sys.stderr)
                 return 2
-            if not stop.is_set() and args.linger > 0:
-                time.sleep(args.linger)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -99,6 +98,17 @@ def run(args: argparse.Namespace) -> int:
         f"signal) from {len(st.files)} file(s) in {st.elapsed_s:.2f} s"
         + (f"; {len(cut)} file(s) cut short, read up to their last complete chunk" if cut else "")
     )
+    if args.linger > 0 and not st.stopped and st.frames:
+        if st.received is None:
+            print(f"no monitor answered: waited {args.linger:g} s for the frames to leave")
+        elif st.received < st.frames:
+            print(
+                f"clearmon replay: the monitors received {st.received} of {st.frames} frames "
+                "before the close",
+                file=sys.stderr,
+            )
+        else:
+            print(f"the monitors received every frame ({st.received})")
     if st.stopped:
         return 130
     return 2 if refused else 0

@@ -10,8 +10,13 @@
 ``audit_compare``   a logged record or evidence snapshot against its recomputation
 ``audit_report``    what an audit found (:class:`~service.offline.audit_report.AuditReport`)
 ``replay``          ``clearmon replay``: republish a log's raw frames on Zenoh
+``publishing``      paced frame publishing shared by ``replay`` and the simulator's
+                    publisher: the :class:`~service.offline.publishing.Pacer`, the statistics,
+                    waiting for subscribers, and the drain that waits until the monitors
+                    have received every frame sent
 =================== =========================================================================
 
 The monitor's in-memory trend store (:mod:`service.history`) is not here: the monitor serves
-it live.
+it live. ``publishing`` is the one module of this package the simulator may import (the
+README's architecture table).
 """

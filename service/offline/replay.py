@@ -4,7 +4,10 @@ Every frame is put back byte for byte as it was received (same machine, sensor, 
 number and start time) on ``clearmon/<machine>/<sensor>/frames``, reliably and with congestion
 control BLOCK, in logged order. Pacing follows the frames' own start times: ``rate=1`` is real
 time, ``rate=F`` F times faster, ``rate=None`` as fast as subscribers take them (a replayed
-838-hour run keeps its timestamps, compressed in wall time).
+838-hour run keeps its timestamps, compressed in wall time). With ``linger_s`` the replay ends
+as soon as the monitors have received every frame sent (their info queryables), or after
+``linger_s`` without progress. The pacing, statistics and the drain are those of the
+simulator's publisher (:mod:`service.offline.publishing`).
 """
 
 from __future__ import annotations
@@ -13,18 +16,22 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from schemas import keys
+from service.offline.publishing import (
+    Pacer,
+    PublishStats,
+    await_received,
+    frames_received,
+    wait_matching,
+)
 from service.storage.frame_codec import LoggedFrame
 from service.storage.reader import ScanResult, iter_frames
 from service.zenoh_io import FramePublisher, Node
 
 logger = logging.getLogger(__name__)
-
-#: Longest sleep between two checks of the stop event while pacing (s).
-_MAX_SLEEP_S = 0.2
 
 
 def parse_rate(text: str) -> float | None:
@@ -60,15 +67,23 @@ def parse_rate(text: str) -> float | None:
 
 
 @dataclass
-class ReplayStats:
-    """What a replay published."""
+class ReplayStats(PublishStats):
+    """What a replay published (:class:`~service.offline.publishing.PublishStats`, and more).
 
-    frames: int = 0
-    bytes: int = 0
-    per_sensor: dict[str, int] = field(default_factory=dict)
+    Attributes
+    ----------
+    first_start_ns, last_start_ns : int or None
+        First and latest start time of the frames replayed (ns since the epoch).
+    files : list of ScanResult
+        One per file read (integrity report).
+    unmatched_keys : list of str
+        Keys published without a subscriber after ``wait_subscribers_s``.
+    stopped : bool
+        The stop event ended the replay early.
+    """
+
     first_start_ns: int | None = None
     last_start_ns: int | None = None
-    elapsed_s: float = 0.0
     files: list[ScanResult] = field(default_factory=list)
     unmatched_keys: list[str] = field(default_factory=list)
     stopped: bool = False
@@ -80,43 +95,10 @@ class ReplayStats:
             return 0.0
         return (self.last_start_ns - self.first_start_ns) / 1e9
 
-
-class Pacer:
-    """Hold frames back so that their start times are replayed at ``rate`` times real time.
-
-    Parameters
-    ----------
-    rate : float or None
-        Speed-up factor (None: no pacing).
-    clock, sleep : callable
-        Monotonic clock (s) and sleep function (for tests).
-    """
-
-    def __init__(
-        self,
-        rate: float | None,
-        clock: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
-    ):
-        self.rate = rate
-        self._clock = clock
-        self._sleep = sleep
-        self._t0: float | None = None
-        self._ns0 = 0
-
-    def wait(self, start_ns: int, stop: threading.Event | None = None) -> None:
-        """Return when the frame starting at ``start_ns`` is due (or ``stop`` is set)."""
-        if self.rate is None:
-            return
-        if self._t0 is None:
-            self._t0, self._ns0 = self._clock(), start_ns
-            return
-        due = self._t0 + (start_ns - self._ns0) / 1e9 / self.rate
-        while True:
-            left = due - self._clock()
-            if left <= 0 or (stop is not None and stop.is_set()):
-                return
-            self._sleep(min(left, _MAX_SLEEP_S))
+    @property
+    def elapsed_s(self) -> float:
+        """Wall-clock time of the publishing (s), the drain excluded (``wall_s``)."""
+        return self.wall_s
 
 
 def replay_frames(
@@ -128,6 +110,7 @@ def replay_frames(
     sensors: set[str] | None = None,
     stop: threading.Event | None = None,
     stats: ReplayStats | None = None,
+    linger_s: float = 0.0,
 ) -> ReplayStats:
     """Publish logged frames on their frame keys.
 
@@ -140,20 +123,29 @@ def replay_frames(
     rate : float or None
         Speed-up factor over the frames' start times (None: as fast as possible).
     wait_subscribers_s : float
-        On the first frame of each key, wait up to this long for a matching subscriber.
+        On the first frame of each key, wait up to this long for a matching subscriber (s).
     sensors : set of str, optional
         Only these sensors.
     stop : threading.Event, optional
         Set to stop early.
     stats : ReplayStats, optional
         Filled in place (else a new one is returned).
+    linger_s : float
+        After the last frame, wait until the monitors of each machine replayed have received
+        every frame sent (:func:`~service.offline.publishing.await_received`), at most this
+        long without progress (s; with no monitor answering, this long); 0: return at once.
 
     Returns
     -------
     ReplayStats
+        ``received``: what the monitors counted (None without ``linger_s`` or when none
+        answered).
     """
     st = stats if stats is not None else ReplayStats()
     pubs: dict[str, FramePublisher] = {}
+    #: per machine: the monitors' received counts before its first frame, and frames sent
+    before: dict[str, dict[str, int]] = {}
+    sent: dict[str, int] = {}
     pacer = Pacer(rate)
     t0 = time.monotonic()
     for lf in frames:
@@ -167,16 +159,17 @@ def replay_frames(
         if pub is None:
             pub = node.publisher(key, block=True)
             pubs[key] = pub
-            if wait_subscribers_s > 0 and not _wait_matching(pub, wait_subscribers_s, stop):
+            if wait_subscribers_s > 0 and not wait_matching([pub], wait_subscribers_s, stop):
                 logger.warning(
                     "no subscriber on %s after %.1f s: publishing anyway", key, wait_subscribers_s
                 )
                 st.unmatched_keys.append(key)
+        if linger_s > 0 and lf.machine not in before:
+            before[lf.machine] = frames_received(node, lf.machine)
         pacer.wait(lf.start_ns, stop)
         pub.put(lf.raw)
-        st.frames += 1
-        st.bytes += len(lf.raw)
-        st.per_sensor[lf.sensor] = st.per_sensor.get(lf.sensor, 0) + 1
+        st.count(lf.sensor, len(lf.raw))
+        sent[lf.machine] = sent.get(lf.machine, 0) + 1
         if st.first_start_ns is None:
             st.first_start_ns = lf.start_ns
         st.last_start_ns = (
@@ -184,19 +177,14 @@ def replay_frames(
         )
     if stop is not None and stop.is_set():
         st.stopped = True
-    st.elapsed_s = time.monotonic() - t0
+    st.wall_s = time.monotonic() - t0
+    st.data_s = st.signal_span_s
+    if linger_s > 0 and not st.stopped and sent:
+        got = [
+            await_received(node, m, before.get(m, {}), n, linger_s, stop) for m, n in sent.items()
+        ]
+        st.received = None if any(g is None for g in got) else sum(g or 0 for g in got)
     return st
-
-
-def _wait_matching(pub: FramePublisher, timeout_s: float, stop: threading.Event | None) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pub.matching:
-            return True
-        if stop is not None and stop.is_set():
-            return False
-        time.sleep(0.02)
-    return pub.matching
 
 
 def replay_log(
@@ -207,6 +195,7 @@ def replay_log(
     wait_subscribers_s: float = 0.0,
     sensors: set[str] | None = None,
     stop: threading.Event | None = None,
+    linger_s: float = 0.0,
 ) -> ReplayStats:
     """Replay every frame of an MCAP file or directory (files in name order, i.e. time order).
 
@@ -224,6 +213,9 @@ def replay_log(
         Only these sensors.
     stop : threading.Event, optional
         Set to stop early: checked before every record read and every frame published.
+    linger_s : float
+        After the last frame, wait until the monitors have every frame sent, at most this
+        long without progress (s): see :func:`replay_frames`.
 
     Returns
     -------
@@ -249,6 +241,7 @@ def replay_log(
         sensors=sensors,
         stop=stop,
         stats=st,
+        linger_s=linger_s,
     )
     logger.info(
         "replayed %d frames (%.1f MB, %.1f s of signal) in %.2f s",
