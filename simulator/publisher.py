@@ -40,7 +40,7 @@ from schemas.machine import MachineConfig
 from service.offline.publishing import (
     Pacer,
     PublishStats,
-    await_received,
+    drain,
     frames_received,
     wait_matching,
 )
@@ -323,7 +323,7 @@ def publish(
         ``rate=None`` no subscriber by then is an error; otherwise a warning. 0: do not wait.
     linger_s : float
         After the last frame, wait until the monitors have received every frame sent, at most
-        this long without progress (s; :func:`~service.offline.publishing.await_received`).
+        this long without progress (s; :func:`~service.offline.publishing.drain`).
     stop : threading.Event, optional
         Stops publishing early.
     node : service.zenoh_io.Node, optional
@@ -387,7 +387,5 @@ def publish(
     stats.wall_s = time.monotonic() - t0
     log.info("published %s", stats.as_dict())
     if linger_s > 0:
-        stats.received = await_received(
-            node, machine.machine, received_before, stats.frames, linger_s, stop
-        )
+        stats.received = drain(node, machine.machine, received_before, stats.frames, linger_s, stop)
     return stats

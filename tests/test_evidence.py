@@ -16,7 +16,8 @@ from schemas.evidence import NO_EVIDENCE, EvidenceRecord, EvidenceSummary
 from service.monitor import Monitor, MonitorSettings
 from service.monitor.evidence import EvidenceKeeper
 from service.storage.layout import EVIDENCE_SCHEMA_NAME, evidence_topic
-from service.storage.reader import iter_evidence, iter_records, scan_file
+from service.storage.reader import iter_evidence, iter_records
+from service.storage.scan import scan_file
 from service.windows import WindowReady
 from service.zenoh_io import loopback_options, open_node
 

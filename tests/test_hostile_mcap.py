@@ -32,7 +32,7 @@ from service.storage.chunks import decompress_chunk, iter_chunk_records
 from service.storage.errors import CorruptLogError
 from service.storage.layout import MAX_CHUNK_BYTES, MCAP_MAGIC
 from service.storage.logger import McapLogger
-from service.storage.reader import ScanResult, scan_file
+from service.storage.scan import ScanResult, scan_file
 
 MiB = 1 << 20
 GiB = 1 << 30

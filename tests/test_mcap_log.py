@@ -32,17 +32,15 @@ from service.storage.frame_codec import (
 )
 from service.storage.logger import McapLogger
 from service.storage.reader import (
-    ScanResult,
-    is_clean,
     iter_frames,
     iter_records,
     load_history,
     read_log_config,
     read_metadata,
-    scan_file,
 )
 from service.storage.record_codec import record_json_schema
 from service.storage.recovery import recover_dir, recover_file
+from service.storage.scan import ScanResult, is_clean, scan_file
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000 * 10**9

@@ -50,7 +50,7 @@ def test_publish_returns_once_the_monitor_has_every_frame(tmp_path: Path) -> Non
 def test_drain_without_a_monitor_waits_the_quiet_time_and_says_so() -> None:
     with open_node(loopback_options(free_port(), serve=True)) as node:
         t = time.monotonic()
-        assert drain(node, MACHINE.machine, {}, 10, quiet_s=0.5) is False
+        assert drain(node, MACHINE.machine, {}, 10, quiet_s=0.5) is None  # no monitor answered
         assert 0.5 <= time.monotonic() - t < 5.0
 
 
@@ -61,6 +61,6 @@ def test_drain_counts_from_before_and_stops_without_progress(tmp_path: Path) -> 
         with open_node(loopback_options(port, serve=False)) as node:
             t = time.monotonic()
             # 5 frames more than anyone will send: gives up after 0.5 s without progress
-            assert drain(node, MACHINE.machine, {"drain-2": -5}, 10, quiet_s=0.5) is False
+            assert drain(node, MACHINE.machine, {"drain-2": -5}, 10, quiet_s=0.5) == 5  # of 10
             assert time.monotonic() - t < 5.0
-            assert drain(node, MACHINE.machine, {"drain-2": -5}, 5, quiet_s=0.5) is True
+            assert drain(node, MACHINE.machine, {"drain-2": -5}, 5, quiet_s=0.5) == 5  # all

@@ -39,7 +39,8 @@ from schemas.records import IndicatorRecord, MonitorStatus, TrendReply
 from service.analysis import analyze_array
 from service.history import parse_trend_query
 from service.monitor import Monitor, MonitorSettings
-from service.storage.reader import ScanResult, is_clean, iter_records, load_history, scan_file
+from service.storage.reader import iter_records, load_history
+from service.storage.scan import ScanResult, is_clean, scan_file
 from service.zenoh_io import TransportOptions, build_config, loopback_options, open_node
 
 FS = 5120.0

@@ -274,7 +274,7 @@ def _read_mcap_back(log_dir: Path) -> tuple[Counter, list[bytes], list[Indicator
     from mcap.reader import make_reader
 
     from service.storage.frame_codec import decode_frame_message
-    from service.storage.reader import is_clean
+    from service.storage.scan import is_clean
 
     topics: Counter = Counter()
     acc1_raw: list[bytes] = []

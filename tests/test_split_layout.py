@@ -9,7 +9,8 @@ from test_audit import short_machine, write_log
 
 from service.offline.audit import audit
 from service.storage.layout import file_kind
-from service.storage.reader import ScanResult, iter_frames, iter_records, load_history, log_files
+from service.storage.reader import iter_frames, iter_records, load_history, log_files
+from service.storage.scan import ScanResult
 
 MACHINE = short_machine()
 

@@ -84,7 +84,8 @@ def import_logs(paths: list[Path], url: str, batch: int = 5000) -> ImportReport:
     from service.historian.backfill import import_records
     from service.historian.errors import HistorianConfigError
     from service.historian.url import open_historian
-    from service.storage.reader import ScanResult, iter_records, log_files
+    from service.storage.reader import iter_records, log_files
+    from service.storage.scan import ScanResult
 
     if batch < 1:
         raise HistorianConfigError("batch", "must be >= 1", batch)

@@ -502,7 +502,7 @@ class Monitor:
         if self._info_bytes is None:  # the info never changes while a monitor runs
             self._info_bytes = json.dumps(self.info()).encode()
         # but for the frames received so far: what a publisher waits for before it closes
-        # (service.offline.publishing.await_received), spliced in without re-encoding the machine
+        # (service.offline.publishing.drain), spliced in without re-encoding the machine
         n = self.core.counters.snapshot()["frames_received"]
         return True, self._info_bytes[:-1] + b', "frames_received": %d}' % n
 

@@ -72,16 +72,15 @@ from service.storage.layout import (
     is_indicators_topic,
 )
 from service.storage.reader import (
-    ScanResult,
     iter_evidence,
     iter_records,
     log_files,
     read_log_config,
     read_metadata,
-    scan_file,
 )
 from service.storage.record_codec import decode_record_message
 from service.storage.retention import read_removals
+from service.storage.scan import ScanResult, scan_file
 
 __all__ = [
     "DEFAULT_TOLERANCE",

@@ -10,7 +10,7 @@ import logging
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 from schemas.machine import MachineConfig
 from service.analysis import WindowResult, analyze_array
@@ -90,16 +90,35 @@ class SensorRecord:
     rpm: float | None
 
 
+class RecordSelection(TypedDict, total=False):
+    """Which sensor columns of each record to analyse, and at what rate and speed.
+
+    Every key is optional (absent or None: the default).
+
+    Attributes
+    ----------
+    sensor : str
+        Only this sensor (default: every sensor whose channel the file has).
+    channel : int
+        Column to read for the sensor (default: the sensor's configured channel).
+    fs_hz : float
+        Sample rate (Hz), overriding the file's and the configuration's.
+    rpm : float
+        Reference-shaft speed (rpm), overriding the file's and the configuration's.
+    """
+
+    sensor: str | None
+    channel: int | None
+    fs_hz: float | None
+    rpm: float | None
+
+
 def _records_columns(
-    paths: Iterable[str],
-    machine: MachineConfig,
-    *,
-    sensor: str | None = None,
-    channel: int | None = None,
-    fs_hz: float | None = None,
-    rpm: float | None = None,
+    paths: Iterable[str], machine: MachineConfig, selection: RecordSelection
 ) -> Iterator[tuple[RawRecord, list[SensorRecord]]]:
     """Every record of ``paths`` with the sensor columns to analyse in it (in file order)."""
+    sensor, channel = selection.get("sensor"), selection.get("channel")
+    fs_hz, rpm = selection.get("fs_hz"), selection.get("rpm")
     if sensor is not None:
         machine.sensor(sensor)  # KeyError early
     for path in paths:
@@ -118,13 +137,7 @@ def _records_columns(
 
 
 def sensor_records(
-    paths: Iterable[str],
-    machine: MachineConfig,
-    *,
-    sensor: str | None = None,
-    channel: int | None = None,
-    fs_hz: float | None = None,
-    rpm: float | None = None,
+    paths: Iterable[str], machine: MachineConfig, **selection: Unpack[RecordSelection]
 ) -> Iterator[SensorRecord]:
     """The sensor columns of every record of ``paths``, as :func:`analyze_paths` reads them.
 
@@ -134,8 +147,8 @@ def sensor_records(
         Files or directories (see :mod:`service.readers`).
     machine : MachineConfig
         The machine the recordings come from.
-    sensor, channel, fs_hz, rpm
-        As for :func:`analyze_paths`.
+    **selection
+        ``sensor``, ``channel``, ``fs_hz`` (Hz), ``rpm``: see :class:`RecordSelection`.
 
     Raises
     ------
@@ -144,9 +157,7 @@ def sensor_records(
     KeyError
         For an unknown sensor.
     """
-    for _rec, cols in _records_columns(
-        paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm
-    ):
+    for _rec, cols in _records_columns(paths, machine, selection):
         yield from cols
 
 
@@ -154,12 +165,9 @@ def analyze_paths(
     paths: Iterable[str],
     machine: MachineConfig,
     *,
-    sensor: str | None = None,
-    channel: int | None = None,
-    fs_hz: float | None = None,
-    rpm: float | None = None,
     with_health: bool = True,
     priors: Priors | None = None,
+    **selection: Unpack[RecordSelection],
 ) -> Iterator[dict[str, Any]]:
     """Yield one row per window per sensor over every record of ``paths``, read as one run.
 
@@ -170,18 +178,8 @@ def analyze_paths(
 
     Parameters
     ----------
-    paths : iterable of str
-        Files or directories (see :mod:`service.readers`).
-    machine : MachineConfig
-        The machine the recordings come from.
-    sensor : str, optional
-        Analyse only this sensor (default: every sensor whose channel the file has).
-    channel : int, optional
-        Column to read for the sensor (default: the sensor's configured channel).
-    fs_hz : float, optional
-        Sample rate (Hz), overriding the file's and the configuration's.
-    rpm : float, optional
-        Reference-shaft speed (rpm), overriding the file's and the configuration's.
+    paths, machine, **selection
+        As for :func:`sensor_records`.
     with_health : bool
         Compute the bearings' health (default True).
     priors : Priors, optional
@@ -189,18 +187,14 @@ def analyze_paths(
 
     Raises
     ------
-    ReaderError
-        For unreadable input.
-    KeyError
-        For an unknown sensor.
+    ReaderError, KeyError
+        As for :func:`sensor_records` (unreadable input, unknown sensor).
     """
     analyzers = AnalyzerCache(machine)
     health = MachineHealth(machine, priors) if with_health else None
     tolerance_ns = max(1, round(machine.indicator.hop_s * 1e9) // 2)
     clock = _RunClock()
-    for rec, columns in _records_columns(
-        paths, machine, sensor=sensor, channel=channel, fs_hz=fs_hz, rpm=rpm
-    ):
+    for rec, columns in _records_columns(paths, machine, selection):
         per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
         for sc in columns:
             sid, col, fs = sc.sensor, sc.column, sc.fs_hz

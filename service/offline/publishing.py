@@ -6,7 +6,7 @@
 :class:`PublishStats`            what a publisher sent (frames, bytes, per sensor, signal time)
 :func:`wait_matching`            wait until a subscriber matches one of the publishers
 :func:`frames_received`          the frames each monitor of a machine has received so far
-:func:`await_received`, `drain`  keep the session open until the monitors have every frame
+:func:`drain`                    keep the session open until the monitors have every frame
 ================================ ==============================================================
 
 Zenoh gives a publisher no acknowledgement, and closing a session drops what its queues still
@@ -242,7 +242,7 @@ def frames_received(node: Node, machine: str, timeout_s: float = 1.0) -> dict[st
     return out
 
 
-def await_received(
+def drain(
     node: Node,
     machine: str,
     before: dict[str, int],
@@ -251,7 +251,8 @@ def await_received(
     stop: threading.Event | None = None,
     max_s: float = 120.0,
 ) -> int | None:
-    """Wait until the monitors of ``machine`` have received ``sent`` frames since ``before``.
+    """Keep the session open until the monitors of ``machine`` have received the ``sent``
+    frames published since ``before``.
 
     Returns as soon as they have (polling every :data:`DRAIN_POLL_S`), or once their counts have
     not grown for ``quiet_s`` (a poll without an answer, e.g. from a monitor too busy to reply
@@ -313,25 +314,3 @@ def await_received(
             )
             return max(best, 0)
         time.sleep(DRAIN_POLL_S)
-
-
-def drain(
-    node: Node,
-    machine: str,
-    before: dict[str, int],
-    sent: int,
-    quiet_s: float,
-    stop: threading.Event | None = None,
-    max_s: float = 120.0,
-) -> bool:
-    """Keep the session open until the monitors have received the frames sent.
-
-    :func:`await_received` with the same parameters.
-
-    Returns
-    -------
-    bool
-        True when every frame sent was received (sharded monitors: the sum of their counts).
-    """
-    got = await_received(node, machine, before, sent, quiet_s, stop, max_s)
-    return got is not None and got >= sent

@@ -23,12 +23,13 @@ from schemas import keys
 from service.offline.publishing import (
     Pacer,
     PublishStats,
-    await_received,
+    drain,
     frames_received,
     wait_matching,
 )
 from service.storage.frame_codec import LoggedFrame
-from service.storage.reader import ScanResult, iter_frames
+from service.storage.reader import iter_frames
+from service.storage.scan import ScanResult
 from service.zenoh_io import FramePublisher, Node
 
 logger = logging.getLogger(__name__)
@@ -132,7 +133,7 @@ def replay_frames(
         Filled in place (else a new one is returned).
     linger_s : float
         After the last frame, wait until the monitors of each machine replayed have received
-        every frame sent (:func:`~service.offline.publishing.await_received`), at most this
+        every frame sent (:func:`~service.offline.publishing.drain`), at most this
         long without progress (s; with no monitor answering, this long); 0: return at once.
 
     Returns
@@ -180,9 +181,7 @@ def replay_frames(
     st.wall_s = time.monotonic() - t0
     st.data_s = st.signal_span_s
     if linger_s > 0 and not st.stopped and sent:
-        got = [
-            await_received(node, m, before.get(m, {}), n, linger_s, stop) for m, n in sent.items()
-        ]
+        got = [drain(node, m, before.get(m, {}), n, linger_s, stop) for m, n in sent.items()]
         st.received = None if any(g is None for g in got) else sum(g or 0 for g in got)
     return st
 

@@ -10,9 +10,13 @@ and measured figures: ``docs/storage.md``. Each name has one home; import it fro
 ``frame_codec``     the ``clearmon.Frame`` protobuf message: field table, descriptor,
                     encoder, decoder (``LoggedFrame``)
 ``record_codec``    indicator records as JSON and their inlined JSON Schema
+``evidence_codec``  evidence snapshots as JSON and their inlined JSON Schema
 ``writer``          starting a file with the ``mcap`` library's writer
 ``logger``          ``McapLogger``: rotated, flushed, fsynced files; storage errors never raise
+``retention``       the retention policy: which closed frames files are removed, the removal log
 ``recovery``        rewriting files cut short into complete, indexed files
-``reader``          scanning files (cut ones too), frames, records, metadata, history
+``chunks``          opening chunks with bounded memory (declared size checked, capped inflate)
+``scan``            one bounded pass over a file (cut ones too) and whether it was closed
+``reader``          frames, records, evidence, metadata and history, decoded from scans
 ==================  ==========================================================================
 """

@@ -19,6 +19,9 @@ complete chunk and :mod:`service.storage.recovery` rewrites it at the next start
 Storage errors (disk full, permissions) never raise into the caller: the logger sets
 ``ok = False`` and ``error``, drops what it cannot write (counted), and retries opening a new
 file every ``retry_s`` seconds.
+
+Over 500 lines on purpose: :class:`McapLogger` is one state machine (two rotated streams that
+share one failure, retry and counter state), and its failure paths read best in one place.
 """
 
 from __future__ import annotations
@@ -323,46 +326,43 @@ class McapLogger:
         bool
             True if it was written (buffered), False if dropped.
         """
-        data = encode_record_message(rec)
-        log_time = rec.window_start_ns + round(rec.window_s * 1e9)
-        return self._write(
-            self._rec,
+        return self._write_window(
+            rec,
             indicators_topic(rec.bearing),
             RECORD_SCHEMA_NAME,
-            SchemaEncoding.JSONSchema,
-            MessageEncoding.JSON,
-            {"machine": rec.machine, "bearing": rec.bearing},
-            log_time,
-            data,
+            encode_record_message(rec),
             receive_ns,
-            None,
         )
 
     def write_evidence(self, rec: EvidenceRecord, receive_ns: int | None = None) -> bool:
-        """Log one evidence snapshot on ``/<bearing>/evidence``.
-
-        Parameters
-        ----------
-        rec : EvidenceRecord
-            The snapshot; its log time is the window end (as its window's records).
-        receive_ns : int, optional
-            Publish time (ns since the epoch; default now).
-
-        Returns
-        -------
-        bool
-            True if it was written (buffered), False if dropped.
+        """Log one evidence snapshot on ``/<bearing>/evidence`` (log time: the window end, as
+        its window's records); ``receive_ns`` and the return value as for :meth:`write_record`.
         """
-        data = encode_evidence_message(rec)
-        log_time = rec.window_start_ns + round(rec.window_s * 1e9)
-        return self._write(
-            self._rec,
+        return self._write_window(
+            rec,
             evidence_topic(rec.bearing),
             EVIDENCE_SCHEMA_NAME,
+            encode_evidence_message(rec),
+            receive_ns,
+        )
+
+    def _write_window(
+        self,
+        rec: IndicatorRecord | EvidenceRecord,
+        topic: str,
+        schema_name: str,
+        data: bytes,
+        receive_ns: int | None,
+    ) -> bool:
+        """Write one JSON message about a bearing's window, logged at the window's end."""
+        return self._write(
+            self._rec,
+            topic,
+            schema_name,
             SchemaEncoding.JSONSchema,
             MessageEncoding.JSON,
             {"machine": rec.machine, "bearing": rec.bearing},
-            log_time,
+            rec.window_start_ns + round(rec.window_s * 1e9),
             data,
             receive_ns,
             None,

@@ -16,7 +16,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from service.storage.errors import LogReadError
 from service.storage.layout import CORRUPT_SUFFIX, META_RECOVERY, RECOVERING_SUFFIX
-from service.storage.reader import ScanResult, is_clean, scan_file
+from service.storage.scan import ScanResult, is_clean, scan_file
 from service.storage.writer import start_writer
 
 logger = logging.getLogger(__name__)

@@ -24,7 +24,8 @@ from schemas.machine import RetentionConfig
 from schemas.records import IndicatorRecord
 from service.storage.errors import LogReadError
 from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
-from service.storage.reader import is_clean, iter_frames, read_metadata
+from service.storage.reader import iter_frames, read_metadata
+from service.storage.scan import is_clean
 
 logger = logging.getLogger(__name__)
 
