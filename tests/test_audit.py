@@ -17,7 +17,8 @@ import pytest
 from clearmon.cli import main
 from schemas.frames import encode_frame
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
-from service.offline.audit import AuditInputError, audit
+from service.offline.audit import audit
+from service.offline.audit_report import AuditInputError
 from service.storage.logger import McapLogger
 
 T0 = 1_700_000_000 * 10**9

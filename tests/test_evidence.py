@@ -227,7 +227,7 @@ def test_audit_recomputes_every_logged_snapshot_bit_for_bit(run):
 
 
 def test_audit_comparison_finds_one_changed_value(run):
-    from service.offline.audit import compare_evidence
+    from service.offline.audit_compare import compare_evidence
 
     rec = run["logged"][0]
     assert compare_evidence(rec, rec, 1e-9) == ([], True)

@@ -684,7 +684,7 @@ class TestLimitsAndErrors:
     def test_one_exception_tree_of_our_own(self, tmp_path):
         from mcap.exceptions import McapError
 
-        from service.offline.audit import AuditInputError
+        from service.offline.audit_report import AuditInputError
         from service.storage.errors import FrameMessageError, LogReadError, StorageError
 
         assert issubclass(LogReadError, StorageError) and issubclass(AuditInputError, StorageError)

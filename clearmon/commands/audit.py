@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     reading stopped on a record that breaks a rule of the readers), 130 when interrupted
     (SIGINT or SIGTERM: the audit stops before its next record).
     """
-    from service.offline.audit import DEFAULT_TOLERANCE, AuditInputError, audit
+    from service.offline.audit import audit
+    from service.offline.audit_report import DEFAULT_TOLERANCE, AuditInputError
 
     tol = DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance
     if not tol >= 0:

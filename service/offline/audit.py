@@ -22,7 +22,8 @@ for bit (the computation is deterministic: the same float32 samples through the 
 the logged values are written with 9 significant digits, which read back into the same
 float32), within ``tolerance`` of the spectrum's largest value otherwise (a different FFT
 build), reported as mismatches. A snapshot whose window's samples are no longer held (more
-than :data:`KEEP_WINDOWS` windows of its sensor between them) is unverified.
+than :data:`~service.offline.audit_session.KEEP_WINDOWS` windows of its sensor between them)
+is unverified.
 
 Outcome classes: *mismatch* (a logged value differs: exit 1), *unverified* (a logged record
 with no recomputed window: its frames are not in the audited files, e.g. a window that starts
@@ -49,16 +50,13 @@ from typing import Any
 from schemas.errors import SchemaError
 from schemas.machine import MachineConfig
 from service.health import health_from_metadata
-from service.offline.audit_compare import compare_evidence
 from service.offline.audit_report import (
     DEFAULT_TOLERANCE,
     MAX_REPORTED,
     AuditInputError,
     AuditReport,
-    IndicatorStat,
-    Mismatch,
 )
-from service.offline.audit_session import KEEP_WINDOWS, Auditor, Session
+from service.offline.audit_session import Auditor, Session
 from service.storage.errors import LogReadError
 from service.storage.evidence_codec import decode_evidence_message
 from service.storage.layout import (
@@ -81,17 +79,6 @@ from service.storage.reader import (
 from service.storage.record_codec import decode_record_message
 from service.storage.retention import read_removals
 from service.storage.scan import ScanResult, scan_file
-
-__all__ = [
-    "DEFAULT_TOLERANCE",
-    "KEEP_WINDOWS",
-    "AuditInputError",
-    "AuditReport",
-    "IndicatorStat",
-    "Mismatch",
-    "audit",
-    "compare_evidence",
-]
 
 logger = logging.getLogger(__name__)
 
