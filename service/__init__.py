@@ -15,7 +15,8 @@ From a machine to answers:
 ``analysis``      machine -> per-sensor plan -> indicator values of one window
 ``pipeline/``     the one path from a window to records: window sizes, analyzer cache, the
                   multi-sensor join
-``windows``       streaming state of one sensor: reordering, gaps, the window grid
+``reorder``       one sensor's frames back in sequence order (drops, restarts, give-ups)
+``windows``       streaming state of one sensor: runs, gaps, the window grid
 ``health``        machine -> per-bearing health, window by window (analyze, monitor, audit,
                   evaluate share it)
 ``diagnosis``     machine and recordings -> fault diagnoses per window and bearing
