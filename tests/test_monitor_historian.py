@@ -68,13 +68,13 @@ def test_monitor_writes_every_record_to_sqlite(tmp_path: Path) -> None:
     )
     emitted: list[IndicatorRecord] = []
     with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
-        inner = mon._emit
+        inner = mon.core.on_records
 
         def spy(records: list[IndicatorRecord]) -> None:
             emitted.extend(records)
             inner(records)
 
-        mon._emit = spy  # type: ignore[method-assign]
+        mon.core.on_records = spy
         feed(port, frames(2.5))
         assert wait_for(lambda: mon.core.counters.windows_computed == 4)
         assert mon.historian is not None
@@ -177,13 +177,13 @@ def test_api_trend_from_the_historian_a_monitor_writes(tmp_path: Path) -> None:
     )
     emitted: list[IndicatorRecord] = []
     with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
-        inner = mon._emit
+        inner = mon.core.on_records
 
         def spy(records: list[IndicatorRecord]) -> None:
             emitted.extend(records)
             inner(records)
 
-        mon._emit = spy  # type: ignore[method-assign]
+        mon.core.on_records = spy
         feed(port, frames(10.0))
         assert wait_for(lambda: mon.core.counters.windows_computed == 19)
         assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 38)
@@ -315,13 +315,13 @@ def test_api_health_series_changes_and_monotonicity_from_the_historian(tmp_path:
     )
     emitted: list[IndicatorRecord] = []
     with monitor_mod.Monitor(machine, zenoh_io.loopback_options(port, serve=True), settings) as mon:
-        inner = mon._emit
+        inner = mon.core.on_records
 
         def spy(records: list[IndicatorRecord]) -> None:
             emitted.extend(records)
             inner(records)
 
-        mon._emit = spy  # type: ignore[method-assign]
+        mon.core.on_records = spy
         feed(port, frames(10.0))
         assert wait_for(lambda: mon.core.counters.windows_computed == 19)
         assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 38)

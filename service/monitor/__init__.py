@@ -5,12 +5,17 @@ Rooms, in the order a frame meets them:
 - :mod:`~service.monitor.settings`: :class:`MonitorSettings` (ids, intervals, queue, storage)
   and :func:`default_monitor_id`.
 - :mod:`~service.monitor.node`: :class:`Monitor`, the Zenoh node (subscriber, publishers,
-  queryables, liveliness, the worker thread), and :func:`run_monitor`, what
+  queryables, liveliness; it starts the worker), and :func:`run_monitor`, what
   ``clearmon monitor`` runs.
 - :mod:`~service.monitor.queue`: :class:`FrameQueue`, the bounded queue between the Zenoh
   callback and the worker.
+- :mod:`~service.monitor.worker`: :class:`~service.monitor.worker.Worker`, the thread from
+  the queue into the core, and the timers between frames.
 - :mod:`~service.monitor.core`: :class:`MonitorCore` (no transport, no threads): validation,
   the sensors' streams, windows to records with health (:mod:`service.pipeline`).
+- :mod:`~service.monitor.outputs`: :class:`~service.monitor.outputs.MonitorOutputs`, where
+  accepted frames and released records go (MCAP log, trend history, evidence, Zenoh,
+  historian, retention).
 - :mod:`~service.monitor.counters`: :class:`Counters`, thread-safe, one method per thing
   counted.
 - :mod:`~service.monitor.persistence`: the :class:`Storage` protocol, :class:`NullStorage`,

@@ -5,8 +5,9 @@ threads).
 known, feeds the sensor's :class:`~service.windows.SensorStream` (reordering, gap detection,
 window grid) and turns every complete window into :class:`~schemas.records.IndicatorRecord`\\ s
 with :class:`service.analysis.WindowAnalyzer`, joined over the sensors of each bearing and
-given the bearing's health. It keeps the :class:`~service.monitor.counters.Counters`. Unit
-tests drive it directly.
+given the bearing's health. Accepted frames go to ``on_accepted`` and released records to
+``on_records`` (the monitor's outputs) as well as being returned. It keeps the
+:class:`~service.monitor.counters.Counters`. Unit tests drive it directly.
 """
 
 from __future__ import annotations
@@ -110,6 +111,12 @@ class MonitorCore:
         #: Called with each window before it is analysed (the monitor keeps its samples for
         #: evidence snapshots).
         self.on_window: Callable[[WindowReady], None] = lambda w: None
+        #: Called with each accepted frame and its raw bytes, before its windows (the monitor
+        #: logs it).
+        self.on_accepted: Callable[[bytes, Frame], None] = lambda raw, frame: None
+        #: Called with the records of every call that released some, before they are
+        #: returned (the monitor's outputs: log, history, Zenoh, historian).
+        self.on_records: Callable[[list[IndicatorRecord]], None] = lambda records: None
 
     @property
     def sensors_seen(self) -> list[str]:
@@ -188,14 +195,15 @@ class MonitorCore:
         if stream is None:
             stream = sensor_stream(self.machine, frame.sensor, self.horizon, self.reorder_timeout_s)
             self._streams[frame.sensor] = stream
-        return frame, self._events(stream.push(frame, now))
+        self.on_accepted(raw, frame)
+        return frame, self._released(self._events(stream.push(frame, now)))
 
     def flush_stale(self, now: float | None = None) -> list[IndicatorRecord]:
         """Release frames that waited too long for a missing predecessor."""
         out: list[IndicatorRecord] = []
         for stream in self._streams.values():
             out.extend(self._events(stream.flush_stale(now)))
-        return out
+        return self._released(out)
 
     def close(self) -> list[IndicatorRecord]:
         """Release every held frame (at shutdown)."""
@@ -205,7 +213,12 @@ class MonitorCore:
         for b, join in self._joins.items():
             for start_ns, group in join.flush():
                 out.extend(self._with_health(b, start_ns, group))
-        return out
+        return self._released(out)
+
+    def _released(self, records: list[IndicatorRecord]) -> list[IndicatorRecord]:
+        if records:
+            self.on_records(records)
+        return records
 
     def request_reset(self, req: HealthReset) -> HealthResetReply:
         """Queue a health reset of a bearing; it applies before the next window (any thread)."""

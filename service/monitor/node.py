@@ -29,12 +29,7 @@ from typing import Any
 
 from schemas import keys
 from schemas.machine import MachineConfig, machine_to_toml
-from schemas.records import (
-    RESET_REFUSED,
-    HealthReset,
-    IndicatorRecord,
-    MonitorStatus,
-)
+from schemas.records import RESET_REFUSED, HealthReset, MonitorStatus
 from schemas.version import software_version
 from service.health import META_HEALTH, META_HEALTH_RESET
 from service.historian.buffered import BufferedHistorianWriter
@@ -43,9 +38,8 @@ from service.historian.url import open_historian
 from service.history import TrendHistory, TrendQueryError, parse_trend_query
 from service.monitor.core import MonitorCore
 from service.monitor.evidence import EvidenceKeeper
+from service.monitor.outputs import MonitorOutputs
 from service.monitor.persistence import (
-    NullStorage,
-    Storage,
     load_historian_history,
     load_logged_history,
     open_storage,
@@ -53,6 +47,7 @@ from service.monitor.persistence import (
 )
 from service.monitor.queue import FrameQueue
 from service.monitor.settings import MonitorSettings
+from service.monitor.worker import Worker
 from service.storage.errors import LogReadError
 from service.storage.reader import iter_records
 from service.storage.retention import Retention, RetentionPolicy
@@ -102,32 +97,40 @@ class Monitor:
         self.evidence = EvidenceKeeper(machine, s.monitor_id)
         self.core.on_window = self.evidence.keep_window
         self.history = TrendHistory(machine.machine, s.history_max_points)
+        #: Where frames and records go (log, history, evidence, Zenoh, historian).
+        self.outputs = MonitorOutputs(self.history, self.evidence)
+        self.core.on_accepted = self.outputs.frame
+        self.core.on_records = self.outputs.records
         self.started_ns = time.time_ns()
         self._queue = FrameQueue(s.queue_size)
         self._stop = threading.Event()
-        self._worker: threading.Thread | None = None
+        self._worker: Worker | None = None
         self._node: Node | None = None
         self._info_bytes: bytes | None = None
-        self._storage: Storage = NullStorage()
-        self._ind_pubs: dict[str, Any] = {}
         self._status_pub: Any = None
         #: Problem reasons already logged this interval; the Zenoh callback thread and the
         #: worker both report problems, so every access holds ``_logged_lock``.
         self._logged: set[str] = set()
         self._logged_lock = threading.Lock()
-        self._lag_s = 0.0
-        self._busy = False
         self._params: dict[str, Any] = {}
         self._stopped = False
-        self._drain_deadline = 0.0
-        self._storage_error: str | None = None
-        #: The historian writer (``settings.historian_url``), None without a historian.
-        self.historian: BufferedHistorianWriter | None = None
-        self.retention: Retention | None = None
         #: Monotonic time of the first frame received (None before), for benchmarks.
         self.first_frame_at: float | None = None
-        #: Monotonic time the worker last finished a frame.
-        self.last_done_at: float | None = None
+
+    @property
+    def historian(self) -> BufferedHistorianWriter | None:
+        """The historian writer (``settings.historian_url``), None without a historian."""
+        return self.outputs.historian
+
+    @property
+    def retention(self) -> Retention | None:
+        """The retention of frames and records in force, None without a limit."""
+        return self.outputs.retention
+
+    @property
+    def last_done_at(self) -> float | None:
+        """Monotonic time the worker last finished a frame (None before), for benchmarks."""
+        return None if self._worker is None else self._worker.last_done_at
 
     # -- lifecycle
     def __enter__(self) -> Monitor:
@@ -169,31 +172,32 @@ class Monitor:
             resumed = resume_health(s.log_dir, m)
             if resumed is not None:
                 self.core.resume(resumed)
+        out = self.outputs
         policy = RetentionPolicy.from_config(
             m.retention, s.raw_max_age_h, s.raw_max_bytes, keep_raw=s.keep_raw
         )
         if s.log_dir is not None and (policy.limits_raw or policy.records_max_age_s is not None):
-            self.retention = Retention(Path(s.log_dir) / m.machine, policy)
-            self.retention.window_ns = round(m.indicator.window_s * 1e9)
+            ret = out.retention = Retention(Path(s.log_dir) / m.machine, policy)
+            ret.window_ns = round(m.indicator.window_s * 1e9)
             try:
-                if self.retention.machine_dir.is_dir():
-                    self.retention.observe(iter_records(self.retention.machine_dir))
+                if ret.machine_dir.is_dir():
+                    ret.observe(iter_records(ret.machine_dir))
             except (LogReadError, OSError) as exc:
                 log.error("retention: the logged state changes cannot be read: %s", exc)
-        self._storage = open_storage(
+        out.storage = open_storage(
             s.log_dir,
             m,
             self._info_params(),
             s,
             extra_metadata=lambda: {META_HEALTH: self.core.health.header_metadata()},
-            on_frames_closed=((lambda _p: self._apply_retention()) if policy.limits_raw else None),
+            on_frames_closed=((lambda _p: out.apply_retention()) if policy.limits_raw else None),
             frames_rotate_s=m.retention.frames_file_s,
         )
-        self._apply_retention()
+        out.apply_retention()
         self.core.on_reset = self._log_reset
         if s.historian_url is not None:
             url = s.historian_url
-            self.historian = BufferedHistorianWriter(
+            out.historian = BufferedHistorianWriter(
                 lambda: open_historian(url),
                 max_records=s.historian_max_records,
                 maintain=self._historian_pruner(policy.records_max_age_s),
@@ -202,13 +206,13 @@ class Monitor:
         try:
             node = Node(self.transport)
         except BaseException:  # interrupted while waiting for a router, or cannot connect
-            self._storage.close()
+            out.storage.close()
             self._close_historian()
             raise
         self._node = node
         try:
             for b in m.bearings:
-                self._ind_pubs[b.id] = node.publisher(keys.indicators(m.machine, b.id), block=False)
+                out.publishers[b.id] = node.publisher(keys.indicators(m.machine, b.id), block=False)
                 node.queryable(keys.trend(m.machine, b.id), self._trend_handler(b.id))
                 node.queryable(keys.evidence(m.machine, b.id), self.evidence.handler(b.id))
             self.evidence.start()
@@ -216,13 +220,21 @@ class Monitor:
             node.queryable(keys.monitor_info(m.machine, s.monitor_id), self._info_handler)
             node.queryable(keys.health_reset(m.machine, s.monitor_id), self._reset_handler)
             node.liveliness_token(keys.alive(m.machine, s.monitor_id))
-            self._worker = threading.Thread(target=self._run, name="monitor-worker", daemon=True)
+            self._worker = Worker(
+                self._queue,
+                self.core,
+                out,
+                s.status_interval_s,
+                self._periodic,
+                self._publish_status,
+                self._stop,
+            )
             self._worker.start()
             node.subscribe(s.frames_key(m.machine), self._on_frame)
         except BaseException:
             self._stop.set()
             node.close()
-            self._storage.close()
+            out.storage.close()
             self._close_historian()
             raise
         log.info(
@@ -238,18 +250,19 @@ class Monitor:
         if self._stopped:
             return
         self._stopped = True
-        self._drain_deadline = time.monotonic() + drain_s
+        if self._worker is not None:
+            self._worker.drain_deadline = time.monotonic() + drain_s
         self._stop.set()
         if self._worker is not None:
             self._worker.join(timeout=drain_s + 5.0)
         self.evidence.stop()
-        self._write_evidence()  # the worker has stopped: this thread is the writer now
+        self.outputs.write_evidence()  # the worker has stopped: this thread is the writer now
         try:
             self._publish_status()
         except Exception:
             log.debug("final status not published", exc_info=True)
         try:
-            self._storage.close()
+            self.outputs.storage.close()
         except Exception as exc:
             log.error("closing the MCAP logs failed: %s", exc)
         self._close_historian()
@@ -289,91 +302,8 @@ class Monitor:
             self.core.counters.drop("queue_full")
             self._problem("queue_full", f"queue full ({self._queue.maxsize}): frame on {key}")
 
-    # -- worker
-    def _run(self) -> None:
-        s = self.settings
-        next_status = time.monotonic() + s.status_interval_s
-        next_stale = time.monotonic() + 0.2
-        self._publish_status()
-        while True:
-            stopping = self._stop.is_set()
-            if stopping and (self._queue.empty() or time.monotonic() > self._drain_deadline):
-                break
-            item = self._queue.get(0.1)
-            if item is not None:
-                t_recv, key, raw = item
-                self._busy = True
-                try:
-                    self._process(raw, key)
-                except Exception:  # never let one frame stop the monitor
-                    log.exception("processing a frame failed")
-                    self.core.counters.drop("internal_error")
-                now = self.last_done_at = time.monotonic()
-                self._lag_s = now - t_recv
-                self._busy = False
-            else:
-                now = time.monotonic()
-            if now >= next_stale:
-                next_stale = now + 0.2
-                self._emit(self.core.flush_stale(now))
-                self._write_evidence()
-                self._storage_call(self._storage.maybe_flush)
-            if now >= next_status:
-                next_status = now + s.status_interval_s
-                self._periodic()
-        self._emit(self.core.close())
-
-    def _process(self, raw: bytes, key: str) -> None:
-        frame, records = self.core.handle(raw, key)
-        if frame is not None and not isinstance(self._storage, NullStorage):
-            self._storage_call(self._storage.write_frame, raw, frame)
-        if records:
-            self._emit(records)
-
-    def _emit(self, records: list[IndicatorRecord]) -> None:
-        if self.retention is not None:
-            self.retention.observe(records)
-        for rec in records:
-            self.history.add(rec)
-            self.evidence.observe(rec)
-            self._storage_call(self._storage.write_record, rec)
-            pub = self._ind_pubs.get(rec.bearing)
-            if pub is not None:
-                try:
-                    pub.put(rec.model_dump_json().encode())
-                except Exception:
-                    log.warning("publishing a record failed", exc_info=True)
-        if self.historian is not None and records:
-            try:  # queued, never blocking on the database
-                self.historian.write(records)
-            except Exception as exc:
-                log.error("historian writer: %s", exc)
-
-    def _write_evidence(self) -> None:
-        for ev in self.evidence.drain():
-            self._storage_call(self._storage.write_evidence, ev)
-
-    def _storage_call(self, fn: Callable[..., object], *args: Any) -> None:
-        try:
-            fn(*args)
-        except Exception as exc:  # a writer must not raise, but never crash on it
-            if not isinstance(self._storage, NullStorage):
-                log.error("storage error: %s", exc)
-            self._storage_error = str(exc)
-
-    def _apply_retention(self) -> None:
-        """Remove the closed files the retention policy no longer keeps (worker thread)."""
-        ret = self.retention
-        if ret is None:
-            return
-        st = self._storage
-        try:
-            ret.apply([getattr(st, "frames_path", None), getattr(st, "path", None)])
-        except Exception as exc:  # retention must never stop the monitor
-            log.error("retention: %s: %s", type(exc).__name__, exc)
-
     def _periodic(self) -> None:
-        self._apply_retention()
+        self.outputs.apply_retention()
         with self._logged_lock:
             self._logged.clear()
         log.info("counters: %s", self._counter_line())
@@ -385,7 +315,7 @@ class Monitor:
             f"frames received {c['frames_received']} accepted {c['frames_accepted']} "
             f"dropped {c['frames_dropped']} windows {c['windows_computed']} "
             f"skipped {c['windows_skipped']} gaps {c['gaps']} missing {c['frames_missing']} "
-            f"queue {self._queue.qsize()} lag {self._lag_s:.3f}s "
+            f"queue {self._queue.qsize()} lag {self._lag():.3f}s "
             f"history {self.history.count()} storage {'ok' if self.storage_ok else 'ERROR'}"
             + self._historian_line()
         )
@@ -408,12 +338,18 @@ class Monitor:
     @property
     def storage_ok(self) -> bool:
         """Whether the log writer works."""
-        return bool(getattr(self._storage, "ok", True)) and self._storage_error is None
+        return self.outputs.storage_ok
+
+    def _lag(self) -> float:
+        return 0.0 if self._worker is None else self._worker.lag_s
+
+    def _busy(self) -> bool:
+        return self._worker is not None and self._worker.busy
 
     def status(self) -> MonitorStatus:
         """The current status (what is published on the status key)."""
         c = self.core.counters.snapshot()
-        err = getattr(self._storage, "error", None) or self._storage_error
+        err = getattr(self.outputs.storage, "error", None) or self.outputs.storage_error
         hist: dict[str, Any] = {}
         if self.historian is not None:
             hs = self.historian.status()
@@ -438,7 +374,7 @@ class Monitor:
             windows_computed=c["windows_computed"],
             windows_skipped=c["windows_skipped"],
             queue_depth=self._queue.qsize(),
-            lag_s=self._lag_s if (self._busy or not self._queue.empty()) else 0.0,
+            lag_s=self._lag() if (self._busy() or not self._queue.empty()) else 0.0,
             storage_ok=self.storage_ok,
             storage_error=err,
             last_window_ns=c["last_window_ns"],
@@ -451,7 +387,7 @@ class Monitor:
 
     def idle(self) -> bool:
         """Whether every received frame has been processed."""
-        return self._queue.empty() and not self._busy
+        return self._queue.empty() and not self._busy()
 
     def _info_params(self) -> dict[str, Any]:
         return {"software_version": software_version(), **self._params}
@@ -494,7 +430,7 @@ class Monitor:
         data["monitor"] = self.settings.monitor_id
         data["applied_ns"] = str(time.time_ns())
         try:
-            self._storage.write_event(META_HEALTH_RESET, data)
+            self.outputs.storage.write_event(META_HEALTH_RESET, data)
         except Exception as exc:
             log.error("health reset not logged: %s", exc)
 
