@@ -38,7 +38,6 @@ reads the files, groups them by session and drives the rest.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import threading
@@ -79,6 +78,7 @@ from service.storage.reader import (
 from service.storage.record_codec import decode_record_message
 from service.storage.retention import read_removals
 from service.storage.scan import ScanResult, scan_file
+from service.storage.spans import parse_span
 
 logger = logging.getLogger(__name__)
 
@@ -207,8 +207,8 @@ def audit(
             if file_kind(p.name) == "frames":
                 for sensor, text in configs_meta[p].get(META_SPANS, {}).items():
                     try:
-                        d = json.loads(text)
-                        sess.anchors[sensor] = (int(d["anchor_ns"]), int(d["offset_samples"]))
+                        span = parse_span(text)
+                        sess.anchors[sensor] = (span.anchor_ns, span.offset_samples)
                     except (ValueError, KeyError, TypeError):
                         logger.warning("%s: unreadable %s of %s", p, META_SPANS, sensor)
             invalid = 0

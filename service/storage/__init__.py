@@ -13,6 +13,7 @@ and measured figures: ``docs/storage.md``. Each name has one home; import it fro
 ``evidence_codec``  evidence snapshots as JSON and their inlined JSON Schema
 ``writer``          starting a file with the ``mcap`` library's writer
 ``logger``          ``McapLogger``: rotated, flushed, fsynced files; storage errors never raise
+``spans``           what a split-layout file holds (``clearmon.spans``): written, parsed
 ``retention``       the retention policy: which closed frames files are removed, the removal log
 ``recovery``        rewriting files cut short into complete, indexed files
 ``chunks``          opening chunks with bounded memory (declared size checked, capped inflate)

@@ -62,6 +62,7 @@ from service.storage.layout import (
 )
 from service.storage.record_codec import encode_record_message, record_json_schema
 from service.storage.recovery import recover_dir
+from service.storage.spans import FileSpans, FrameRuns, FrameSpan
 from service.storage.writer import COMPRESSIONS, DEFAULT_CHUNK_BYTES, start_writer
 
 logger = logging.getLogger(__name__)
@@ -71,11 +72,6 @@ MiB = 1024 * 1024
 
 def _utc_stamp(t_ns: int) -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(t_ns / 1e9))
-
-
-def _spans_metadata(spans: dict[str, list[int]]) -> dict[str, str]:
-    keys = ("first_ns", "end_ns", "frames", "anchor_ns", "offset_samples")
-    return {k: json.dumps(dict(zip(keys, v, strict=True))) for k, v in spans.items()}
 
 
 class _Stream:
@@ -92,7 +88,7 @@ class _Stream:
         self.opened_mono = 0.0
         self.rotate_s = 3600.0
         #: split layout: what the open file holds, written as ``META_SPANS`` at its end
-        self.spans: dict[str, list[int]] = {}
+        self.spans = FileSpans()
 
 
 class McapLogger:
@@ -224,9 +220,8 @@ class McapLogger:
         self._frm = _Stream(FRAMES_FILE_SUFFIX) if split_frames else self._rec
         self._frm.rotate_s = float(frames_rotate_s or rotate_s) if split_frames else self.rotate_s
         self._rec.rotate_s = self.rotate_s
-        #: per sensor, the run of contiguous frames logged: [anchor_ns, samples, next seq,
-        #: rate, channels] (the window grid's rule, docs/CONTRACTS.md)
-        self._runs: dict[str, list[Any]] = {}
+        #: per sensor, the run of contiguous frames logged (the window grid's rule)
+        self._runs = FrameRuns()
         self._last_flush_mono = 0.0
         self._retry_at = 0.0
         self._closed = False
@@ -276,7 +271,7 @@ class McapLogger:
             logger.error("cannot encode frame %s/%s: %s", frame.sensor, frame.seq, exc)
             self.messages_dropped += 1
             return False
-        span = self._run_span(frame) if self.split_frames else None
+        span = self._runs.span(frame) if self.split_frames else None
         return self._write(
             self._frm,
             frames_topic(frame.sensor),
@@ -290,26 +285,6 @@ class McapLogger:
             int(frame.seq),
             span,
         )
-
-    def _run_span(self, frame: Any) -> tuple[str, int, int, int, int]:
-        """``(sensor, start_ns, end_ns, anchor_ns, offset_samples)`` of a frame: the run of
-        contiguous frames it belongs to, cut as the window grid cuts runs."""
-        sensor, start, fs = str(frame.sensor), int(frame.start_ns), float(frame.sample_rate_hz)
-        n, nch, seq = int(frame.n_samples), int(frame.n_channels), int(frame.seq)
-        run = self._runs.get(sensor)
-        if run is not None:
-            expected = run[0] + round(run[1] / fs * 1e9) if fs == run[3] else None
-            tol = 0.5e9 / fs + 1_000_000
-            if expected is None or seq != run[2] or nch != run[4] or abs(start - expected) > tol:
-                run = None
-        if run is None:
-            run = self._runs[sensor] = [start, 0, seq, fs, nch]
-        anchor, offset = int(run[0]), int(run[1])
-        run[1] += n
-        run[2] = seq + 1
-        if frame.end_of_record:
-            del self._runs[sensor]
-        return sensor, start, start + round(n / fs * 1e9), anchor, offset
 
     def write_record(self, rec: IndicatorRecord, receive_ns: int | None = None) -> bool:
         """Log one indicator record on ``/<bearing>/indicators``.
@@ -441,7 +416,7 @@ class McapLogger:
         data: bytes,
         receive_ns: int | None,
         sequence: int | None,
-        span: tuple[str, int, int, int, int] | None = None,
+        span: FrameSpan | None = None,
     ) -> bool:
         if st.writer is None and not self._ensure_open(st=st):
             self.messages_dropped += 1
@@ -474,12 +449,7 @@ class McapLogger:
             return False
         self.messages_written += 1
         if self.split_frames:
-            key, lo, hi = (span[0], span[1], span[2]) if span else ("records", log_time, log_time)
-            got = st.spans.get(key)
-            if got is None:
-                st.spans[key] = [lo, hi, 1, span[3] if span else lo, span[4] if span else 0]
-            else:
-                got[0], got[1], got[2] = min(got[0], lo), max(got[1], hi), got[2] + 1
+            st.spans.add(span, log_time)
         self._after_write(st)
         return True
 
@@ -555,7 +525,7 @@ class McapLogger:
         st.channels.clear()
         st.schemas.clear()
         st.seq.clear()
-        st.spans = {}
+        st.spans = FileSpans()
         st.opened_mono = self._last_flush_mono = time.monotonic()
         self.files.append(path)
         self.files_opened += 1
@@ -616,8 +586,8 @@ class McapLogger:
         if writer is None or fh is None:
             return
         try:
-            if self.split_frames and st.spans:
-                writer.add_metadata(META_SPANS, _spans_metadata(st.spans))
+            if self.split_frames and st.spans.spans:
+                writer.add_metadata(META_SPANS, st.spans.metadata())
             writer.finish()
             fh.flush()
             if self.fsync:

@@ -26,6 +26,7 @@ from service.storage.errors import LogReadError
 from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
 from service.storage.reader import iter_frames, read_metadata
 from service.storage.scan import is_clean
+from service.storage.spans import parse_span
 
 logger = logging.getLogger(__name__)
 
@@ -110,8 +111,8 @@ def read_spans(path: Path) -> tuple[dict[str, tuple[int, int]], str]:
     session = meta.get("clearmon.software", {}).get("session_ns", "")
     spans: dict[str, tuple[int, int]] = {}
     for key, text in meta.get(META_SPANS, {}).items():
-        d = json.loads(text)
-        spans[key] = (int(d["first_ns"]), int(d["end_ns"]))
+        span = parse_span(text)
+        spans[key] = (span.first_ns, span.end_ns)
     if not spans and file_kind(path.name) == "frames":
         for f in iter_frames(path):
             end = int(f.start_ns) + round(f.samples.shape[0] / f.sample_rate_hz * 1e9)
