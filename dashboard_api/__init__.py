@@ -5,6 +5,7 @@
 ``settings``       typed settings built by :func:`build_settings`: limits and timeouts
 ``deps``           dependencies: settings, the monitor client, auth, validated path ids
 ``zenoh_client``   the only module importing zenoh: queries and a cache of statuses
+``replies``        what monitors answer, read: errors of an answer, the best of several replies
 ``queries``        what routes ask of monitors (machines, trend pages, whole series)
 ``cache``          a bearing's finished answers, void when its next record arrives
 ``models``         response models (pydantic) with OpenAPI examples

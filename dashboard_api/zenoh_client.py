@@ -3,7 +3,8 @@
 :class:`MonitorClient` wraps a Zenoh session. It asks monitors' queryables (trend, info), and
 subscribes to their status messages, liveliness tokens and indicator records, keeping only the
 latest of each (a cache of what the network says, not a store). Callbacks run on Zenoh threads
-and only update dictionaries or hand records to listeners, which must be quick.
+and only update dictionaries or hand records to listeners, which must be quick. Reading the
+answers (their errors, the best of several) is :mod:`dashboard_api.replies`.
 """
 
 from __future__ import annotations
@@ -13,16 +14,26 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 import zenoh
-from pydantic import BaseModel, ValidationError
+from pydantic import ValidationError
 
+from dashboard_api.replies import (
+    MonitorReplyError,
+    NoEvidence,
+    ResetRefused,
+    best_evidence,
+    best_trend,
+    parse_replies,
+    parse_trend_reply,
+    trend_params,
+)
 from schemas import keys
 from schemas.alarms import AlarmCommand, AlarmCommandReply, AlarmList
-from schemas.evidence import NO_EVIDENCE, EvidenceRecord, EvidenceSummary
+from schemas.evidence import EvidenceRecord, EvidenceSummary
 from schemas.ids import is_machine_id, is_part_id
 from schemas.records import (
     RESET_REFUSED,
@@ -35,8 +46,20 @@ from schemas.records import (
 
 log = logging.getLogger(__name__)
 
-#: A reply model (:func:`parse_replies`).
-R = TypeVar("R", bound=BaseModel)
+__all__ = [
+    "MAX_CACHE",
+    "MAX_REPLY_BYTES",
+    "CachedStatus",
+    "MonitorClient",
+    "MonitorInfo",
+    "MonitorReplyError",
+    "NoEvidence",
+    "ResetRefused",
+    "notifier_alarms",
+    "notifier_command",
+    "parse_replies",
+    "parse_trend_reply",
+]
 
 #: Largest reply payload accepted from a monitor (bytes).
 MAX_REPLY_BYTES = 32 * 1024 * 1024
@@ -60,21 +83,6 @@ def _ids(key: str, n_parts: int, marker: str) -> tuple[str, str] | None:
     return parts[1], parts[3]
 
 
-class MonitorReplyError(Exception):
-    """A monitor answered a query with an error (its message is kept)."""
-
-
-class NoEvidence(MonitorReplyError):
-    """The monitors that answered hold no evidence snapshot for the query (their error replies
-    begin with :data:`schemas.evidence.NO_EVIDENCE`)."""
-
-
-class ResetRefused(MonitorReplyError):
-    """Every monitor that answered a health reset refused it: none accepts resets
-    (started without ``--allow-reset``; their error replies begin with
-    :data:`schemas.records.RESET_REFUSED`)."""
-
-
 @dataclass(frozen=True)
 class MonitorInfo:
     """One monitor's answer to its info queryable."""
@@ -96,27 +104,6 @@ def _selector(key: str, params: Mapping[str, object] | None) -> str:
     if not params:
         return key
     return key + "?" + ";".join(f"{k}={v}" for k, v in params.items())
-
-
-def parse_trend_reply(payload: bytes) -> TrendReply:
-    """A :class:`TrendReply` from JSON; ``null`` values (a non-finite value sent as JSON by
-    pydantic) become NaN, and ``NaN``/``Infinity`` literals are accepted.
-
-    Raises
-    ------
-    ValueError
-        If the payload is not JSON or not a trend reply.
-    """
-    try:  # the usual reply: finite values, parsed and validated in one pass
-        return TrendReply.model_validate_json(payload)
-    except ValidationError:
-        pass
-    data = json.loads(payload)
-    if isinstance(data, dict) and isinstance(data.get("points"), list):
-        for p in data["points"]:
-            if isinstance(p, dict) and p.get("value", 0) is None:
-                p["value"] = float("nan")
-    return TrendReply.model_validate(data)
 
 
 class MonitorClient:
@@ -336,8 +323,8 @@ class MonitorClient:
         MonitorReplyError
             If every answer was an error.
         """
-        params = _trend_params(indicator, start_ns, end_ns, limit, offset, sensor)
-        return _best_trend(self._get(keys.trend(machine, bearing), params))
+        params = trend_params(indicator, start_ns, end_ns, limit, offset, sensor)
+        return best_trend(self._get(keys.trend(machine, bearing), params))
 
     def trends(
         self, machine: str, bearing: str, queries: Sequence[Mapping[str, Any]]
@@ -358,11 +345,11 @@ class MonitorClient:
             :class:`MonitorReplyError` it would raise (for the caller to raise in order).
         """
         key = keys.trend(machine, bearing)
-        pending = [self._ask(key, _trend_params(**q)) for q in queries]
+        pending = [self._ask(key, trend_params(**q)) for q in queries]
         out: list[TrendReply | MonitorReplyError | None] = []
         for replies in pending:
             try:
-                out.append(_best_trend(self._collect(key, replies)))
+                out.append(best_trend(self._collect(key, replies)))
             except MonitorReplyError as exc:
                 out.append(exc)
         return out
@@ -392,7 +379,7 @@ class MonitorClient:
             params["time_ns"] = int(time_ns)
         if latest:
             params["latest"] = 1
-        out = _best_evidence(
+        out = best_evidence(
             self._get(keys.evidence(machine, bearing), params, timeout_s), EvidenceRecord
         )
         return out if isinstance(out, EvidenceRecord) else None
@@ -403,7 +390,7 @@ class MonitorClient:
         """The diagnosis of the bearing's latest snapshot; None when no monitor holds one
         (or none answered, or only with errors): the health answer does without it."""
         try:
-            out = _best_evidence(
+            out = best_evidence(
                 self._get(keys.evidence(machine, bearing), {"summary": 1}, timeout_s),
                 EvidenceSummary,
             )
@@ -434,92 +421,6 @@ class MonitorClient:
                 raise ResetRefused("; ".join(errors))
             raise MonitorReplyError("; ".join(errors))
         return sorted(out, key=lambda r: r.monitor)
-
-
-def parse_replies(
-    replies: Iterable[tuple[str, bytes | None, str | None]], model: type[R], what: str
-) -> tuple[list[R], list[str]]:
-    """The valid answers of ``replies`` as ``model``, and the error messages: an error reply's
-    own, ``empty reply``, or ``malformed <what> on <key>``."""
-    out: list[R] = []
-    errors: list[str] = []
-    for key, payload, err in replies:
-        if err is not None or payload is None:
-            errors.append(err or "empty reply")
-            continue
-        try:
-            out.append(model.model_validate_json(payload))
-        except (ValidationError, ValueError):
-            errors.append(f"malformed {what} on {key}")
-    return out, errors
-
-
-def _best_evidence(
-    replies: list[tuple[str, bytes | None, str | None]],
-    model: type[EvidenceRecord] | type[EvidenceSummary],
-) -> EvidenceRecord | EvidenceSummary | None:
-    """The answer of the newest window; None without replies.
-
-    Raises
-    ------
-    NoEvidence, MonitorReplyError
-        If every answer was an error (all of them "no evidence": NoEvidence).
-    """
-    answers, errors = parse_replies(replies, model, "evidence reply")
-    best: EvidenceRecord | EvidenceSummary | None = max(
-        answers, key=lambda r: r.window_start_ns, default=None
-    )
-    if best is None and errors:
-        if all(e.startswith(NO_EVIDENCE) for e in errors):
-            raise NoEvidence("; ".join(errors))
-        raise MonitorReplyError("; ".join(errors))
-    return best
-
-
-def _trend_params(
-    indicator: str,
-    start_ns: int | None = None,
-    end_ns: int | None = None,
-    limit: int | None = None,
-    offset: int = 0,
-    sensor: str | None = None,
-) -> dict[str, object]:
-    params: dict[str, object] = {"indicator": indicator, "offset": int(offset)}
-    if sensor is not None:
-        params["sensor"] = sensor
-    if start_ns is not None:
-        params["start_ns"] = int(start_ns)
-    if end_ns is not None:
-        params["end_ns"] = int(end_ns)
-    if limit is not None:
-        params["limit"] = int(limit)
-    return params
-
-
-def _best_trend(replies: list[tuple[str, bytes | None, str | None]]) -> TrendReply | None:
-    """The reply with the most points in the range; None without replies.
-
-    Raises
-    ------
-    MonitorReplyError
-        If every answer was an error.
-    """
-    best: TrendReply | None = None
-    errors: list[str] = []
-    for key, payload, err in replies:
-        if err is not None or payload is None:
-            errors.append(err or "empty reply")
-            continue
-        try:
-            rep = parse_trend_reply(payload)
-        except (ValidationError, ValueError):
-            errors.append(f"malformed trend reply on {key}")
-            continue
-        if best is None or rep.total > best.total:
-            best = rep
-    if best is None and errors:
-        raise MonitorReplyError("; ".join(errors))
-    return best
 
 
 # ---- notifiers (``clearmon notify``): alarms, acknowledgement, shelving ------------------------
