@@ -296,7 +296,9 @@ def realtime(n_sensors: int, seconds: float) -> dict[str, Any]:
         t_end = time.monotonic()
         while not mon.idle() and time.monotonic() - t_end < 120:
             time.sleep(0.02)
-        catch_up = time.monotonic() - t_end - 0.5  # the publisher lingers 0.5 s
+        # The publisher ends once the monitor has counted every frame (its drain), so what
+        # remains after it is the monitor's own work: the whole wait counts as catch-up.
+        catch_up = time.monotonic() - t_end
         pub = _finish(proc, 10)
         c = mon.core.counters.snapshot()
     kept_up = (
