@@ -16,6 +16,8 @@ Rooms, in the order a frame meets them:
 - :mod:`~service.monitor.outputs`: :class:`~service.monitor.outputs.MonitorOutputs`, where
   accepted frames and released records go (MCAP log, trend history, evidence, Zenoh,
   historian, retention).
+- :mod:`~service.monitor.trend`: :func:`~service.monitor.trend.trend_handler`, the trend
+  queryable of a bearing.
 - :mod:`~service.monitor.counters`: :class:`Counters`, thread-safe, one method per thing
   counted.
 - :mod:`~service.monitor.persistence`: the :class:`Storage` protocol, :class:`NullStorage`,

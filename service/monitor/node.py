@@ -2,15 +2,16 @@
 
 :class:`Monitor` is one Zenoh node (:mod:`service.zenoh_io`), a subscriber whose callback only
 puts ``(receipt time, key, bytes)`` on a bounded :class:`~service.monitor.queue.FrameQueue`
-(waiting up to ``queue_block_s`` when it is full, then dropping as ``queue_full``), one worker
-thread that runs the :class:`~service.monitor.core.MonitorCore`, publishes each record on
-``clearmon/<machine>/<bearing>/indicators``, stores it in a
-:class:`~service.history.TrendHistory` served by one queryable per bearing, writes frames and
-records to MCAP (:mod:`service.monitor.persistence`), and publishes :class:`MonitorStatus`
-every status interval. It also serves an info queryable, a health-reset queryable, an evidence
-queryable per bearing (:mod:`service.monitor.evidence`) and holds a liveliness token (keys
-in :mod:`schemas.keys`). At start it rebuilds the trend history and the health state from its
-MCAP logs.
+(waiting up to ``queue_block_s`` when it is full, then dropping as ``queue_full``), the
+worker thread (:mod:`service.monitor.worker`) that runs the
+:class:`~service.monitor.core.MonitorCore`, whose frames and records go to the outputs
+(:mod:`service.monitor.outputs`: MCAP, the :class:`~service.history.TrendHistory` served by one
+trend queryable per bearing (:mod:`service.monitor.trend`), the indicator publishers
+``clearmon/<machine>/<bearing>/indicators``, the historian), and :class:`MonitorStatus`
+published every status interval. It also serves an info queryable, a health-reset
+queryable, an evidence queryable per bearing (:mod:`service.monitor.evidence`) and holds a
+liveliness token (keys in :mod:`schemas.keys`). At start it rebuilds the trend history and the
+health state from its MCAP logs.
 
 :func:`run_monitor` is what ``clearmon monitor`` calls: it runs until SIGTERM/SIGINT or a stop
 event, and always closes the MCAP files and the Zenoh session.
@@ -35,7 +36,7 @@ from service.health import META_HEALTH, META_HEALTH_RESET
 from service.historian.buffered import BufferedHistorianWriter
 from service.historian.model import Historian
 from service.historian.url import open_historian
-from service.history import TrendHistory, TrendQueryError, parse_trend_query
+from service.history import TrendHistory
 from service.monitor.core import MonitorCore
 from service.monitor.evidence import EvidenceKeeper
 from service.monitor.outputs import MonitorOutputs
@@ -47,6 +48,7 @@ from service.monitor.persistence import (
 )
 from service.monitor.queue import FrameQueue
 from service.monitor.settings import MonitorSettings
+from service.monitor.trend import trend_handler
 from service.monitor.worker import Worker
 from service.storage.errors import LogReadError
 from service.storage.reader import iter_records
@@ -213,7 +215,7 @@ class Monitor:
         try:
             for b in m.bearings:
                 out.publishers[b.id] = node.publisher(keys.indicators(m.machine, b.id), block=False)
-                node.queryable(keys.trend(m.machine, b.id), self._trend_handler(b.id))
+                node.queryable(keys.trend(m.machine, b.id), trend_handler(self.history, b.id))
                 node.queryable(keys.evidence(m.machine, b.id), self.evidence.handler(b.id))
             self.evidence.start()
             self._status_pub = node.publisher(keys.status(m.machine, s.monitor_id), block=False)
@@ -441,16 +443,6 @@ class Monitor:
         # (service.offline.publishing.drain), spliced in without re-encoding the machine
         n = self.core.counters.snapshot()["frames_received"]
         return True, self._info_bytes[:-1] + b', "frames_received": %d}' % n
-
-    def _trend_handler(self, bearing: str) -> Callable[[QueryRequest], tuple[bool, bytes | str]]:
-        def handler(req: QueryRequest) -> tuple[bool, bytes | str]:
-            try:
-                q = parse_trend_query(req.as_dict())
-            except TrendQueryError as exc:
-                return False, str(exc)
-            return True, self.history.query_json(bearing, q)
-
-        return handler
 
 
 def run_monitor(
