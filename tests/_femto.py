@@ -19,11 +19,14 @@ INPUTS = Path(__file__).resolve().parent / "data" / "femto_learning_inputs.npz"
 RUNS = ("Bearing1_1", "Bearing1_2", "Bearing2_1", "Bearing2_2", "Bearing3_1", "Bearing3_2")
 SENSORS = ("horiz", "vert")
 BEARING = "bearing"
-#: The femto preset's alarm and watch leads (% of life) and alarm nuisance episodes per run,
+#: The femto preset's alarm and watch leads (% of life) and alarm nuisance episodes per run
+#: (fusing ``hf_energy``, confirm 3),
 #: in RUNS order (golden: ``clearmon evaluate ../shared/data/femto/learning/*.npz --json``).
-ALARM_LEAD_PCT = (10.5, 82.1, 83.1, 73.9, 3.3, 2.9)
-WATCH_LEAD_PCT = (34.2, 82.1, 84.6, 76.0, 3.3, 2.9)
-NUISANCE = (0, 0, 0, 0, 0, 1)
+ALARM_LEAD_PCT = (49.2, 83.3, 86.5, 77.8, 3.7, 12.3)
+WATCH_LEAD_PCT = (50.2, 83.3, 87.3, 78.5, 53.3, 91.7)
+NUISANCE = (0, 0, 0, 0, 0, 0)
+#: Watch nuisance episodes per run (two on Bearing1_1).
+WATCH_NUISANCE = (2, 0, 0, 0, 0, 0)
 
 
 def femto_runs(machine: MachineConfig) -> list[RunData]:

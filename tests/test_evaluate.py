@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _ci import require
-from _femto import ALARM_LEAD_PCT, NUISANCE, WATCH_LEAD_PCT
+from _femto import ALARM_LEAD_PCT, NUISANCE, WATCH_LEAD_PCT, WATCH_NUISANCE
 from conftest import SHARED_DATA
 
 from clearmon.cli import main
@@ -292,24 +292,26 @@ class TestEvaluateFemto:
         s = femto_report["summary"]
         assert s["alarm_on_every_run"] is True
         per = {e["run"]: e for e in femto_report["runs"]}
-        for name, a, w, n in zip(SNAPSHOTS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, strict=True):
+        figs = zip(SNAPSHOTS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, WATCH_NUISANCE, strict=True)
+        for name, a, w, n, nw in figs:
             assert per[name]["alarm"]["lead_pct"] == pytest.approx(a, abs=0.05), name
             assert per[name]["watch"]["lead_pct"] == pytest.approx(w, abs=0.05), name
             assert per[name]["alarm"]["nuisance_episodes"] == n, name
-        assert s["median_alarm_lead_pct"] == pytest.approx(42.2, abs=0.05)
-        assert s["median_watch_lead_pct"] == pytest.approx(55.1, abs=0.05)
-        assert s["nuisance_alarm_per_10h"] == pytest.approx(0.478, abs=5e-4)
+            assert per[name]["watch"]["nuisance_episodes"] == nw, name
+        assert s["median_alarm_lead_pct"] == pytest.approx(63.5, abs=0.05)
+        assert s["median_watch_lead_pct"] == pytest.approx(80.9, abs=0.05)
+        assert s["nuisance_alarm_per_10h"] == 0.0
 
     def test_rul_scores(self, femto_report):
         rul = femto_report["rul"]
         ch = [x for x in rul["estimates"] if x["challenge"]]
         assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
-        # measured: 0.163 with the ISO 281 equivalent age for the life and the episode priors
-        # (0.144 for the life alone, 0.108 pooled in plain time), the actual RUL inside the
-        # 10-90 % band in 66 of the 90 estimates (73 %)
-        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1626, abs=5e-5)
-        assert rul["band_coverage"] == pytest.approx(66 / 90)
-        assert sum(x["rul_source"] == "model" for x in ch) == 8
+        # measured (docs/health.md, "The high band in the pipeline"): 0.047 with hf_energy's
+        # states (0.163 with rms, peak: their alarms come near the end, where the episode
+        # priors are sharp), the actual RUL inside the 10-90 % band in 42 of the 90 (47 %)
+        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
+        assert rul["band_coverage"] == pytest.approx(42 / 90)
+        assert sum(x["rul_source"] == "model" for x in ch) == 11
         assert rul["mean_score_challenge_fractions"] == pytest.approx(
             np.mean([x["score"] for x in ch])
         )
@@ -328,10 +330,10 @@ class TestEvaluateFemto:
         # measured: Eq. (30) over 15 block means per run, and across runs; the index is
         # flat for most of each life (docs/health.md), so its trendability is near 0
         across = femto_report["across_runs"]
-        assert across["health_index"]["trendability"] == pytest.approx(0.0137, abs=5e-5)
+        assert across["health_index"]["trendability"] == pytest.approx(0.0983, abs=5e-5)
         assert across["rms@horiz"]["trendability"] == pytest.approx(0.1349, abs=5e-5)
         m15 = [e["indicators"]["health_index"]["monotonicity_15"] for e in femto_report["runs"]]
-        assert m15 == pytest.approx([6 / 14, 0.0, 4 / 14, 2 / 14, 0.0, 2 / 14])
+        assert m15 == pytest.approx([4 / 14, 0.0, 4 / 14, 2 / 14, 2 / 14, 2 / 14])
 
 
 class TestSelectStates:
@@ -358,6 +360,18 @@ class TestSelectStates:
         assert select_states(f, ["r1", "r2"]) == "good"
         # on r1 alone misses_one qualifies and leads
         assert select_states(f, ["r1"]) == "misses_one"
+
+    def test_the_lower_quartile_rule_does_not_reward_suiting_half_the_runs(self):
+        from service.evaluation import select_states
+
+        f = self.figures()
+        f["split"] = {"r1": (80.0, 0, 5.0), "r2": (1.0, 0, 5.0)}  # median 40.5, q25 20.75
+        assert select_states(f, ["r1", "r2"]) == "split"
+        # q25 (linear between the two runs): good 22.5, tie_quiet 22.225 (a tie, quieter),
+        # split 20.75 (more than 1 point below the best)
+        assert select_states(f, ["r1", "r2"], "q25") == "tie_quiet"
+        del f["tie_quiet"]
+        assert select_states(f, ["r1", "r2"], "q25") == "good"
 
     def test_none_when_nothing_qualifies(self):
         from service.evaluation import select_states

@@ -24,6 +24,7 @@ from _femto import (
     RUNS,
     SENSORS,
     WATCH_LEAD_PCT,
+    WATCH_NUISANCE,
     femto_runs,
 )
 from conftest import SHARED_DATA
@@ -60,15 +61,18 @@ def test_preset_priors_are_the_fit_on_the_six_runs(runs, machine):
 
 def test_alarm_and_watch_figures(report):
     per = {e["run"]: e for e in report["runs"]}
-    for name, a, w, n in zip(RUNS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, strict=True):
+    figs = zip(RUNS, ALARM_LEAD_PCT, WATCH_LEAD_PCT, NUISANCE, WATCH_NUISANCE, strict=True)
+    for name, a, w, n, nw in figs:
         assert per[name]["alarm"]["lead_pct"] == pytest.approx(a, abs=0.05), name
         assert per[name]["watch"]["lead_pct"] == pytest.approx(w, abs=0.05), name
         assert per[name]["alarm"]["nuisance_episodes"] == n, name
+        assert per[name]["watch"]["nuisance_episodes"] == nw, name
     s = report["summary"]
-    assert s["median_alarm_lead_pct"] == pytest.approx(42.2, abs=0.05)
-    assert s["median_watch_lead_pct"] == pytest.approx(55.1, abs=0.05)
-    assert s["nuisance_alarm_per_10h"] == pytest.approx(0.478, abs=5e-4)
-    assert s["nuisance_watch_per_10h"] == pytest.approx(0.478, abs=5e-4)
+    assert s["alarm_on_every_run"] is True
+    assert s["median_alarm_lead_pct"] == pytest.approx(63.5, abs=0.05)
+    assert s["median_watch_lead_pct"] == pytest.approx(80.9, abs=0.05)
+    assert s["nuisance_alarm_per_10h"] == 0.0
+    assert s["nuisance_watch_per_10h"] == pytest.approx(0.956, abs=5e-4)
 
 
 def test_leave_one_out_rul_figures(report):
@@ -76,13 +80,13 @@ def test_leave_one_out_rul_figures(report):
     rul = report["rul"]
     ch = [x for x in rul["estimates"] if x["challenge"]]
     assert len(ch) == 66 and len(rul["estimates"]) == 90
-    assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1626, abs=5e-5)
-    assert rul["band_coverage"] == pytest.approx(66 / 90)  # 0.733
-    assert sum(x["in_band"] for x in ch) == 51  # 77 % of the challenge's fractions
-    assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 37  # late: 56 %
-    assert sum(x["rul_source"] == "model" for x in ch) == 8
+    assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
+    assert rul["band_coverage"] == pytest.approx(42 / 90)  # 0.467
+    assert sum(x["in_band"] for x in ch) == 30  # 45 % of the challenge's fractions
+    assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 36  # late: 55 %
+    assert sum(x["rul_source"] == "model" for x in ch) == 11
     by = rul["mean_score_by_condition"]
-    assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.136, 0.217, 0.134)
+    assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.066, 0.039, 0.037)
 
 
 @pytest.mark.data

@@ -4,10 +4,12 @@ answers: ``clearmon simulate --dataset BearingX_Y.npz`` -> ``clearmon monitor`` 
 band and its source) and the indicators.
 
 Bearing3_1 (515 snapshots, 0.1 s every 10 s) goes through the whole health life cycle at the
-femto preset: 100 windows learning, ``ok`` with the life prior's RUL, then ``alarm`` with the
-degradation model's RUL near its end. Ages are differences of window times, so the replay must
-keep each snapshot's start (its offset in the run); with the first record at a whole second the
-monitor's times in seconds are exact and the answers equal analyze's bit for bit.
+femto preset: 100 windows learning, ``ok`` with the life prior's RUL, ``watch`` from window
+240 and ``alarm`` for the last 20 windows with the episode priors' RUL (the degradation model's
+answer is never the earliest on this run with the preset's high band, ``hf_energy``). Ages are
+differences of window times, so the replay must keep each snapshot's start (its offset in the
+run); with the first record at a whole second the monitor's times in seconds are exact and the
+answers equal analyze's bit for bit.
 """
 
 from __future__ import annotations
@@ -193,7 +195,8 @@ def test_replayed_femto_run_has_the_health_of_analyze(tmp_path: Path, shared_dat
     assert [h["state"] for h in seq[:100]] == ["learning"] * 100
     assert all(h["rul_s"] is None for h in seq[:100])
     assert seq[100]["state"] == "ok" and seq[100]["rul_source"] == "prior"
-    assert seq[-1]["state"] == "alarm" and seq[-1]["rul_source"] == "model"
+    assert [h["state"] for h in seq[100:]] == ["ok"] * 140 + ["watch"] * 255 + ["alarm"] * 20
+    assert seq[-1]["rul_source"] == "prior"
     assert seq[-1]["onset_s"] is not None and seq[-1]["onset_s"] < seq[-1]["age_s"]
     assert seq[-1]["rul_low_s"] < seq[-1]["rul_s"] < seq[-1]["rul_high_s"]
 

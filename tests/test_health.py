@@ -191,6 +191,7 @@ def indicators(rms, peak, env, msb):
         kurtosis=3.0,
         crest_factor=peak / rms,
         peak=peak,
+        hf_energy=0.5 * rms**2,  # half the mean square above 6.4 kHz: x 9 when the RMS x 3
     )
 
 

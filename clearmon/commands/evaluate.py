@@ -59,6 +59,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="also choose the state settings by leave one run out over the documented grid "
         "(docs/health.md; about 2 min for the six FEMTO runs)",
     )
+    p.add_argument(
+        "--tune-rule",
+        choices=("median", "q25"),
+        default="median",
+        help="the statistic of the training runs' alarm leads --tune maximises: median (the "
+        "first defaults' rule) or q25, the lower quartile (the femto preset's indicator)",
+    )
     p.add_argument("--jobs", type=int, default=2, help="runs analysed in parallel (default 2)")
     p.add_argument(
         "--actual-rul",
@@ -153,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     if clearance:
         rep["clearance"] = clearance
     if args.tune and full:
-        rep["tuning"] = tune_states(full, machine, bearing)
+        rep["tuning"] = tune_states(full, machine, bearing, args.tune_rule)
     if args.fit_priors and full:
         rep["fitted_priors_toml"] = priors_toml(fit_machine_priors(full, machine, bearing))
     if args.json:

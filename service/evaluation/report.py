@@ -87,7 +87,8 @@ def print_tuning(t: dict[str, Any], out: Any) -> None:
             f"{fmt(x['lead_pct'])} %, {x['nuisance_episodes']} nuisance\n"
         )
     out.write(
-        f"held out: median alarm lead {t['held_out_median_lead_pct']:.1f} %, alarm on every run "
+        f"held out: median alarm lead {t['held_out_median_lead_pct']:.1f} % "
+        f"(lower quartile {t['held_out_q25_lead_pct']:.1f} %), alarm on every run "
         f"{t['held_out_alarm_on_every_run']}, nuisance {t['held_out_nuisance_per_10h']:.2f} per "
         f"10 h; selected on all runs: {t['selected_on_all_runs']}\n"
     )

@@ -21,6 +21,8 @@ TUNING_GRID: dict[str, tuple[Any, ...]] = {
         ("rms", "peak", "bpfo_envelope", "msb_se", "kurtosis"),
         ("rms", "peak"),
         ("rms", "bpfo_envelope", "msb_se", "velocity_rms"),
+        ("hf_energy",),
+        ("rms", "peak", "hf_energy"),
     ),
     "levels": ((2.0, 4.0), (2.5, 5.0), (3.0, 6.0)),
     "confirm": (3, 5),
@@ -75,12 +77,15 @@ def select_states(
     return min(near, key=lambda x: (x[0], x[1]))[2]
 
 
-def tune_states(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> dict[str, Any]:
+def tune_states(
+    runs: Sequence[RunData], machine: MachineConfig, bearing: str, statistic: str = "median"
+) -> dict[str, Any]:
     """Leave-one-run-out choice of the state settings over :data:`TUNING_GRID`.
 
-    For each run, the setting is selected on the other runs (:func:`select_states`), frozen,
-    and the run is scored with it; the report gives the held-out figures and the setting the
-    rule picks on all the runs (the one to freeze as the default).
+    For each run, the setting is selected on the other runs (:func:`select_states` with
+    ``statistic``, a key of :data:`LEAD_STATISTICS`), frozen, and the run is scored with it;
+    the report gives the held-out figures and the setting the rule picks on all the runs (the
+    one to freeze as the default).
     """
     figures: dict[Any, dict[str, tuple[float | None, int, float]]] = {}
     for inds, (w, a), conf in itertools.product(*TUNING_GRID.values()):
@@ -94,19 +99,22 @@ def tune_states(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -
     names = [r.name for r in runs]
     held: list[dict[str, Any]] = []
     for r in runs:
-        g = select_states(figures, [n for n in names if n != r.name])
+        g = select_states(figures, [n for n in names if n != r.name], statistic)
         lead, nuis, hours = figures[g][r.name] if g is not None else (None, 0, r.hours)
         held.append({"run": r.name, "selected": _setting(g), "lead_pct": lead,
                      "nuisance_episodes": nuis, "hours": hours})  # fmt: skip
     hours = sum(x["hours"] for x in held)
     leads = [x["lead_pct"] for x in held]
-    best = select_states(figures, names)
+    best = select_states(figures, names, statistic)
     return {
         "protocol": "leave one run out: state settings selected on the other runs by the rule "
-        "(largest median alarm lead; every run alarms; <= 1 nuisance episode per 10 h; "
+        f"(largest {statistic} alarm lead; every run alarms; <= 1 nuisance episode per 10 h; "
         f"ties within {LEAD_TIE_PCT} point: fewer nuisance), frozen, scored on the run",
         "held_out": held,
         "held_out_median_lead_pct": float(np.median([v if v is not None else 0.0 for v in leads])),
+        "held_out_q25_lead_pct": float(
+            np.percentile([v if v is not None else 0.0 for v in leads], 25.0)
+        ),
         "held_out_alarm_on_every_run": all(v is not None for v in leads),
         "held_out_nuisance_per_10h": 10.0 * sum(x["nuisance_episodes"] for x in held) / hours,
         "selected_on_all_runs": _setting(best),
