@@ -35,7 +35,7 @@ from service.prognostics.tracker import BearingTracker, HealthEstimate
 from service.storage.layout import META_HEALTH, META_HEALTH_RESET
 
 #: Version of the health computation written with its state (bump when results change).
-HEALTH_VERSION = "3"
+HEALTH_VERSION = "4"
 HOUR_S = 3600.0
 #: Time from watch to failure that the default degradation-rate prior assumes (h).
 DEFAULT_WATCH_TO_FAILURE_H = 720.0

@@ -883,3 +883,48 @@ class TestTrackerState:
         tr.reset(age_at_start_s=3600.0)
         e = tr.update(1000.0, {"s": {"rms": 5.0}})
         assert e.state == "learning" and e.baseline_windows == 1 and e.age_s == 3600.0
+
+
+class TestAlarmRulIsNeverTheUnconditionalPrior:
+    """A machine without learned episode priors (the demo's gearbox: rated L10 20 000 h) whose
+    bearing sits in alarm on a plateau, so that the degradation model's answer is later than
+    the life prior's (the index falls slowly from 8 to 6: the model never reaches the failure
+    level): the answer is the episode prior its degradation prior implies (median 30 days from
+    onset, Weibull shape 1.5), not the new bearing's life of years."""
+
+    HOUR = 3600.0
+
+    def run(self):
+        from schemas.machine import HealthConfig
+        from service.health import health_priors
+
+        priors = health_priors(HealthConfig())
+        assert priors.after_onset is None and priors.after_alarm is None
+        params = HealthParams(indicators=("rms",), baseline_windows=10, confirm=5)
+        tr = BearingTracker(("s",), params, priors)
+        est = []
+        for i in range(60):  # hourly windows; from window 10 the index is 8 -> 6 (> alarm 4)
+            x = 1.0 if i < 10 else math.exp(0.05 * (8.0 - 2.0 * (i - 10) / 49))
+            est.append(tr.update(i * self.HOUR, {"s": {"rms": x}}))
+        return priors, est
+
+    def test_alarm_answer_is_the_implied_episode_prior(self):
+        priors, est = self.run()
+        e = est[-1]
+        assert e.state == "alarm" and e.onset_s == pytest.approx(10 * self.HOUR)
+        since = e.age_s - e.onset_s  # 49 h
+        # median 30 d: scale 720 h / ln(2)^(1/1.5)
+        scale = 720.0 * self.HOUR / math.log(2.0) ** (1.0 / 1.5)
+        want = residual_life_quantiles(since, scale, 1.5, [0.1, 0.5, 0.9])
+        assert (e.rul_low_s, e.rul_s, e.rul_high_s) == pytest.approx(tuple(want), rel=1e-9)
+        assert e.rul_source == "prior"
+        assert 28.0 < e.rul_s / 86400.0 < 30.0  # about 29 days left of the 30-day episode
+        life = residual_life_quantiles(e.age_s, priors.life.scale_s, priors.life.shape, [0.5])
+        assert life[0] / 86400.0 > 2000.0  # the unconditional prior: years (before: the answer)
+
+    def test_ok_answer_is_still_the_life_prior(self):
+        priors, est = self.run()
+        e = est[10]  # the first window after learning: ok, no onset yet
+        assert e.state == "ok" and e.onset_s is None
+        want = residual_life_quantiles(e.age_s, priors.life.scale_s, priors.life.shape, [0.5])
+        assert e.rul_s == pytest.approx(want[0], rel=1e-12)

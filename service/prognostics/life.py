@@ -43,6 +43,68 @@ def weibull_from_l10(l10_s: float, shape: float) -> float:
     return l10_s / (-math.log(0.9)) ** (1.0 / shape)
 
 
+def weibull_from_median(median_s: float, shape: float) -> float:
+    """Weibull scale (s) whose median is ``median_s`` (s), for shape ``shape``.
+
+    Examples
+    --------
+    >>> round(weibull_from_median(math.log(2.0), 1.0), 12)
+    1.0
+    """
+    if not (median_s > 0 and shape > 0):
+        raise ValueError("median_s and shape must be positive")
+    return median_s / math.log(2.0) ** (1.0 / shape)
+
+
+#: Weibull shape of the episode prior a machine without a learned one is given (the default
+#: ``onset_life_shape``, ISO 281's slope).
+DEFAULT_EPISODE_SHAPE = 1.5
+
+
+def episode_from_degradation(
+    onset_log_hi: float, rate_per_s: float, failure_log_hi: float
+) -> tuple[float, float] | None:
+    """Weibull (scale s, shape) of the time from onset to end of life that a degradation prior
+    implies, for a machine whose episode priors were not learned.
+
+    The prior mean of ``ln HI = a + b tau`` reaches the failure level ``d`` at
+    ``tau = (d - a) / b``: that is taken as the median, with shape
+    :data:`DEFAULT_EPISODE_SHAPE`. It is what keeps a bearing in watch or alarm from being
+    given the unconditional life prior's answer (years, for a new bearing's rating) when the
+    degradation model's answer is later still.
+
+    Parameters
+    ----------
+    onset_log_hi : float
+        Prior mean ``a`` (ln of the health index at onset).
+    rate_per_s : float
+        Prior mean ``b`` (1/s).
+    failure_log_hi : float
+        ``d``, ln of the failure health index.
+
+    Returns
+    -------
+    (float, float) or None
+        Scale (s) and shape; None when the prior never reaches the level (``b <= 0`` or
+        ``d <= a``).
+
+    Examples
+    --------
+    The defaults (watch 2, failure 20, 30 days from watch to failure) give a median of 30 d:
+
+    >>> a, d = math.log(2.0), math.log(20.0)
+    >>> scale, k = episode_from_degradation(a, (d - a) / (720 * 3600.0), d)
+    >>> round(scale * math.log(2.0) ** (1 / k) / 86400.0, 6), k
+    (30.0, 1.5)
+    """
+    if not (rate_per_s > 0 and failure_log_hi > onset_log_hi):
+        return None
+    median = (failure_log_hi - onset_log_hi) / rate_per_s
+    if not math.isfinite(median):
+        return None
+    return weibull_from_median(median, DEFAULT_EPISODE_SHAPE), DEFAULT_EPISODE_SHAPE
+
+
 def residual_life_quantiles(
     age_s: float, scale_s: float, shape: float, q: ArrayLike
 ) -> NDArray[np.float64]:

@@ -25,7 +25,11 @@ import numpy as np
 from service.prognostics.baseline import RobustBaseline
 from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
 from service.prognostics.fusion import health_index, indicator_deviations
-from service.prognostics.life import life_use_factor, residual_life_quantiles
+from service.prognostics.life import (
+    episode_from_degradation,
+    life_use_factor,
+    residual_life_quantiles,
+)
 from service.prognostics.params import HealthParams, Priors
 from service.prognostics.states import LEVELS, AlarmState, step
 
@@ -354,12 +358,22 @@ class BearingTracker:
         source = "prior"
         # the episode priors in equivalent time too: the time from onset (or alarm) to the
         # end of life is fatigue damage like the life, and runs faster at a heavier duty
-        if self._onset_eq is not None and pr.after_onset is not None:
-            e = pr.after_onset
-            since = self._eq_age - self._onset_eq
-            q = np.minimum(
-                q, residual_life_quantiles(since, e.scale_s, e.shape, RUL_QUANTILES) / self._use
+        if self._onset_eq is not None:
+            # a machine without a learned episode prior gets the one its degradation prior
+            # implies: a bearing in watch or alarm is never given the unconditional life
+            # prior's answer
+            ep = (
+                (pr.after_onset.scale_s, pr.after_onset.shape)
+                if pr.after_onset is not None
+                else episode_from_degradation(
+                    pr.degradation.mean[0], pr.degradation.mean[1], pr.degradation.failure_log_hi
+                )
             )
+            if ep is not None:
+                since = self._eq_age - self._onset_eq
+                q = np.minimum(
+                    q, residual_life_quantiles(since, ep[0], ep[1], RUL_QUANTILES) / self._use
+                )
         if self._alarm_eq is not None and pr.after_alarm is not None:
             e = pr.after_alarm
             since = self._eq_age - self._alarm_eq
