@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sized
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -28,11 +28,8 @@ def progress(items: Iterable[T], total: int | None = None, desc: str = "") -> It
     desc : str
         Label shown before the bar.
     """
-    if total is None:
-        try:
-            total = len(items)  # type: ignore[arg-type]
-        except TypeError:
-            total = None
+    if total is None and isinstance(items, Sized):
+        total = len(items)
     tty = sys.stderr.isatty()
     t0 = time.monotonic()
     last_decile = -1

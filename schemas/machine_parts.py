@@ -141,13 +141,13 @@ class BearingConfig(StrictModel):
 
     @model_validator(mode="after")
     def _geometry_or_orders(self) -> BearingConfig:
-        geom = (self.n_balls, self.ball_diameter_mm, self.pitch_diameter_mm)
-        has_geom = all(v is not None for v in geom)
-        if any(v is not None for v in geom) and not has_geom:
+        n, d, dp = self.n_balls, self.ball_diameter_mm, self.pitch_diameter_mm
+        has_geom = n is not None and d is not None and dp is not None
+        if (n is not None or d is not None or dp is not None) and not has_geom:
             raise ValueError(
                 "geometry needs all of n_balls, ball_diameter_mm and pitch_diameter_mm"
             )
-        if has_geom and self.pitch_diameter_mm <= self.ball_diameter_mm:  # type: ignore[operator]
+        if d is not None and dp is not None and dp <= d:
             raise ValueError(
                 f"pitch_diameter_mm ({self.pitch_diameter_mm}) must exceed "
                 f"ball_diameter_mm ({self.ball_diameter_mm})"
@@ -167,13 +167,9 @@ class BearingConfig(StrictModel):
 
     def orders(self) -> BearingOrders:
         """Fault orders (multiples of the shaft frequency); explicit orders win over geometry."""
-        if self.n_balls is not None:
-            geo = bearing_orders(
-                self.n_balls,
-                self.ball_diameter_mm * 1e-3,  # type: ignore[operator]
-                self.pitch_diameter_mm * 1e-3,  # type: ignore[operator]
-                math.radians(self.contact_angle_deg),
-            )
+        n, d, dp = self.n_balls, self.ball_diameter_mm, self.pitch_diameter_mm
+        if n is not None and d is not None and dp is not None:
+            geo = bearing_orders(n, d * 1e-3, dp * 1e-3, math.radians(self.contact_angle_deg))
         else:
             geo = BearingOrders(bpfo=math.nan, bpfi=math.nan, bsf=math.nan, ftf=math.nan)
         return BearingOrders(
