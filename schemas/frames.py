@@ -64,7 +64,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas.frame_errors import (
-    FRAME_ERRORS,
+    FRAME_ERRORS as FRAME_ERRORS,  # re-exported: the error tree, for counters
+)
+from schemas.frame_errors import (
     BadChannelCount,
     BadFlags,
     BadHeaderLength,
@@ -91,7 +93,6 @@ __all__ = [
     "FIXED_HEADER_BYTES",
     "FLAG_END_OF_RECORD",
     "FLAG_HAS_RECORD_INDEX",
-    "FRAME_ERRORS",
     "MAGIC",
     "MAX_CHANNELS",
     "MAX_FRAME_BYTES",
@@ -101,25 +102,7 @@ __all__ = [
     "MAX_SAMPLE_RATE_HZ",
     "MAX_UNIT_LEN",
     "VERSION",
-    "BadChannelCount",
-    "BadFlags",
-    "BadHeaderLength",
-    "BadIdentifier",
-    "BadMagic",
-    "BadRecordIndex",
-    "BadRpm",
-    "BadSampleCount",
-    "BadSampleRate",
-    "BadTimestamp",
-    "BadUnit",
     "Frame",
-    "FrameError",
-    "FrameTooLarge",
-    "NonFiniteSamples",
-    "PayloadSizeMismatch",
-    "TruncatedHeader",
-    "UnsupportedDtype",
-    "UnsupportedVersion",
     "decode_frame",
     "encode_frame",
 ]
