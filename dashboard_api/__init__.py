@@ -8,7 +8,9 @@
 ``replies``        what monitors answer, read: errors of an answer, the best of several replies
 ``queries``        what routes ask of monitors (machines, trend pages, whole series)
 ``cache``          a bearing's finished answers, void when its next record arrives
-``models``         response models (pydantic) with OpenAPI examples
+``historian``      the API's historian connection (``Settings.historian_url``), opened lazily
+``models``         response models (pydantic) with OpenAPI examples; the health answer
+                   derives from the records' :class:`schemas.health.BearingHealth`
 ``alarm_models``   response models of the alarms API (the notifiers' journal)
 ``security``       HTTP hardening: body size, origin, security headers, login limits
 ``errors``         the exception tree, mapped to 404 / 422 / 503

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from pydantic_core import to_json
 
 from schemas.evidence import EvidenceData
+from schemas.health import STATE_MEANINGS, BearingHealth, HealthLevels
 from schemas.records import HealthResetReply, MonitorStatus
 
 M = TypeVar("M", bound=BaseModel)
@@ -113,6 +114,19 @@ class ErrorOut(BaseModel):
 
     model_config = _examples({"detail": "unknown machine 'nope'"})
     detail: str
+
+
+def error_responses(
+    described: dict[int, str], plain: dict[int, str] | None = None
+) -> dict[int | str, dict[str, Any]]:
+    """A route's ``responses`` for the OpenAPI document: each status of ``described`` with its
+    description and an :class:`ErrorOut` body, each of ``plain`` (FastAPI's own answers, such
+    as its 422 list) with its description only."""
+    out: dict[int | str, dict[str, Any]] = {
+        code: {"model": ErrorOut, "description": text} for code, text in described.items()
+    }
+    out.update({code: {"description": text} for code, text in (plain or {}).items()})
+    return out
 
 
 class MonitorOut(BaseModel):
@@ -341,9 +355,6 @@ class ComparisonOut(BaseModel):
     rows: list[ComparisonRow]
 
 
-State = Literal["learning", "ok", "watch", "alarm"]
-
-
 class IndicatorHealthOut(BaseModel):
     """One fused indicator: its latest value, its deviation from the baseline and own state."""
 
@@ -353,16 +364,9 @@ class IndicatorHealthOut(BaseModel):
     state: str | None = Field(description="the indicator's own state (information only)")
 
 
-class HealthThresholdsOut(BaseModel):
-    """The machine's ``[health]`` levels the monitors apply to the health index."""
-
-    watch: float = Field(description="health index that raises 'watch'")
-    alarm: float = Field(description="health index that raises 'alarm'")
-    failure_health_index: float = Field(description="health index at end of life (RUL target)")
-    confirm: int = Field(description="windows above a level before the state rises")
-    clear: int = Field(description="windows below hysteresis x the level before it falls")
-    hysteresis: float
-    baseline_windows: int = Field(description="windows that make the baseline")
+class HealthThresholdsOut(HealthLevels):
+    """The machine's ``[health]`` levels the monitors apply to the health index
+    (:class:`schemas.health.HealthLevels`, the section's own fields)."""
 
 
 class IsoZoneOut(BaseModel):
@@ -384,18 +388,29 @@ class DiagnosisOut(BaseModel):
     trigger: str = Field(description="watch, alarm (state changes) or request")
 
 
-class HealthOut(BaseModel):
-    """A bearing's health as its monitor computed it after the latest window."""
+class HealthOut(BearingHealth):
+    """A bearing's health as its monitor computed it after the latest window.
+
+    The health fields are those of the record's :class:`schemas.health.BearingHealth`, as the
+    monitor wrote them; the API adds where it comes from (machine, bearing, time, sensor), the
+    thresholds, the indicators beside their deviations, what the state means, the ISO
+    10816-3 zone and the diagnosis. Without health (no record, or a monitor without the
+    prognostics layer) the state is ``learning`` and ``age_s`` is null.
+    """
 
     model_config = _examples(
         {
             "machine": "paper-spur",
             "bearing": "B1",
             "state": "watch",
+            "confirmed": False,
+            "meaning": STATE_MEANINGS["watch"],
             "note": None,
             "time": "2024-05-01T13:00:00Z",
             "sensor": "acc1",
             "health_index": 3.1,
+            "deviations": {"rms": 2.9, "msb_se": 3.4},
+            "indicator_states": {"rms": "watch", "msb_se": "watch"},
             "thresholds": {
                 "watch": 2.5,
                 "alarm": 5.0,
@@ -427,26 +442,21 @@ class HealthOut(BaseModel):
     )
     machine: str
     bearing: str
-    state: State = Field(description="learning until the baseline is complete, then ok/watch/alarm")
+    age_s: float | None = Field(  # type: ignore[assignment]  # null: no health known
+        default=None, description="age of the bearing at the latest window (s), or null"
+    )
+    confirmed: bool | None = Field(
+        description="whether the state is confirmed: false for watch (an early warning, not "
+        "yet confirmed), true for alarm (confirmed), null for learning and ok"
+    )
+    meaning: str = Field(description="what the state means, in plain words")
     note: str | None = Field(description="why the health is not known, when it is not")
     time: datetime | None = Field(description="start of the latest window")
     sensor: str | None = Field(description="sensor of the latest record")
-    health_index: float | None = Field(description="fused health index (null while learning)")
     thresholds: HealthThresholdsOut
     indicators: list[IndicatorHealthOut]
     latest: dict[str, float | None] = Field(description="latest indicator values")
-    age_s: float | None = Field(description="age of the bearing at the latest window (s)")
-    onset_s: float | None = Field(description="age at the onset of degradation (s), or null")
     onset_time: datetime | None = Field(description="time of the onset (from the age)")
-    rul_s: float | None = Field(description="median remaining useful life (s)")
-    rul_low_s: float | None = Field(description="10 % quantile of the RUL (s)")
-    rul_high_s: float | None = Field(description="90 % quantile of the RUL (s)")
-    rul_source: Literal["prior", "model"] | None = Field(
-        description="prior: the life distribution given the age; model: the degradation model"
-    )
-    sensor_faults: dict[str, str] = Field(description="sensor id to fault (not a bearing fault)")
-    missing_sensors: list[str]
-    baseline_windows: int = Field(description="windows learned into the baseline")
     iso10816: IsoZoneOut | None
     iso10816_note: str | None
     diagnosis: DiagnosisOut | None = Field(

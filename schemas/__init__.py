@@ -9,7 +9,12 @@ This package imports nothing else of the project (a test walks the imports).
 ``machine_parts``    its parts: gear stages, bearings, sensors
 ``machine_settings`` its sections: ``[indicator]``, ``[health]``, ``[retention]``, ``[physics]``
 ``presets/``         ``paper-spur``, ``huddersfield-2stage``, ``cwru-de``, ``femto``, ``ims``
+``health``           a bearing's health: the rule (levels, baseline, index), the answer
+                     after a window with its RUL distribution, what each state means
 ``records``          indicator records, trend replies and monitor status (JSON)
+``evidence``         evidence snapshots: spectra, markers, MSB-SE pairs and diagnosis
+``alarms``           alarms, their journal and commands (between a notifier and the API)
+``iso10816``         ISO 10816-3 evaluation zones of velocity RMS
 ``ids``              the id grammar of machines and parts (sensors, bearings, monitors)
 ``keys``             the Zenoh key expressions
 ``frames``           the binary accelerometer frame format

@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from schemas.health import HealthParams
 from schemas.machine_parts import StrictModel
 
 __all__ = [
@@ -42,33 +43,19 @@ class IndicatorConfig(StrictModel):
     hf_cutoff_hz: float | None = Field(default=None, gt=0)
 
 
-class HealthConfig(StrictModel):
+class HealthConfig(HealthParams):
     """The ``[health]`` section: baseline, health index, states and RUL priors (all optional).
 
     Defaults of the baseline, index and states were chosen on the six FEMTO/PRONOSTIA learning
     runs (README "Bearing health"); the life and degradation defaults are generic assumptions
     for a machine without runs to failure (stated beside each), to be replaced by learned or
     rated values.
+
+    The levels, baseline, index and state fields (``watch`` ... ``smooth``, with the failure
+    level ``failure_health_index``) are those of :class:`schemas.health.HealthParams`, defined
+    there once; this section adds the priors.
     """
 
-    #: Indicators fused into the health index.
-    indicators: list[str] = Field(default_factory=lambda: ["rms", "peak"], min_length=1)
-    #: Windows (without sensor fault) that make the baseline.
-    baseline_windows: int = Field(default=100, ge=5, le=1_000_000)
-    #: If given, the baseline also lasts at least this long (h of run time).
-    baseline_h: float | None = Field(default=None, gt=0)
-    #: Floor of a log indicator's robust scale (natural-log units).
-    min_scale: float = Field(default=0.05, gt=0, le=5)
-    #: Health-index levels of watch and alarm (robust-scale units).
-    watch: float = Field(default=2.0, gt=0)
-    alarm: float = Field(default=4.0, gt=0)
-    #: Consecutive windows above a level before the state rises to it.
-    confirm: int = Field(default=5, ge=1, le=10_000)
-    #: Consecutive windows below hysteresis x the level before the state falls.
-    clear: int = Field(default=30, ge=1, le=100_000)
-    hysteresis: float = Field(default=0.7, gt=0, lt=1)
-    #: Windows in the running median of the health index (1: none).
-    smooth: int = Field(default=1, ge=1, le=1000)
     #: Age of the bearings when monitoring starts (h since installation).
     age_at_start_h: float = Field(default=0.0, ge=0)
     #: Life prior: a rated L10 life (h) with a Weibull shape (ISO 281 uses 1.5), or a Weibull
@@ -84,9 +71,6 @@ class HealthConfig(StrictModel):
     operating_points: list[tuple[float, float]] = Field(default_factory=list)
     #: ISO 281 load-life exponent p: 3 for ball bearings, 10/3 for roller bearings.
     load_life_exponent: float = Field(default=3.0, gt=0, le=10)
-    #: Failure criterion: the health index at end of life. Default 20: the median end-of-life
-    #: level of the FEMTO learning runs (an assumption elsewhere; learn or configure it).
-    failure_health_index: float = Field(default=20.0, gt=0)
     #: Degradation prior: ln HI = a + b tau after onset. Defaults: a at the watch level with
     #: a standard deviation of 0.5; b such that watch -> failure takes about 30 days, with a
     #: standard deviation as large as the mean (a slow industrial wear-out, an assumption).
@@ -125,7 +109,7 @@ class HealthConfig(StrictModel):
 
     @field_validator("indicators")
     @classmethod
-    def _known_indicators(cls, v: list[str]) -> list[str]:
+    def _known_indicators(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         from schemas.records import INDICATOR_NAMES
 
         unknown = [k for k in v if k not in INDICATOR_NAMES]
@@ -179,17 +163,6 @@ class HealthConfig(StrictModel):
         if self.failure_indicator is not None and self.failure_level is not None:
             return self.failure_indicator, self.failure_level
         return None
-
-    @model_validator(mode="after")
-    def _levels(self) -> HealthConfig:
-        if not self.watch < self.alarm:
-            raise ValueError(f"watch ({self.watch}) must be below alarm ({self.alarm})")
-        if not self.alarm < self.failure_health_index:
-            raise ValueError(
-                f"failure_health_index ({self.failure_health_index}) must be above alarm "
-                f"({self.alarm})"
-            )
-        return self
 
 
 class RetentionConfig(StrictModel):

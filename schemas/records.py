@@ -2,14 +2,17 @@
 
 Records are pydantic models; they travel as JSON over Zenoh and are stored as JSON (with a
 JSON Schema) in MCAP. Values are plain floats (numpy scalars are converted at the edge).
+A record's health is a :class:`schemas.health.BearingHealth` (re-exported here, with the
+names of its states and RUL sources).
 """
 
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.health import HEALTH_STATES, RUL_SOURCES, BearingHealth
 
 #: Indicator names every bearing record carries, in display order.
 INDICATOR_NAMES: tuple[str, ...] = (
@@ -61,12 +64,6 @@ class BearingIndicators(BaseModel):
 #: point per bearing and window (not per sensor), ``null`` where the health has no value yet.
 HEALTH_SERIES: tuple[str, ...] = ("health_index", "rul_s", "rul_low_s", "rul_high_s")
 
-#: Health states, from least to most severe (``learning``: baseline incomplete).
-HEALTH_STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
-
-#: Sources of a RUL answer (``BearingHealth.rul_source``), in code order.
-RUL_SOURCES: tuple[str, ...] = ("prior", "model")
-
 #: Coded health series served by the trend queryable besides :data:`HEALTH_SERIES`: one point
 #: per bearing and window whose value is a code, not a quantity. ``state``: the index of the
 #: bearing's state in :data:`HEALTH_STATES` (0 learning, 1 ok, 2 watch, 3 alarm; ``null`` for
@@ -74,38 +71,6 @@ RUL_SOURCES: tuple[str, ...] = ("prior", "model")
 #: :data:`RUL_SOURCES` (0 prior, 1 model; ``null`` without a RUL). Kept apart from
 #: :data:`HEALTH_SERIES`, whose quantities the historian stores as columns.
 HEALTH_CODED_SERIES: tuple[str, ...] = ("state", "rul_source")
-
-
-class BearingHealth(BaseModel):
-    """A bearing's health after one window, as the monitor (and ``clearmon analyze``) computed it.
-
-    Times are the bearing's age: seconds since monitoring (or the last reset) started, plus
-    the configured age at start.
-    """
-
-    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
-
-    state: Literal["learning", "ok", "watch", "alarm"]
-    health_index: float | None = Field(
-        default=None, description="fused health index (units of the baseline's robust scale)"
-    )
-    deviations: dict[str, float] = Field(
-        default_factory=dict, description="each fused indicator's deviation (robust-scale units)"
-    )
-    indicator_states: dict[str, str] = Field(
-        default_factory=dict, description="each fused indicator's own state (information)"
-    )
-    onset_s: float | None = Field(default=None, description="age at onset of the departure (s)")
-    age_s: float = Field(description="age of the bearing at this window (s)")
-    rul_s: float | None = Field(default=None, ge=0, description="median remaining life (s)")
-    rul_low_s: float | None = Field(default=None, ge=0, description="10 % quantile of RUL (s)")
-    rul_high_s: float | None = Field(default=None, ge=0, description="90 % quantile of RUL (s)")
-    rul_source: Literal["prior", "model"] | None = None
-    sensor_faults: dict[str, str] = Field(
-        default_factory=dict, description="sensor id to fault (flatline, clipping, ...)"
-    )
-    missing_sensors: list[str] = Field(default_factory=list)
-    baseline_windows: int = Field(default=0, ge=0, description="windows learned")
 
 
 class IndicatorRecord(BaseModel):
@@ -224,3 +189,21 @@ class HealthResetReply(BaseModel):
     bearing: str
     applied: bool
     message: str = ""
+
+
+__all__ = [
+    "HEALTH_CODED_SERIES",
+    "HEALTH_SERIES",
+    "HEALTH_STATES",
+    "INDICATOR_NAMES",
+    "RESET_REFUSED",
+    "RUL_SOURCES",
+    "BearingHealth",
+    "BearingIndicators",
+    "HealthReset",
+    "HealthResetReply",
+    "IndicatorRecord",
+    "MonitorStatus",
+    "TrendPoint",
+    "TrendReply",
+]

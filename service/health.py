@@ -2,9 +2,10 @@
 audit and evaluate.
 
 :class:`MachineHealth` holds one :class:`~service.prognostics.tracker.BearingTracker` per
-bearing, built from the machine's ``[health]`` section (:func:`health_params`,
-:func:`health_priors`). :meth:`MachineHealth.update` takes one window's indicators from the
-sensors that watch a bearing and returns its :class:`~schemas.records.BearingHealth`; the
+bearing, built from the machine's ``[health]`` section (:func:`health_params`: the section's
+own rule fields; :func:`health_priors`: its priors in seconds). :meth:`MachineHealth.update`
+takes one window's indicators from the sensors that watch a bearing and returns the tracker's
+answer, the :class:`~schemas.health.BearingHealth` that the bearing's records carry; the
 whole state is JSON (:meth:`MachineHealth.header`, written as the ``clearmon.health``
 metadata of :mod:`service.storage.layout`) so that monitors write it at the start of every log
 file and resume from it; :meth:`MachineHealth.replay` recomputes it over logged records.
@@ -20,6 +21,7 @@ import math
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
+from schemas.health import HOUR_S
 from schemas.machine import HealthConfig, MachineConfig
 from schemas.records import BearingHealth, BearingIndicators, IndicatorRecord
 from service.pipeline.join import WindowJoin, logged_groups
@@ -31,30 +33,19 @@ from service.prognostics.params import (
     LifeParams,
     Priors,
 )
-from service.prognostics.tracker import BearingTracker, HealthEstimate
+from service.prognostics.tracker import BearingTracker
 from service.storage.layout import META_HEALTH, META_HEALTH_RESET
 
 #: Version of the health computation written with its state (bump when results change).
 HEALTH_VERSION = "4"
-HOUR_S = 3600.0
 #: Time from watch to failure that the default degradation-rate prior assumes (h).
 DEFAULT_WATCH_TO_FAILURE_H = 720.0
 
 
 def health_params(cfg: HealthConfig) -> HealthParams:
-    """The pure-maths parameters of a ``[health]`` section (hours to seconds)."""
-    return HealthParams(
-        indicators=tuple(cfg.indicators),
-        baseline_windows=cfg.baseline_windows,
-        baseline_s=None if cfg.baseline_h is None else cfg.baseline_h * HOUR_S,
-        min_scale=cfg.min_scale,
-        watch=cfg.watch,
-        alarm=cfg.alarm,
-        confirm=cfg.confirm,
-        clear=cfg.clear,
-        hysteresis=cfg.hysteresis,
-        smooth=cfg.smooth,
-    )
+    """The baseline, index and state rule of a ``[health]`` section: its own fields, as the
+    rule's model (:class:`schemas.health.HealthParams`, which the section derives from)."""
+    return HealthParams.of(cfg)
 
 
 def health_priors(cfg: HealthConfig) -> Priors:
@@ -139,25 +130,6 @@ def _episode(scale_h: float | None, shape: float, source: str) -> LifeParams | N
     return LifeParams(scale_s=scale_h * HOUR_S, shape=shape, source=source)
 
 
-def to_record(e: HealthEstimate) -> BearingHealth:
-    """The record form of a tracker's estimate."""
-    return BearingHealth(
-        state=e.state,  # type: ignore[arg-type]  # one of STATES by construction
-        health_index=e.health_index,
-        deviations=e.deviations,
-        indicator_states=e.indicator_states,
-        onset_s=e.onset_s,
-        age_s=e.age_s,
-        rul_s=e.rul_s,
-        rul_low_s=e.rul_low_s,
-        rul_high_s=e.rul_high_s,
-        rul_source=e.rul_source,  # type: ignore[arg-type]
-        sensor_faults=dict(e.sensor_faults),
-        missing_sensors=list(e.missing_sensors),
-        baseline_windows=e.baseline_windows,
-    )
-
-
 class MachineHealth:
     """Health trackers of every bearing of a machine.
 
@@ -211,7 +183,7 @@ class MachineHealth:
         """
         values = {s: ind.model_dump() for s, ind in indicators.items()}
         self.last_t[bearing] = float(t_s)
-        return to_record(self.trackers[bearing].update(t_s, values, faults, rpm))
+        return self.trackers[bearing].update(t_s, values, faults, rpm)
 
     def reset(self, bearing: str, age_at_start_s: float = 0.0) -> None:
         """Restart a bearing's baseline, state and age (after a repair or replacement)."""
@@ -312,5 +284,4 @@ __all__ = [
     "health_from_metadata",
     "health_params",
     "health_priors",
-    "to_record",
 ]

@@ -316,12 +316,19 @@ class TestHealth:
         assert d["rul_source"] == "model"
         assert d["latest"]["msb_coherence"] == pytest.approx(0.559)
         assert d["baseline_windows"] == 10 and d["sensor_faults"] == {}
+        # alarm is the confirmed state, and the answer says so
+        assert d["confirmed"] is True
+        assert d["meaning"] == "confirmed (the health index has stayed above the alarm level)"
 
     def test_watch_and_ok(self, api: TestClient) -> None:
         b3 = api.get(f"{BASE}/bearings/B3/health").json()
         assert (b3["state"], b3["health_index"], b3["onset_s"]) == ("watch", 3.0, 400.0)
+        # watch is the early warning, not yet confirmed
+        assert b3["confirmed"] is False
+        assert b3["meaning"].startswith("early warning, not yet confirmed")
         b2 = api.get(f"{BASE}/bearings/B2/health").json()
         assert (b2["state"], b2["onset_s"], b2["onset_time"]) == ("ok", None, None)
+        assert (b2["confirmed"], b2["meaning"]) == (None, "no departure from the baseline")
         assert (b2["rul_s"], b2["rul_source"]) == (1e6 - 590.0, "prior")
         # a sensor fault is reported beside the state, not as a bearing alarm
         assert b2["sensor_faults"] == {"acc1": "flatline"}

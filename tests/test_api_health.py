@@ -9,8 +9,10 @@ import pytest
 from conftest_api import T0_NS, fake_health, record
 
 from dashboard_api import build_settings
+from dashboard_api.models import HealthOut
 from dashboard_api.routes.events import StateChanges, state_event_text
 from dashboard_api.routes.health import NO_HEALTH, NO_RECORD, NO_VELOCITY, health_answer
+from schemas.health import RulDistribution
 from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
 from schemas.machine import HealthConfig, load_machine
 from schemas.records import BearingHealth
@@ -44,6 +46,30 @@ class TestHealthAnswer:
         )
         # onset 140 s of age before the window at T0 + 500 s
         assert out.onset_time.timestamp() == pytest.approx(T0_NS / 1e9 + 360.0)
+
+    def test_the_answer_is_the_records_health_with_more(self) -> None:
+        # one type: the API's answer derives from the record's health and carries every
+        # field of it as the monitor wrote it, nothing copied by hand
+        assert issubclass(HealthOut, BearingHealth)
+        rec = record(M, "B1", 50)
+        out = health_answer(M, "B1", rec, CFG, SETTINGS)
+        assert rec.health is not None
+        got = out.model_dump(mode="json", include=set(BearingHealth.model_fields))
+        assert got == rec.health.model_dump(mode="json")
+        assert out.rul == rec.health.rul == RulDistribution(200.0, 100.0, 400.0, "model")
+
+    def test_watch_is_the_early_warning_and_alarm_the_confirmed_state(self) -> None:
+        watch = health_answer(M, "B1", with_health(50, state="watch"), CFG, SETTINGS)
+        assert (watch.state, watch.confirmed) == ("watch", False)
+        assert watch.meaning == (
+            "early warning, not yet confirmed (the health index has stayed above the watch level)"
+        )
+        alarm = health_answer(M, "B1", record(M, "B1", 50), CFG, SETTINGS)
+        assert (alarm.state, alarm.confirmed) == ("alarm", True)
+        assert alarm.meaning == "confirmed (the health index has stayed above the alarm level)"
+        nothing = health_answer(M, "B1", None, CFG, SETTINGS)
+        assert (nothing.confirmed, nothing.age_s, nothing.rul) == (None, None, None)
+        assert nothing.meaning == "learning the baseline: no health answer yet"
 
     def test_thresholds_come_from_the_machine_config(self) -> None:
         cfg = HealthConfig(watch=3.0, alarm=7.0, failure_health_index=30.0, confirm=2)

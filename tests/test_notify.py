@@ -27,6 +27,7 @@ from schemas import keys
 from schemas.alarms import Change, change_id, renotify_id
 from schemas.errors import ConfigError
 from schemas.records import MonitorStatus
+from service.notify.channels import message, payload
 from service.notify.config import load_notify_config, notify_config_from_dict
 from service.notify.detect import Detector
 from service.notify.notifier import Notifier
@@ -212,6 +213,56 @@ def _route(ch: Change) -> list[str]:
     return ["hook", "mail"] if ch.severity != "info" else []
 
 
+class TestMessages:
+    """A health change says which raised state it is: watch the early warning, alarm confirmed."""
+
+    def changes(self) -> list[Change]:
+        det = Detector()
+        out: list[Change] = []
+        for k, state in enumerate(["ok", "ok", "watch", "alarm", "ok"]):
+            out += det.on_record(make_record("m", "B1", k, state, hi=3.0), T0_NS).changes
+        return out
+
+    def test_watch_is_an_early_warning_not_yet_confirmed(self):
+        watch = self.changes()[0]
+        title, body = message(watch)
+        assert title == "[clearmon warning] m/B1: bearing ok -> watch (early warning)"
+        assert body.splitlines()[:2] == [
+            "bearing B1 of machine m is watch (was ok)",
+            "watch: early warning, not yet confirmed (the health index has stayed above the "
+            "watch level)",
+        ]
+        data = payload(watch)
+        assert data["confirmed"] is False
+        assert data["meaning"].startswith("early warning, not yet confirmed")
+
+    def test_alarm_is_confirmed(self):
+        alarm = self.changes()[1]
+        title, body = message(alarm)
+        assert title == "[clearmon critical] m/B1: bearing watch -> alarm (confirmed)"
+        assert body.splitlines()[1] == (
+            "alarm: confirmed (the health index has stayed above the alarm level)"
+        )
+        assert payload(alarm)["confirmed"] is True
+
+    def test_return_to_ok_and_other_kinds_claim_neither(self):
+        ok = self.changes()[2]
+        title, body = message(ok)
+        assert title == "[clearmon critical] m/B1: bearing alarm -> ok"  # the worse of the two
+        assert "confirmed" not in body and "early warning" not in body
+        assert (payload(ok)["confirmed"], payload(ok)["meaning"]) == (
+            None,
+            "no departure from the baseline",
+        )
+        sensor = Detector().on_record(
+            make_record("m", "B1", 1, "ok", faults={"acc1": "flatline"}), T0_NS
+        )
+        assert [ch.kind for ch in sensor.changes] == ["sensor"]
+        for ch in sensor.changes:
+            assert "confirmed" not in payload(ch)
+            assert "confirmed" not in message(ch)[0]
+
+
 class TestStore:
     def test_change_written_once_with_one_row_per_channel(self):
         store = Store(":memory:")
@@ -349,6 +400,7 @@ class TestDeliveries:
                     36000.0,
                 )
                 assert body["time"] == "2024-05-01T00:00:20Z"
+                assert body["confirmed"] is True  # alarm: the confirmed state
                 assert body["links"] == {
                     "health": "/api/machines/rig/bearings/B1/health",
                     "evidence": "/api/machines/rig/bearings/B1/evidence",
@@ -410,6 +462,7 @@ class TestDeliveries:
             assert (sender, rcpt) == ("clearmon@plant.example", ["shift@plant.example"])
             eid = change_id("rig", "B3", "health", T0_NS + 7 * HOP_NS, "alarm")
             assert "Subject: [clearmon critical] rig/B3: bearing new -> alarm" in text
+            assert "alarm: confirmed (the health index has stayed above the alarm level)" in text
             assert f"event id {eid}" in text and "health index 5.25" in text
             assert "remaining useful life 10.0 h (10-90 %: 5.0-20.0 h)" in text
         finally:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from schemas.health import BearingHealth, RulDistribution
 from service.prognostics.baseline import MAD_TO_SIGMA, RobustBaseline
 from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
 from service.prognostics.fusion import health_index, indicator_deviations
@@ -650,8 +651,19 @@ class TestTrackerBaseline:
         assert est[9].rul_s is None and est[10].rul_s is not None
         assert est[10].health_index is not None
 
+    def test_the_answer_is_the_records_health_with_its_rul_distribution(self):
+        tr = one_indicator_tracker(baseline_windows=10)
+        est = [tr.update(i * DT, {"s": {"rms": 1.0 + 0.01 * i}}) for i in range(11)]
+        # one type from the tracker to the records: what the monitor logs is this answer
+        assert all(type(e) is BearingHealth for e in est)
+        assert est[9].rul is None  # learning: no RUL yet
+        r = est[10].rul
+        assert r == RulDistribution(est[10].rul_s, est[10].rul_low_s, est[10].rul_high_s, "prior")
+        want = residual_life_quantiles(est[10].age_s, 1.0e6, 1.5, [0.1, 0.5, 0.9])  # the prior
+        assert (r.low_s, r.median_s, r.high_s) == pytest.approx(tuple(want), rel=1e-12)
+
     def test_baseline_s_extends_learning(self):
-        params = HealthParams(indicators=("rms",), baseline_windows=5, baseline_s=100.0)
+        params = HealthParams(indicators=("rms",), baseline_windows=5, baseline_h=100.0 / 3600)
         tr = BearingTracker(("s",), params, default_priors())
         est = [tr.update(i * DT, {"s": {"rms": 1.0}}) for i in range(13)]
         # done when 5 windows are learned and the age reached 100 s: window 10 (age 100 s)
@@ -688,7 +700,7 @@ class TestTrackerBaseline:
             e = tr.update(i * DT, {"a": {"rms": 1e6}, "b": {"rms": 1.0}}, {"a": "flatline"})
             assert e.state == "ok" and e.health_index == 0.0
         e = tr.update(100 * DT, {"b": {"rms": 1.0}})
-        assert e.missing_sensors == ("a",) and e.health_index == 0.0
+        assert e.missing_sensors == ["a"] and e.health_index == 0.0
 
 
 class TestTrackerRul:

@@ -15,6 +15,7 @@ from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path, Query, Request, Response
+from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
 
 from dashboard_api.alarm_models import (
@@ -29,8 +30,8 @@ from dashboard_api.errors import ApiError, BadParameter, NoAnswer, NotFound
 from dashboard_api.models import (
     AlarmAckIn,
     AlarmShelveIn,
-    ErrorOut,
     body_schema,
+    error_responses,
     json_response,
     parse_body,
 )
@@ -71,10 +72,12 @@ AlarmIdPath = Annotated[str, Path(description="alarm id (32 hex characters)")]
 @router.get(
     "",
     response_model=AlarmListOut,
-    responses={
-        422: {"model": ErrorOut, "description": "a filter of the wrong type or out of range"},
-        502: {"model": ErrorOut, "description": "the notifiers answered only with errors"},
-    },
+    responses=error_responses(
+        {
+            422: "a filter of the wrong type or out of range",
+            502: "the notifiers answered only with errors",
+        }
+    ),
     summary="Alarms: active, acknowledged and cleared, newest raised first",
 )
 async def list_alarms(
@@ -137,9 +140,11 @@ def _ask_alarms(client: MonitorClient, params: dict[str, object]) -> list[AlarmL
 @router.get(
     "/{alarm_id}",
     response_model=AlarmDetailOut,
-    responses={
-        404: {"model": ErrorOut, "description": "unknown alarm (or no notifier answers)"},
-    },
+    responses=error_responses(
+        {
+            404: "unknown alarm (or no notifier answers)",
+        }
+    ),
     summary="One alarm and its journal (who did what, when)",
 )
 async def get_alarm(alarm_id: AlarmIdPath, client: ClientDep) -> Response:
@@ -158,23 +163,28 @@ async def get_alarm(alarm_id: AlarmIdPath, client: ClientDep) -> Response:
     raise NotFound(f"unknown alarm {aid!r}")
 
 
-_COMMAND_ERRORS: dict[int | str, dict[str, Any]] = {
-    401: {"model": ErrorOut, "description": "missing or wrong token"},
-    404: {"model": ErrorOut, "description": "unknown alarm"},
-    409: {"model": ErrorOut, "description": "the alarm is cleared (or already acknowledged)"},
-    422: {"model": ErrorOut, "description": "a bad body"},
-    502: {"model": ErrorOut, "description": "the notifiers answered only with errors"},
-    504: {"model": ErrorOut, "description": "no notifier answered in time"},
-}
+def _command_route(action: str, body: type[BaseModel], summary: str) -> Any:
+    """The POST route of an alarm command (``ack``, ``shelve``): its path, answer, errors and
+    the body it reads after the token check."""
+    return router.post(
+        f"/{{alarm_id}}/{action}",
+        response_model=AlarmCommandOut,
+        responses=error_responses(
+            {
+                401: "missing or wrong token",
+                404: "unknown alarm",
+                409: "the alarm is cleared (or already acknowledged)",
+                422: "a bad body",
+                502: "the notifiers answered only with errors",
+                504: "no notifier answered in time",
+            }
+        ),
+        summary=summary,
+        openapi_extra=body_schema(body),
+    )
 
 
-@router.post(
-    "/{alarm_id}/ack",
-    response_model=AlarmCommandOut,
-    responses=_COMMAND_ERRORS,
-    summary="Acknowledge an alarm: it is not re-notified any more",
-    openapi_extra=body_schema(AlarmAckIn),
-)
+@_command_route("ack", AlarmAckIn, "Acknowledge an alarm: it is not re-notified any more")
 async def post_ack(
     request: Request, alarm_id: AlarmIdPath, client: ClientDep, settings: SettingsDep
 ) -> Response:
@@ -183,21 +193,14 @@ async def post_ack(
     # read after the token check of the router's dependencies (see the health reset)
     body = parse_body(await request.body(), AlarmAckIn)
     cmd = AlarmCommand(
-        alarm_id=_alarm_id(alarm_id),
-        action="ack",
-        by=body.by,
-        comment=body.comment,
+        alarm_id=_alarm_id(alarm_id), action="ack", by=body.by, comment=body.comment,
         requested_ns=time.time_ns(),
-    )
+    )  # fmt: skip
     return await run_in_threadpool(_command, client, settings, cmd)
 
 
-@router.post(
-    "/{alarm_id}/shelve",
-    response_model=AlarmCommandOut,
-    responses=_COMMAND_ERRORS,
-    summary="Shelve an alarm until a time: nothing of it is sent before then",
-    openapi_extra=body_schema(AlarmShelveIn),
+@_command_route(
+    "shelve", AlarmShelveIn, "Shelve an alarm until a time: nothing of it is sent before then"
 )
 async def post_shelve(
     request: Request, alarm_id: AlarmIdPath, client: ClientDep, settings: SettingsDep
@@ -211,13 +214,9 @@ async def post_shelve(
     if until_ns <= now:
         raise BadParameter("until must be in the future")
     cmd = AlarmCommand(
-        alarm_id=_alarm_id(alarm_id),
-        action="shelve",
-        by=body.by,
-        comment=body.comment,
-        until_ns=until_ns,
-        requested_ns=now,
-    )
+        alarm_id=_alarm_id(alarm_id), action="shelve", by=body.by, comment=body.comment,
+        until_ns=until_ns, requested_ns=now,
+    )  # fmt: skip
     return await run_in_threadpool(_command, client, settings, cmd)
 
 

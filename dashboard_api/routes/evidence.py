@@ -12,7 +12,13 @@ from starlette.concurrency import run_in_threadpool
 
 from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import BadParameter, NotFound, Unavailable
-from dashboard_api.models import DiagnosisOut, ErrorOut, EvidenceOut, json_response, ns_to_datetime
+from dashboard_api.models import (
+    DiagnosisOut,
+    EvidenceOut,
+    error_responses,
+    json_response,
+    ns_to_datetime,
+)
 from dashboard_api.queries import machine_view
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, NoEvidence
@@ -66,12 +72,16 @@ def _time_ns(t: datetime) -> int:
 @router.get(
     "/evidence",
     response_model=EvidenceOut,
-    responses={
-        404: {"model": ErrorOut, "description": "unknown machine or bearing, or no snapshot"},
-        422: {"description": "bad parameters"},
-        502: {"model": ErrorOut, "description": "the monitors answered only with errors"},
-        503: {"model": ErrorOut, "description": "no monitor answered the evidence query"},
-    },
+    responses=error_responses(
+        {
+            404: "unknown machine or bearing, or no snapshot",
+            502: "the monitors answered only with errors",
+            503: "no monitor answered the evidence query",
+        },
+        {
+            422: "bad parameters",
+        },
+    ),
     summary="A bearing's evidence: spectra with fault-frequency markers, MSB-SE pairs, diagnosis",
 )
 async def get_evidence(

@@ -20,7 +20,6 @@ from dashboard_api.deps import BearingDep, ClientDep, MachineDep, SettingsDep
 from dashboard_api.errors import Forbidden, NoAnswer, Unavailable
 from dashboard_api.models import (
     DiagnosisOut,
-    ErrorOut,
     HealthOut,
     HealthResetIn,
     HealthResetOut,
@@ -28,6 +27,7 @@ from dashboard_api.models import (
     IndicatorHealthOut,
     IsoZoneOut,
     body_schema,
+    error_responses,
     finite,
     json_response,
     ns_to_datetime,
@@ -37,6 +37,7 @@ from dashboard_api.queries import machine_view, trend_page
 from dashboard_api.routes.evidence import diagnosis_out
 from dashboard_api.settings import Settings
 from dashboard_api.zenoh_client import MonitorClient, MonitorReplyError, ResetRefused
+from schemas.health import CONFIRMED, STATE_MEANINGS
 from schemas.iso10816 import ISO10816_3_LIMITS, iso10816_zone
 from schemas.machine import HealthConfig
 from schemas.records import HealthReset, IndicatorRecord
@@ -73,19 +74,6 @@ def latest_record(client: MonitorClient, machine: str, bearing: str) -> Indicato
     if served is None or (seen is not None and seen.window_start_ns > served.window_start_ns):
         return seen
     return served
-
-
-def thresholds_of(cfg: HealthConfig) -> HealthThresholdsOut:
-    """The levels of a machine's ``[health]`` section."""
-    return HealthThresholdsOut(
-        watch=cfg.watch,
-        alarm=cfg.alarm,
-        failure_health_index=cfg.failure_health_index,
-        confirm=cfg.confirm,
-        clear=cfg.clear,
-        hysteresis=cfg.hysteresis,
-        baseline_windows=cfg.baseline_windows,
-    )
 
 
 def health_answer(
@@ -134,27 +122,20 @@ def health_answer(
         if h.onset_s is not None and rec is not None:
             back = timedelta(seconds=max(h.age_s - h.onset_s, 0.0))
             onset_time = ns_to_datetime(rec.window_start_ns) - back
+    state = h.state if h is not None else "learning"
     return HealthOut(
+        **(dict(h) if h is not None else {"state": state}),
         machine=machine,
         bearing=bearing,
-        state=h.state if h is not None else "learning",
+        confirmed=CONFIRMED.get(state),
+        meaning=STATE_MEANINGS[state],
         note=None if h is not None else (NO_HEALTH if rec is not None else NO_RECORD),
         time=ns_to_datetime(rec.window_start_ns) if rec is not None else None,
         sensor=rec.sensor if rec is not None else None,
-        health_index=finite(h.health_index) if h else None,
-        thresholds=thresholds_of(cfg),
+        thresholds=HealthThresholdsOut.of(cfg),
         indicators=indicators,
         latest=latest,
-        age_s=h.age_s if h else None,
-        onset_s=h.onset_s if h else None,
         onset_time=onset_time,
-        rul_s=h.rul_s if h else None,
-        rul_low_s=h.rul_low_s if h else None,
-        rul_high_s=h.rul_high_s if h else None,
-        rul_source=h.rul_source if h else None,
-        sensor_faults=dict(h.sensor_faults) if h else {},
-        missing_sensors=list(h.missing_sensors) if h else [],
-        baseline_windows=h.baseline_windows if h else 0,
         iso10816=iso,
         iso10816_note=iso_note,
         diagnosis=diagnosis,
@@ -164,10 +145,12 @@ def health_answer(
 @router.get(
     "/health",
     response_model=HealthOut,
-    responses={
-        404: {"model": ErrorOut, "description": "unknown machine or bearing"},
-        503: {"model": ErrorOut, "description": "no monitor serves the bearing"},
-    },
+    responses=error_responses(
+        {
+            404: "unknown machine or bearing",
+            503: "no monitor serves the bearing",
+        }
+    ),
     summary="A bearing's health: state, health index, onset and remaining useful life",
 )
 async def get_health(
@@ -206,13 +189,15 @@ def _health(client: MonitorClient, settings: Settings, machine: str, bearing: st
 @router.post(
     "/health/reset",
     response_model=HealthResetOut,
-    responses={
-        401: {"model": ErrorOut, "description": "missing or wrong token"},
-        403: {"model": ErrorOut, "description": "the monitors do not accept resets"},
-        404: {"model": ErrorOut, "description": "unknown machine or bearing"},
-        502: {"model": ErrorOut, "description": "the monitors answered only with errors"},
-        504: {"model": ErrorOut, "description": "no monitor answered in time"},
-    },
+    responses=error_responses(
+        {
+            401: "missing or wrong token",
+            403: "the monitors do not accept resets",
+            404: "unknown machine or bearing",
+            502: "the monitors answered only with errors",
+            504: "no monitor answered in time",
+        }
+    ),
     summary="Restart a bearing's health (baseline, state and age), e.g. after a replacement",
     openapi_extra=body_schema(HealthResetIn),
 )

@@ -30,6 +30,7 @@ from typing import Any, Protocol
 import httpx
 
 from schemas.alarms import Change
+from schemas.health import CONFIRMED, STATE_LABELS, STATE_MEANINGS
 
 log = logging.getLogger(__name__)
 
@@ -84,19 +85,28 @@ def links(change: Change) -> dict[str, str]:
 
 
 def payload(change: Change) -> dict[str, Any]:
-    """The JSON of a webhook delivery: the change, its times in ISO 8601, and links."""
+    """The JSON of a webhook delivery: the change, its times in ISO 8601, and links; a health
+    change also says whether its state is confirmed (``confirmed``: false for watch, the early
+    warning, true for alarm, null for ok) and what it means in plain words (``meaning``)."""
     data = change.model_dump(mode="json")
     data["type"] = "clearmon.reminder" if change.renotify else "clearmon.change"
     data["time"] = _iso(change.basis_ns)
     data["detected"] = _iso(change.detected_ns)
     if change.subject_kind == "bearing":
         data["bearing"] = change.subject
+    if change.kind == "health":
+        data["confirmed"] = CONFIRMED.get(change.state)
+        data["meaning"] = STATE_MEANINGS.get(change.state, "")
     data["links"] = links(change)
     return data
 
 
 def message(change: Change) -> tuple[str, str]:
-    """Title and body of a notification (Apprise channels)."""
+    """Title and body of a notification (Apprise channels).
+
+    A health change to watch or alarm says which it is, in its title (``early warning`` or
+    ``confirmed``) and in its body (:data:`schemas.health.STATE_MEANINGS`).
+    """
     what = {
         "health": "bearing",
         "sensor": "sensor",
@@ -104,15 +114,19 @@ def message(change: Change) -> tuple[str, str]:
         "storage": "storage of monitor",
     }[change.kind]
     head = "reminder: " if change.renotify else ""
+    health = change.kind == "health" and change.state in STATE_LABELS
     title = (
         f"[clearmon {change.severity}] {head}{change.machine}/{change.subject}: "
         f"{what} {change.previous or 'new'} -> {change.state}"
+        + (f" ({STATE_LABELS[change.state]})" if health else "")
     )
     lines = [
         f"{what} {change.subject} of machine {change.machine} is {change.state}"
         + (f" (was {change.previous})" if change.previous else ""),
-        f"at {_iso(change.basis_ns)}",
     ]
+    if health:
+        lines.append(f"{change.state}: {STATE_MEANINGS[change.state]}")
+    lines.append(f"at {_iso(change.basis_ns)}")
     if change.health_index is not None:
         lines.append(f"health index {change.health_index:.2f}")
     if change.rul_s is not None:

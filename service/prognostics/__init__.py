@@ -1,12 +1,14 @@
 """Prognostics: from indicator values to a bearing's health, onset and remaining useful life.
 
-Pure maths (numpy, scipy, stdlib): no IO, no transport, no project imports outside this
-package. The service layer (:mod:`service.health`) builds the parameters from a machine's
-``[health]`` section and feeds the trackers window by window.
+Pure maths (numpy, scipy, stdlib): no IO, no transport, and of the project outside this
+package only the health types of :mod:`schemas.health` (the rule :class:`HealthParams`, which
+a machine's ``[health]`` section is, and the answer :class:`BearingHealth`, which the tracker
+returns). The service layer (:mod:`service.health`) builds the priors from the section and
+feeds the trackers window by window.
 
 | module | what it holds |
 |---|---|
-| ``params`` | frozen parameter and prior dataclasses (SI units: seconds) |
+| ``params`` | frozen prior dataclasses (SI units: seconds); names the rule ``HealthParams`` |
 | ``baseline`` | robust learned baseline (median and MAD of log indicators) |
 | ``fusion`` | per-indicator deviations and the fused health index |
 | ``states`` | the ok / watch / alarm state machine (confirmation, hysteresis) |

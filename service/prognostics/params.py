@@ -1,7 +1,9 @@
 """Parameters and priors of the health layer, as frozen dataclasses in SI units (seconds).
 
 The service layer converts a machine's ``[health]`` section (hours and counts, as engineers
-write them) into these once; everything in :mod:`service.prognostics` trusts them.
+write them) into the priors once; everything in :mod:`service.prognostics` trusts them. The
+rule of the baseline, index and states is :class:`schemas.health.HealthParams` (the section's
+own fields, read as they are; its ``baseline_s`` gives seconds).
 """
 
 from __future__ import annotations
@@ -9,47 +11,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-
-@dataclass(frozen=True)
-class HealthParams:
-    """How deviations are learned, fused and turned into states.
-
-    The defaults are those of the machine's ``[health]`` section
-    (:class:`schemas.machine.HealthConfig`; a test keeps the two equal).
-
-    Attributes
-    ----------
-    indicators : tuple of str
-        Indicators fused into the health index (names of the indicator records).
-    baseline_windows : int
-        Windows (without sensor fault) that make the baseline.
-    baseline_s : float or None
-        If given, the baseline also lasts at least this long (s of run time).
-    min_scale : float
-        Floor of the robust scale of a log indicator (natural-log units), so that an
-        indicator that hardly moves during learning does not give huge deviations.
-    watch, alarm : float
-        Health-index levels (units of the baseline's robust scale) of the two states.
-    confirm : int
-        Consecutive windows above a level before the state rises to it.
-    clear : int
-        Consecutive windows below ``hysteresis`` x the level before the state falls.
-    hysteresis : float
-        Fraction (0..1) of a level below which a state may clear.
-    smooth : int
-        Windows in the running median of the health index that drives the states (1: none).
-    """
-
-    indicators: tuple[str, ...] = ("rms", "peak")
-    baseline_windows: int = 100
-    baseline_s: float | None = None
-    min_scale: float = 0.05
-    watch: float = 2.0
-    alarm: float = 4.0
-    confirm: int = 5
-    clear: int = 30
-    hysteresis: float = 0.7
-    smooth: int = 1
+# The baseline, index and state rule is one model shared with the ``[health]`` section and the
+# API; it is named here too, beside the priors, for the modules of this package.
+from schemas.health import HealthParams as HealthParams
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,10 @@ chatter.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 #: Names of the levels.
-LEVELS: tuple[str, ...] = ("ok", "watch", "alarm")
+LEVELS: tuple[Literal["ok", "watch", "alarm"], ...] = ("ok", "watch", "alarm")
 
 
 @dataclass(frozen=True)

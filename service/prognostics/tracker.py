@@ -1,7 +1,8 @@
 """Streaming health of one bearing: learned baseline, health index, state, onset and RUL.
 
 :class:`BearingTracker` takes, window by window, the indicator values of every sensor that
-watches the bearing (and each sensor's fault flag) and answers with a :class:`HealthEstimate`.
+watches the bearing (and each sensor's fault flag) and answers with a
+:class:`schemas.health.BearingHealth`, the health answer that records carry and the API shows.
 It is causal (an answer uses only the windows given so far) and its whole state is a JSON-able
 dict (:meth:`BearingTracker.state_dict`), so a monitor can write it into its logs and resume,
 and an audit can replay it bit for bit.
@@ -17,11 +18,11 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from schemas.health import BearingHealth, HealthParams, RulDistribution, RulSource
 from service.prognostics.baseline import RobustBaseline
 from service.prognostics.degradation import ExponentialModel, time_to_threshold_quantiles
 from service.prognostics.fusion import health_index, indicator_deviations
@@ -30,7 +31,7 @@ from service.prognostics.life import (
     life_use_factor,
     residual_life_quantiles,
 )
-from service.prognostics.params import HealthParams, Priors
+from service.prognostics.params import Priors
 from service.prognostics.states import LEVELS, AlarmState, step
 
 #: Probabilities of the RUL band and its median.
@@ -41,52 +42,6 @@ MIN_SENSOR_WINDOWS = 5
 HI_FLOOR = 1e-3
 #: Windows since onset before the indicator failure model's answer counts.
 FAILURE_MODEL_MIN_WINDOWS = 10
-
-
-@dataclass(frozen=True)
-class HealthEstimate:
-    """One bearing's health after one window.
-
-    Attributes
-    ----------
-    state : str
-        ``learning``, ``ok``, ``watch`` or ``alarm``.
-    health_index : float or None
-        Fused health index (units of the baseline's robust scale); None while learning or when
-        no sensor gave a healthy window.
-    deviations : dict
-        Each fused indicator's signed deviation (robust-scale units).
-    indicator_states : dict
-        Each fused indicator's own state (information; the bearing's state follows the index).
-    onset_s : float or None
-        Age at the start of the current departure from baseline (s), None while ok.
-    age_s : float
-        Age now (s).
-    rul_s, rul_low_s, rul_high_s : float or None
-        Median remaining useful life and its 10-90 % band (s); None while learning.
-    rul_source : str or None
-        ``prior`` (life distribution given the age) or ``model`` (degradation model).
-    sensor_faults : dict
-        Sensor id to fault for the sensors whose window was flagged.
-    missing_sensors : tuple of str
-        Sensors expected but absent from this window.
-    baseline_windows : int
-        Windows learned (the baseline's progress).
-    """
-
-    state: str
-    health_index: float | None
-    deviations: dict[str, float]
-    indicator_states: dict[str, str]
-    onset_s: float | None
-    age_s: float
-    rul_s: float | None
-    rul_low_s: float | None
-    rul_high_s: float | None
-    rul_source: str | None
-    sensor_faults: dict[str, str] = field(default_factory=dict)
-    missing_sensors: tuple[str, ...] = ()
-    baseline_windows: int = 0
 
 
 class BearingTracker:
@@ -203,7 +158,7 @@ class BearingTracker:
         values: Mapping[str, Mapping[str, float | None]],
         faults: Mapping[str, str | None] | None = None,
         rpm: float | None = None,
-    ) -> HealthEstimate:
+    ) -> BearingHealth:
         """Take one window and answer the bearing's health.
 
         Parameters
@@ -220,7 +175,8 @@ class BearingTracker:
 
         Returns
         -------
-        HealthEstimate
+        BearingHealth
+            The state, index, deviations, onset, age and RUL distribution after this window.
         """
         p = self.params
         faults = faults or {}
@@ -232,7 +188,7 @@ class BearingTracker:
         self._eq_age += (age - self._last_age) * self._use
         self._last_age = age
         flagged = {s: f for s, f in faults.items() if f}
-        missing = tuple(s for s in self.sensors if s not in values)
+        missing = [s for s in self.sensors if s not in values]
         healthy: dict[str, np.ndarray] = {}
         for s in self.sensors:
             if s in values and s not in flagged:
@@ -253,10 +209,13 @@ class BearingTracker:
                     if b.count >= MIN_SENSOR_WINDOWS:
                         b.freeze()
                 self._learning = False
-            return HealthEstimate(
-                "learning", None, {}, {}, None, age, None, None, None, None,
-                flagged, missing, self._learned,
-            )  # fmt: skip
+            return BearingHealth(
+                state="learning",
+                age_s=age,
+                sensor_faults=flagged,
+                missing_sensors=missing,
+                baseline_windows=self._learned,
+            )
         z = {
             s: self._baselines[s].deviation(v)
             for s, v in healthy.items()
@@ -269,14 +228,21 @@ class BearingTracker:
             hs = float(np.median(np.asarray(self._recent)))
             self._advance(age, hs, devs, self._failure_distance(values, healthy))
         state = LEVELS[self._alarm.level]
-        ind_states = {
+        ind_states: dict[str, str] = {
             k: LEVELS[a.level] for k, a in zip(p.indicators, self._ind_alarm, strict=True)
         }
-        low, med, high, source = self._rul(age)
-        return HealthEstimate(
-            state, hi, devs, ind_states, self._onset, age, med, low, high, source,
-            flagged, missing, self._learned,
-        )  # fmt: skip
+        return BearingHealth(
+            state=state,
+            health_index=hi,
+            deviations=devs,
+            indicator_states=ind_states,
+            onset_s=self._onset,
+            age_s=age,
+            **self._rul(age).fields(),
+            sensor_faults=flagged,
+            missing_sensors=missing,
+            baseline_windows=self._learned,
+        )
 
     def _failure_distance(
         self, values: Mapping[str, Mapping[str, float | None]], healthy: Mapping[str, Any]
@@ -342,8 +308,8 @@ class BearingTracker:
         for i, k in enumerate(p.indicators):
             self._ind_alarm[i] = step(self._ind_alarm[i], max(devs.get(k, 0.0), 0.0), **kw)
 
-    def _rul(self, age: float) -> tuple[float, float, float, str]:
-        """RUL quantiles: the earliest of what the life prior gives this age, what the
+    def _rul(self, age: float) -> RulDistribution:
+        """The RUL distribution: the earliest of what the life prior gives this age, what the
         episode priors give the time since onset (and since the alarm), the degradation
         model, and (with a configured indicator failure level, after
         ``FAILURE_MODEL_MIN_WINDOWS`` windows of the episode) the indicator's own model.
@@ -355,7 +321,7 @@ class BearingTracker:
             residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
             / self._use
         )
-        source = "prior"
+        source: RulSource = "prior"
         # the episode priors in equivalent time too: the time from onset (or alarm) to the
         # end of life is fatigue damage like the life, and runs faster at a heavier duty
         if self._onset_eq is not None:
@@ -399,4 +365,4 @@ class BearingTracker:
             if np.isfinite(m[1]) and m[1] < q[1]:
                 q = np.minimum(q, m)
                 source = "model"
-        return float(q[0]), float(q[1]), float(q[2]), source
+        return RulDistribution(float(q[1]), float(q[0]), float(q[2]), source)
