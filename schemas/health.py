@@ -30,10 +30,10 @@ HealthState = Literal["learning", "ok", "watch", "alarm"]
 RulSource = Literal["prior", "model"]
 
 #: Health states, from least to most severe (``learning``: baseline incomplete).
-HEALTH_STATES: tuple[HealthState, ...] = ("learning", "ok", "watch", "alarm")
+HEALTH_STATES: tuple[str, ...] = ("learning", "ok", "watch", "alarm")
 
 #: Sources of a RUL answer (``BearingHealth.rul_source``), in code order.
-RUL_SOURCES: tuple[RulSource, ...] = ("prior", "model")
+RUL_SOURCES: tuple[str, ...] = ("prior", "model")
 
 #: Whether a state is a confirmed one: ``watch`` is the early heads-up (False), ``alarm`` the
 #: confirmed state (True); ``learning`` and ``ok`` are neither (absent).
