@@ -83,16 +83,20 @@ def evidence_record(
     """
     samples = np.asarray(x)
     snap = window_evidence(machine, sensor, bearing, samples, fs_hz, rpm)
-    return EvidenceRecord(
-        machine=machine.machine,
-        bearing=bearing,
-        sensor=sensor,
-        monitor=monitor,
-        window_start_ns=int(window_start_ns),
-        window_s=samples.shape[0] / fs_hz,
-        rpm=float(rpm),
-        trigger=trigger,  # type: ignore[arg-type]
-        state=state,
-        computed_ns=time.time_ns() if computed_ns is None else int(computed_ns),
-        evidence=snapshot_data(snap),  # type: ignore[arg-type]
+    # validated from plain values: the trigger is checked against its literals and the
+    # snapshot's JSON becomes EvidenceData, as when the record is read back
+    return EvidenceRecord.model_validate(
+        {
+            "machine": machine.machine,
+            "bearing": bearing,
+            "sensor": sensor,
+            "monitor": monitor,
+            "window_start_ns": int(window_start_ns),
+            "window_s": samples.shape[0] / fs_hz,
+            "rpm": float(rpm),
+            "trigger": trigger,
+            "state": state,
+            "computed_ns": time.time_ns() if computed_ns is None else int(computed_ns),
+            "evidence": snapshot_data(snap),
+        }
     )
