@@ -86,6 +86,10 @@ class HealthConfig(HealthParams):
     onset_life_shape: float = Field(default=1.5, gt=0, le=20)
     alarm_life_scale_h: float | None = Field(default=None, gt=0)
     alarm_life_shape: float = Field(default=1.5, gt=0, le=20)
+    #: Factor on the RUL band's distances from its median (learned: ``clearmon evaluate
+    #: --fit-priors``, so that the actual RUL falls inside the 10-90 % band of 80 % of the
+    #: leave-one-out estimates; 1: the band as the answers give it).
+    rul_band_scale: float = Field(default=1.0, gt=0, le=100)
     #: Scatter of ln HI about the model (natural-log units).
     model_noise_sd: float = Field(default=0.3, gt=0)
     #: Failure criterion on an indicator, configured (both keys, or an ISO zone): the level

@@ -308,9 +308,9 @@ class TestEvaluateFemto:
         assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
         # measured (docs/health.md, "The high band in the pipeline"): 0.047 with hf_energy's
         # states (0.163 with rms, peak: their alarms come near the end, where the episode
-        # priors are sharp), the actual RUL inside the 10-90 % band in 42 of the 90 (47 %)
+        # priors are sharp), the actual RUL inside the calibrated band in 61 of 90 (68 %)
         assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
-        assert rul["band_coverage"] == pytest.approx(42 / 90)
+        assert rul["band_coverage"] == pytest.approx(61 / 90)  # 42 / 90 before calibration
         assert sum(x["rul_source"] == "model" for x in ch) == 11
         assert rul["mean_score_challenge_fractions"] == pytest.approx(
             np.mean([x["score"] for x in ch])

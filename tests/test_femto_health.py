@@ -81,8 +81,12 @@ def test_leave_one_out_rul_figures(report):
     ch = [x for x in rul["estimates"] if x["challenge"]]
     assert len(ch) == 66 and len(rul["estimates"]) == 90
     assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
-    assert rul["band_coverage"] == pytest.approx(42 / 90)  # 0.467
-    assert sum(x["in_band"] for x in ch) == 30  # 45 % of the challenge's fractions
+    # the band calibrated by nested leave one out (each fold's factor from the other five
+    # runs' own leave one out): 42 -> 61 of 90 (47 -> 68 %), 30 -> 45 of 66
+    assert rul["band_coverage"] == pytest.approx(61 / 90)
+    assert sum(x["in_band"] for x in ch) == 45
+    scales = [round(rul["band_scale"][n], 3) for n in RUNS]
+    assert scales == [1.071, 1.4, 1.371, 1.301, 4.234, 1.139]
     assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 36  # late: 55 %
     assert sum(x["rul_source"] == "model" for x in ch) == 11
     by = rul["mean_score_by_condition"]

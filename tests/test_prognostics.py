@@ -940,3 +940,50 @@ class TestAlarmRulIsNeverTheUnconditionalPrior:
         assert e.state == "ok" and e.onset_s is None
         want = residual_life_quantiles(e.age_s, priors.life.scale_s, priors.life.shape, [0.5])
         assert e.rul_s == pytest.approx(want[0], rel=1e-12)
+
+
+class TestBandScale:
+    """The RUL band's calibration: the smallest factor on the band's distances from its median
+    that holds the target share of actual RULs, and the tracker applying it."""
+
+    def test_factor_by_hand(self):
+        from service.prognostics.fit import fit_band_scale
+
+        # needs: 0.5 (above, half a width), 0.5 (below), 3 (above), 0 (on the median)
+        est = [(1, 2, 3, 2.5), (1, 2, 3, 1.5), (1, 2, 3, 5.0), (1, 2, 3, 2.0)]
+        assert fit_band_scale(est, target=0.5) == 0.5
+        assert fit_band_scale(est, target=0.75) == 0.5
+        assert fit_band_scale(est, target=0.8) == 3.0
+        # below the median the band's end stops at 0: median / (median - low) holds any actual
+        assert fit_band_scale([(1.0, 2.0, 3.0, 0.0)], target=0.5) == 2.0
+        assert fit_band_scale([], target=0.8) == 1.0
+
+    def test_bands_without_width_are_left_out(self):
+        from service.prognostics.fit import MAX_BAND_SCALE, fit_band_scale
+
+        est = [(0.0, 0.0, 0.0, 600.0)] * 5 + [(1, 2, 3, 4.0)]  # five at 0 s, one needing 2
+        assert fit_band_scale(est, target=0.8) == 2.0
+        assert fit_band_scale([(1.0, 2.0, 2.001, 10.0)], target=0.8) == 1.0  # needs 8000
+        assert MAX_BAND_SCALE == 100.0
+        with pytest.raises(ValueError, match="target"):
+            fit_band_scale(est, target=1.0)
+
+    def test_tracker_scales_the_band_about_its_median(self):
+        import dataclasses
+
+        base = default_priors()
+        a = one_indicator_tracker(priors=base)
+        b = one_indicator_tracker(priors=dataclasses.replace(base, rul_band_scale=1.2))
+        for i in range(12):
+            ea = a.update(i * DT, {"s": {"rms": 1.0}})
+            eb = b.update(i * DT, {"s": {"rms": 1.0}})
+        assert ea.state == "ok" and eb.rul_s == ea.rul_s
+        assert eb.rul_high_s - eb.rul_s == pytest.approx(1.2 * (ea.rul_high_s - ea.rul_s))
+        assert eb.rul_s - eb.rul_low_s == pytest.approx(1.2 * (ea.rul_s - ea.rul_low_s))
+        wide = one_indicator_tracker(priors=dataclasses.replace(base, rul_band_scale=50.0))
+        for i in range(12):
+            ew = wide.update(i * DT, {"s": {"rms": 1.0}})
+        assert ew.rul_low_s == 0.0  # the band's lower end stops at 0
+        # the priors' round trip keeps the factor (the monitor's logs, the audit)
+        p = dataclasses.replace(base, rul_band_scale=1.5)
+        assert Priors.from_dict(json.loads(json.dumps(p.to_dict()))).rul_band_scale == 1.5

@@ -21,6 +21,7 @@ the scores by condition.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -30,7 +31,7 @@ from schemas.machine import MachineConfig
 from service.dsp.trend import PAPER_INSTANTS, monotonicity, prognosability, trendability
 from service.evaluation.runs import RunData, health_of, history
 from service.health import health_priors
-from service.prognostics.fit import RunHistory, fit_priors
+from service.prognostics.fit import RunHistory, fit_band_scale, fit_priors
 from service.prognostics.metrics import (
     alarm_lead,
     nuisance_episodes,
@@ -168,40 +169,66 @@ def fold_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -
     }
 
 
+def _run_estimates(
+    r: RunData, machine: MachineConfig, b: str, priors: Priors, fractions: Sequence[float]
+) -> list[dict[str, Any]]:
+    """The run's RUL estimates at each fraction of its life, with ``priors``."""
+    h = [w[b] for w in health_of(r, machine, priors)]
+    age = np.array([w["age_s"] for w in h])
+    life = float(age[-1])
+    rows = []
+    for f in fractions:
+        i = round(f * (len(h) - 1))
+        e = h[i]
+        actual = life - float(age[i])
+        if not actual > 0 or e["rul_s"] is None:
+            continue
+        er = percent_error(actual, e["rul_s"])
+        rows.append(
+            {
+                "run": r.name,
+                "condition": r.condition,
+                "fraction": f,
+                "challenge": f in CHALLENGE_FRACTIONS,
+                "actual_rul_s": actual,
+                "rul_s": e["rul_s"],
+                "rul_low_s": e["rul_low_s"],
+                "rul_high_s": e["rul_high_s"],
+                "rul_source": e["rul_source"],
+                "state": e["state"],
+                "percent_error": er,
+                "score": phm2012_score(er),
+                "in_band": bool(e["rul_low_s"] <= actual <= e["rul_high_s"]),
+            }
+        )
+    return rows
+
+
+def band_scale(
+    runs: Sequence[RunData], machine: MachineConfig, bearing: str, fractions: Sequence[float]
+) -> float:
+    """The RUL band's calibration on ``runs``: :func:`~service.prognostics.fit.fit_band_scale`
+    of their leave-one-out estimates at ``fractions`` (each run's with priors fitted on the
+    others), so that 80 % of them hold their actual RUL."""
+    folds = fold_priors(runs, machine, bearing)
+    rows = [x for r in runs for x in _run_estimates(r, machine, bearing, folds[r.name], fractions)]
+    return fit_band_scale(
+        [(x["rul_low_s"], x["rul_s"], x["rul_high_s"], x["actual_rul_s"]) for x in rows]
+    )
+
+
 def _leave_one_out(
     runs: Sequence[RunData], machine: MachineConfig, b: str, fractions: Sequence[float]
 ) -> dict[str, Any]:
     folds = fold_priors(runs, machine, b)
     rows = []
+    scales: dict[str, float] = {}
     for r in runs:
-        priors = folds[r.name]
-        h = [w[b] for w in health_of(r, machine, priors)]
-        age = np.array([w["age_s"] for w in h])
-        life = float(age[-1])
-        for f in fractions:
-            i = round(f * (len(h) - 1))
-            e = h[i]
-            actual = life - float(age[i])
-            if not actual > 0 or e["rul_s"] is None:
-                continue
-            er = percent_error(actual, e["rul_s"])
-            rows.append(
-                {
-                    "run": r.name,
-                    "condition": r.condition,
-                    "fraction": f,
-                    "challenge": f in CHALLENGE_FRACTIONS,
-                    "actual_rul_s": actual,
-                    "rul_s": e["rul_s"],
-                    "rul_low_s": e["rul_low_s"],
-                    "rul_high_s": e["rul_high_s"],
-                    "rul_source": e["rul_source"],
-                    "state": e["state"],
-                    "percent_error": er,
-                    "score": phm2012_score(er),
-                    "in_band": bool(e["rul_low_s"] <= actual <= e["rul_high_s"]),
-                }
-            )
+        others = [o for o in runs if o.name != r.name]
+        # nested: the band's calibration comes from the other runs' own leave one out
+        scales[r.name] = band_scale(others, machine, b, fractions) if len(others) >= 3 else 1.0
+        priors = dataclasses.replace(folds[r.name], rul_band_scale=scales[r.name])
+        rows += _run_estimates(r, machine, b, priors, fractions)
     ch = [x["score"] for x in rows if x["challenge"]]
     by_cond: dict[str, float] = {}
     for c in sorted({x["condition"] for x in rows}, key=str):
@@ -214,14 +241,24 @@ def _leave_one_out(
         "mean_score_challenge_fractions": float(np.mean(ch)) if ch else None,
         "mean_score_by_condition": by_cond,
         "band_coverage": float(np.mean([x["in_band"] for x in rows])) if rows else None,
+        "band_scale": scales,
         "estimates": rows,
     }
 
 
-def fit_machine_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> Priors:
+def fit_machine_priors(
+    runs: Sequence[RunData],
+    machine: MachineConfig,
+    bearing: str,
+    fractions: Sequence[float] = CHALLENGE_FRACTIONS + EXTRA_FRACTIONS,
+) -> Priors:
     """Priors from all the runs (to freeze into a machine's ``[health]`` section); lives in
-    equivalent time at the machine's first operating point, if it has any."""
-    return _fit([history(r, bearing, machine=machine) for r in runs], machine, None)
+    equivalent time at the machine's first operating point, if it has any; the RUL band's
+    calibration from the runs' leave-one-out estimates at ``fractions`` (three runs or
+    more; else 1)."""
+    priors = _fit([history(r, bearing, machine=machine) for r in runs], machine, None)
+    c = band_scale(runs, machine, bearing, fractions) if len(runs) >= 3 else 1.0
+    return dataclasses.replace(priors, rul_band_scale=c)
 
 
 def score_truncated(
@@ -324,6 +361,7 @@ def priors_toml(priors: Priors) -> str:
             if priors.after_alarm is not None
             else []
         ),
+        f"rul_band_scale = {priors.rul_band_scale:.6g}",
         f'priors_source = "{d.source}"',
     ]
     return "\n".join(lines) + "\n"

@@ -196,3 +196,65 @@ def _episode_life(durations: list[float | None], src: str) -> LifeParams | None:
         return None
     scale, shape = fit_weibull(d)
     return LifeParams(scale_s=scale, shape=shape, source=src)
+
+
+#: Share of estimates whose actual RUL the calibrated 10-90 % band should hold.
+BAND_TARGET = 0.8
+#: Largest factor on a band (estimates that would need more are left out of the fit).
+MAX_BAND_SCALE = 100.0
+
+
+def fit_band_scale(
+    estimates: Sequence[tuple[float, float, float, float]], target: float = BAND_TARGET
+) -> float:
+    """The factor on a RUL band's distances from its median that makes ``target`` of the
+    estimates hold their actual RUL (the smallest such factor).
+
+    A band ``(low, median, high)`` scaled by ``c`` is ``[max(median - c (median - low), 0),
+    median + c (high - median)]``; the estimate needs ``c >= (actual - median) / (high -
+    median)`` above the median, ``c >= (median - actual) / (median - low)`` below it (0 on it).
+    An estimate that would need more than :data:`MAX_BAND_SCALE` (a band with almost no width
+    on the side of its actual RUL) is left out; ``target`` applies to the others.
+
+    Parameters
+    ----------
+    estimates : sequence of (low, median, high, actual)
+        RUL band, median and actual remaining life of each estimate (s).
+    target : float
+        Share of the estimates the band should hold, in (0, 1).
+
+    Returns
+    -------
+    float
+        The factor, in [1e-3, MAX_BAND_SCALE]; 1 when no estimate counts.
+
+    Examples
+    --------
+    Two of three estimates inside their band as computed, the third 3 band-widths out:
+
+    >>> fit_band_scale([(1, 2, 3, 2.5), (1, 2, 3, 1.5), (1, 2, 3, 5.0)], target=0.6)
+    0.5
+    >>> fit_band_scale([(1, 2, 3, 2.5), (1, 2, 3, 1.5), (1, 2, 3, 5.0)], target=0.9)
+    3.0
+    """
+    if not 0.0 < target < 1.0:
+        raise ValueError(f"target must be in (0, 1), got {target}")
+    need = []
+    for low, med, high, actual in estimates:
+        if actual >= med:
+            d, w = actual - med, high - med
+        else:
+            # the band's lower end stops at 0: c = median / (median - low) holds every actual
+            d, w = med - max(actual, 0.0), med - low
+        if d <= 0:
+            need.append(0.0)
+        elif w > 0 and d / w <= MAX_BAND_SCALE:
+            need.append(d / w)
+        # else: a band (nearly) without width on that side, e.g. the model at or past its
+        # failure level answering 0 within seconds: a factor that held it would make every
+        # other band meaningless, so it is left out of the fit (and counts as a miss)
+    if not need:
+        return 1.0
+    k = int(np.ceil(target * len(need))) - 1
+    c = float(np.sort(np.asarray(need))[k])
+    return float(min(max(c, 1e-3), MAX_BAND_SCALE))

@@ -108,6 +108,9 @@ class Priors:
     after_alarm: LifeParams | None = None
     #: A configured failure criterion on an indicator, if any.
     indicator_failure: IndicatorFailure | None = None
+    #: Factor on the distances from the median to the 10 % and 90 % quantiles of the RUL
+    #: (the band's calibration, learned by leave one out; 1: the band as computed).
+    rul_band_scale: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able form (for MCAP metadata and the audit)."""
@@ -129,6 +132,7 @@ class Priors:
             extra=dict(d.get("extra", {})),
             after_onset=None if d.get("after_onset") is None else LifeParams(**d["after_onset"]),
             after_alarm=None if d.get("after_alarm") is None else LifeParams(**d["after_alarm"]),
+            rul_band_scale=float(d.get("rul_band_scale", 1.0)),
             indicator_failure=None
             if fail is None
             else IndicatorFailure(

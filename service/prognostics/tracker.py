@@ -365,4 +365,9 @@ class BearingTracker:
             if np.isfinite(m[1]) and m[1] < q[1]:
                 q = np.minimum(q, m)
                 source = "model"
-        return RulDistribution(float(q[1]), float(q[0]), float(q[2]), source)
+        c = pr.rul_band_scale
+        if c == 1.0:
+            return RulDistribution(float(q[1]), float(q[0]), float(q[2]), source)
+        # the band's calibration (learned by leave one out): distances from the median x c
+        low = max(float(q[1] - c * (q[1] - q[0])), 0.0)
+        return RulDistribution(float(q[1]), low, float(q[1] + c * (q[2] - q[1])), source)
