@@ -177,11 +177,20 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             )
             # the index is above 2.8 in every window since the rise: none counts down yet
             assert f"0 of {t.clear} windows below 2.8 (to fall to watch)" in rule
+            # and says that alarm is the confirmed state, watch the early warning
+            assert rule.endswith(
+                "alarm: confirmed (the health index has stayed above the alarm level)."
+            )
             # B3 (watch since k = 40, index 3 ever since): no window above 4, none below 1.4
             rule3 = page.inner_text("#rule-B3")
             assert f"0 of {t.confirm} windows above 4 (to rise to alarm)" in rule3
             assert f"0 of {t.clear} windows below 1.4 (to fall to ok)" in rule3
             assert "learning the baseline" not in rule3
+            assert rule3.endswith(
+                "watch: early warning, not yet confirmed (the health index has stayed above "
+                "the watch level)."
+            )
+            assert "confirmed" not in page.inner_text("#rule-B2")
             assert "records carry no health" in page.inner_text("#rule-B4")
 
             # ---- the health index with its state band, thresholds and onset -------------

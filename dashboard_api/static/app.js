@@ -573,6 +573,9 @@ async function loadHealth(machine) {
       document.createTextNode(` ${what} `),
       el("span", { class: "muted" }, rule),
       document.createTextNode(counts ? ` ${counts}` : ""),
+      // watch is the early warning, alarm the confirmed state: the answer says which
+      el("span", { class: "meaning" }, h.confirmed === true || h.confirmed === false
+        ? ` ${h.state}: ${h.meaning}.` : ""),
     );
     r.dataset.state = h.state;
     const parts = [`Health index ${fmt(h.health_index, 2)} (watch ${t.watch}, alarm ${t.alarm}, ` +
