@@ -11,7 +11,7 @@ metadata of :mod:`service.storage.layout`) so that monitors write it at the star
 file and resume from it; :meth:`MachineHealth.replay` recomputes it over logged records.
 
 The windows of the several sensors that watch one bearing are grouped by
-:class:`service.pipeline.join.WindowJoin` (re-exported here).
+:class:`service.pipeline.join.WindowJoin` (stream joining, not health: it lives there).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any
 from schemas.health import HOUR_S
 from schemas.machine import HealthConfig, MachineConfig
 from schemas.records import BearingHealth, BearingIndicators, IndicatorRecord
-from service.pipeline.join import WindowJoin, logged_groups
+from service.pipeline.join import logged_groups
 from service.prognostics.life import weibull_from_l10
 from service.prognostics.params import (
     DegradationPrior,
@@ -281,7 +281,6 @@ __all__ = [
     "META_HEALTH",
     "META_HEALTH_RESET",
     "MachineHealth",
-    "WindowJoin",
     "health_from_metadata",
     "health_params",
     "health_priors",

@@ -19,10 +19,10 @@ from service.health import (
     DEFAULT_WATCH_TO_FAILURE_H,
     HEALTH_VERSION,
     MachineHealth,
-    WindowJoin,
     health_params,
     health_priors,
 )
+from service.pipeline.join import WindowJoin
 from service.prognostics.life import residual_life_quantiles
 from service.prognostics.params import HealthParams, Priors
 
