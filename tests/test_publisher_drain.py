@@ -64,3 +64,13 @@ def test_drain_counts_from_before_and_stops_without_progress(tmp_path: Path) -> 
             assert drain(node, MACHINE.machine, {"drain-2": -5}, 10, quiet_s=0.5) == 5  # of 10
             assert time.monotonic() - t < 5.0
             assert drain(node, MACHINE.machine, {"drain-2": -5}, 5, quiet_s=0.5) == 5  # all
+
+
+def test_drain_waits_busy_s_for_a_monitor_that_answered_before() -> None:
+    # A monitor answered before the first frame ({"m": 0}) and now leaves every poll
+    # unanswered: at --rate max its info query waits behind the frames in flight, so the
+    # drain waits busy_s (not only quiet_s) before it closes, then reports 0 of 10.
+    with open_node(loopback_options(free_port(), serve=True)) as node:
+        t = time.monotonic()
+        assert drain(node, MACHINE.machine, {"m": 0}, 10, quiet_s=0.2, busy_s=1.5) == 0
+        assert 1.5 <= time.monotonic() - t < 6.0

@@ -37,6 +37,9 @@ MAX_SLEEP_S = 0.2
 DUE_EPS_S = 1e-9
 #: How often the monitors' received counts are asked for while draining (s).
 DRAIN_POLL_S = 0.1
+#: How long a monitor that answered before may leave the drain's polls unanswered (s): at
+#: ``--rate max`` its answer waits behind the frames in flight (a loaded demo: several s).
+BUSY_S = 30.0
 
 
 class Pacer:
@@ -250,15 +253,19 @@ def drain(
     quiet_s: float,
     stop: threading.Event | None = None,
     max_s: float = 120.0,
+    busy_s: float = BUSY_S,
 ) -> int | None:
     """Keep the session open until the monitors of ``machine`` have received the ``sent``
     frames published since ``before``.
 
     Returns as soon as they have (polling every :data:`DRAIN_POLL_S`), or once their counts have
-    not grown for ``quiet_s`` (a poll without an answer, e.g. from a monitor too busy to reply
-    within the query's timeout, is no progress), or after ``max_s`` in all, or when ``stop`` is
-    set. With no monitor answering at all it waits ``quiet_s`` (the frames get that long to
-    leave) and returns None.
+    not grown for ``quiet_s``, or after ``max_s`` in all, or when ``stop`` is set. A monitor
+    that has answered once but not the latest polls is taken as busy, not gone, for up to
+    ``busy_s``: its info query travels behind the frames still in flight, so while its queue is
+    full (``--rate max``) the answer comes only once those frames are in (closing earlier drops
+    them: seen as 724 of 48 000 frames lost by a loaded demo with a 1 s allowance). With no
+    monitor answering at all it waits ``quiet_s`` (the frames get that long to leave) and
+    returns None.
 
     Parameters
     ----------
@@ -276,6 +283,9 @@ def drain(
         Ends the wait early.
     max_s : float
         Longest wait in all (s).
+    busy_s : float
+        Longest run of unanswered polls after a monitor has answered, before it counts as no
+        progress (s); at least ``quiet_s`` counts.
 
     Returns
     -------
@@ -283,21 +293,24 @@ def drain(
         Frames received since ``before`` (sharded monitors: the sum of their counts); None when
         no monitor answered.
     """
-    t0 = last_progress = time.monotonic()
+    t0 = last_progress = last_answer = time.monotonic()
     best = -1
     answered = bool(before)  # a monitor answered before the first frame
     while True:
         counts = frames_received(node, machine)
         now = time.monotonic()
-        if counts:  # a busy monitor may not answer within the query's timeout: no progress
-            answered = True
+        if counts:
+            answered, last_answer = True, now
             got = sum(n - before.get(m, 0) for m, n in counts.items())
             if got >= sent:
                 logger.info("every frame received by the monitors of %s (%d)", machine, got)
                 return got
             if got > best:
                 best, last_progress = got, now
-        if now - last_progress > quiet_s or now - t0 > max_s or (stop and stop.is_set()):
+        # unanswered polls of a monitor that answered before: busy behind its frames
+        busy = answered and not counts and now - last_answer <= max(busy_s, quiet_s)
+        quiet = now - last_progress > quiet_s and not busy
+        if quiet or now - t0 > max_s or (stop and stop.is_set()):
             if not answered:
                 logger.warning(
                     "no monitor of %s answered: waited %.1f s for %d frames to leave",
