@@ -200,6 +200,40 @@ def test_records_max_age_removes_record_files_and_frames_kept_as_long_as_them(tm
           "frames files; left", left)  # fmt: skip
 
 
+def test_restart_reads_only_the_record_files_that_can_keep_frames(tmp_path):
+    """``Retention.observe_logs`` (a monitor's start): the record files that overlap no
+    removable frames file are skipped, and the changes read keep exactly what reading every
+    record keeps; without them the kept files would go."""
+
+    def alarm(kind, i, obj):  # records 40..45 (the second record file) in alarm
+        if kind == "record" and 40 <= i < 46:
+            return obj.model_copy(
+                update={"health": obj.health.model_copy(update={"state": "alarm"})}
+            )
+        return None
+
+    write_log(
+        tmp_path, MACHINE, n_frames=120, split_frames=True, rotate_bytes=12_000, chunk_size=3000,
+        tamper=alarm,
+    )  # fmt: skip
+    mdir = tmp_path / MACHINE.machine
+    pol = RetentionPolicy(raw_max_age_s=3600.0, keep_around_changes_s=0.0)
+    window_ns = round(MACHINE.indicator.window_s * 1e9)
+    full = Retention(mdir, pol, window_ns=window_ns)
+    full.observe(iter_records(tmp_path))
+    assert full.changes
+    removed = full.apply(now_ns=FAR_FUTURE)
+    kept = sorted(log_files(tmp_path, "frames"))
+    assert removed and len(kept) >= 2  # the snapshot and the files around the alarm
+    again = Retention(mdir, pol, window_ns=window_ns)
+    read, skipped = again.observe_logs()
+    assert (read, skipped) == (3, 1)  # the first record file overlaps only the snapshot
+    assert again.apply(now_ns=FAR_FUTURE) == []
+    blind = Retention(mdir, pol, window_ns=window_ns)  # no changes known: they would go
+    gone = blind.apply(now_ns=FAR_FUTURE)
+    assert gone and len(log_files(tmp_path, "frames")) == len(kept) - len(gone)
+
+
 def test_monitor_applies_retention_at_rotation(tmp_path, port):
     x = gear_signal(int(12 * FS), FS)
     settings = MonitorSettings(

@@ -51,7 +51,6 @@ from service.monitor.settings import MonitorSettings
 from service.monitor.trend import trend_handler
 from service.monitor.worker import Worker
 from service.storage.errors import LogReadError
-from service.storage.reader import iter_records
 from service.storage.retention import Retention, RetentionPolicy
 from service.zenoh_io import Node, QueryRequest, TransportOptions
 
@@ -183,7 +182,15 @@ class Monitor:
             ret.window_ns = round(m.indicator.window_s * 1e9)
             try:
                 if ret.machine_dir.is_dir():
-                    ret.observe(iter_records(ret.machine_dir))
+                    t0 = time.monotonic()
+                    read, skipped = ret.observe_logs()
+                    log.info(
+                        "retention: state changes read from %d record file(s) (%d skipped: "
+                        "no frames file they could keep) in %.2f s",
+                        read,
+                        skipped,
+                        time.monotonic() - t0,
+                    )
             except (LogReadError, OSError) as exc:
                 log.error("retention: the logged state changes cannot be read: %s", exc)
         out.storage = open_storage(

@@ -23,8 +23,8 @@ from typing import Any
 from schemas.machine import RetentionConfig
 from schemas.records import IndicatorRecord
 from service.storage.errors import LogReadError
-from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
-from service.storage.reader import iter_frames, read_metadata
+from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind, holds_records
+from service.storage.reader import iter_frames, iter_records, read_metadata
 from service.storage.scan import is_clean
 from service.storage.spans import parse_span
 
@@ -150,17 +150,65 @@ class Retention:
     _state: dict[str, str] = field(default_factory=dict)
     _cache: dict[Path, LogFile] = field(default_factory=dict)
 
-    def observe(self, records: Iterable[IndicatorRecord]) -> None:
+    def observe(self, records: Iterable[IndicatorRecord], unknown_before: bool = False) -> None:
         """Note the bearing state changes into or out of ``watch``/``alarm`` among these
-        records (in window order)."""
+        records (in window order). ``unknown_before``: the states before them are unknown
+        (records of a file read after one that was skipped), so a bearing's first record in
+        ``watch``/``alarm`` counts as a change (keeping more, never less)."""
+        if unknown_before:
+            self._state.clear()
         for r in records:
             if r.health is None:
                 continue
             prev = self._state.get(r.bearing)
-            self._state[r.bearing] = r.health.state
-            if prev is not None and prev != r.health.state and _ALARMING & {prev, r.health.state}:
+            new = r.health.state
+            self._state[r.bearing] = new
+            if prev is None and unknown_before and new in _ALARMING:
+                prev = "unknown"
+            if prev is not None and prev != new and _ALARMING & {prev, new}:
                 start = int(r.window_start_ns)
                 self.changes.append((start, start + round(r.window_s * 1e9)))
+
+    def observe_logs(self) -> tuple[int, int]:
+        """Note the logged state changes that can still keep a frames file: those in the
+        record files whose time overlaps (+- the margin and a window) a closed frames file
+        that no snapshot keeps, or that are newer than every closed frames file; files
+        without spans (recovered, open) and of the earlier layout are always read.
+
+        So a restart reads the last day's record files and those around old kept changes,
+        not every record ever logged. Returns (record files read, skipped).
+        """
+        frames = self._closed("frames", set())
+        step = round(self.policy.snapshot_every_s * 1e9)
+        cands = [
+            f for i, f in enumerate(frames) if step <= 0 or not self._snapshot(frames, i, step)
+        ]
+        margin = round(self.policy.keep_around_changes_s * 1e9)
+        newest = max((f.end_ns for f in frames), default=None)
+        # in time order: the earlier layout's files, the record files by their first record,
+        # then those without spans (recovered or open: the newest), by name
+        keyed: list[tuple[int, int, str, Path, LogFile | None]] = []
+        for p in self.machine_dir.glob("*.mcap"):
+            if not holds_records(p.name):
+                continue
+            f = self._file(p) if file_kind(p.name) == "records" and is_clean(p) else None
+            group = 0 if file_kind(p.name) == "mixed" else 1 if f is not None else 2
+            keyed.append((group, f.first_ns if f is not None else 0, p.name, p, f))
+        read = skipped = 0
+        after_skip = False
+        for _, _, _, p, f in sorted(keyed, key=lambda k: k[:3]):
+            # a record's log time is its window's end: the file's change windows lie in
+            # [first - window, end]; they keep a frames file within the margin of them
+            if f is not None and newest is not None and f.end_ns + margin < newest:
+                lo, hi = f.first_ns - self.window_ns - margin, f.end_ns + margin
+                if not any(c.first_ns <= hi and c.end_ns >= lo for c in cands):
+                    skipped += 1
+                    after_skip = True
+                    continue
+            self.observe(iter_records(p), unknown_before=after_skip)
+            after_skip = False
+            read += 1
+        return read, skipped
 
     def _file(self, path: Path) -> LogFile | None:
         got = self._cache.get(path)
@@ -201,16 +249,20 @@ class Retention:
             if lo - margin <= f.end_ns and hi + margin >= f.first_ns:
                 return "state change"
         step = round(self.policy.snapshot_every_s * 1e9)
-        if step > 0:
-            if self._starts_interval(files, i, step):
-                return "snapshot"
-            # the interval's first window begins in the previous file and runs into this one
-            prev = files[i - 1]
-            last_boundary = ((prev.end_ns - 1) // step) * step
-            if self._starts_interval(files, i - 1, step):
-                if max(prev.first_ns, last_boundary) + self.window_ns > prev.end_ns:
-                    return "snapshot"
+        if step > 0 and self._snapshot(files, i, step):
+            return "snapshot"
         return None
+
+    def _snapshot(self, files: list[LogFile], i: int, step: int) -> bool:
+        """Whether ``files[i]`` (time order) holds a snapshot interval's first window."""
+        if self._starts_interval(files, i, step):
+            return True
+        # the interval's first window begins in the previous file and runs into this one
+        prev = files[i - 1]
+        last_boundary = ((prev.end_ns - 1) // step) * step
+        return self._starts_interval(files, i - 1, step) and (
+            max(prev.first_ns, last_boundary) + self.window_ns > prev.end_ns
+        )
 
     def apply(
         self, open_paths: Iterable[Path | None] = (), now_ns: int | None = None
