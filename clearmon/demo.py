@@ -1,8 +1,10 @@
 """``clearmon demo``: the whole pipeline on one machine, peer to peer on loopback.
 
 It synthesizes (or reuses from its cache) a run-to-failure dataset of the paper's two-stage
-rig, then starts three processes: the monitor (MCAP logs into ``<data-dir>/mcap``), the API
-and dashboard on 127.0.0.1, and the simulator replaying the dataset at a speed-up. It prints
+rig, then starts three processes: the monitor (MCAP logs into ``<data-dir>/mcap``, every
+record also into the SQLite historian ``<data-dir>/historian.db``), the API and dashboard on
+127.0.0.1 (trends read from that historian: any range, rolled up beyond the point budget),
+and the simulator replaying the dataset at a speed-up. It prints
 the dashboard URL and a one-line status while the run plays, and on Ctrl-C stops the
 simulator, the API and then the monitor (so the MCAP files are closed), leaving no process
 behind. With ``until_done`` it plays the run to its end, prints the Table 11 comparison and
@@ -11,9 +13,10 @@ returns 0.
 With ``dataset`` it replays that recording instead (anything ``clearmon analyze`` reads, e.g. a
 FEMTO run to failure: an expanded learning folder or its ``.npz``) as a ``machine`` of that
 kind, so the health and remaining useful life evolve on real data; its MCAP logs go to a new
-folder ``<data-dir>/mcap/<run>-<time>`` (the health starts from a fresh baseline, not from an
-earlier demo's logs), the run is done once the simulator has published it and the monitor's
-window count has settled, and ``until_done`` prints each bearing's final health.
+folder ``<data-dir>/mcap/<run>-<time>`` with its own historian (the health starts from a
+fresh baseline, not from an earlier demo's logs or records), the run is done once the
+simulator has published it and the monitor's window count has settled, and ``until_done``
+prints each bearing's final health.
 
 It also starts a notifier (``clearmon notify``) with a configuration it writes into the run
 folder (``<data-dir>/run/notify.toml``, its journal ``notify.sqlite`` beside it, fresh each
@@ -601,6 +604,10 @@ def run_demo(opts: DemoOptions) -> int:
     machine_arg = (
         opts.machine if opts.dataset is not None else str(demo_machine(opts, data / "run"))
     )
+    # the historian the monitor writes and the API reads (the dashboard's trends over any
+    # range): beside the MCAP logs of the run, so a recorded run starts from nothing too
+    historian_db = (data if opts.dataset is None else mcap_dir) / "historian.db"
+    historian = ["--historian", f"sqlite:///{historian_db}"]
     limit = [] if opts.dataset is None or opts.records is None else ["--records", str(opts.records)]
     zport = opts.zenoh_port or free_local_port()
     zep = f"tcp/127.0.0.1:{zport}"
@@ -653,6 +660,7 @@ def run_demo(opts: DemoOptions) -> int:
                 "--status-interval",
                 "1",
                 "--allow-reset",
+                *historian,
                 *transport["monitor"],
             ],
             run_dir / "monitor.log",
@@ -661,7 +669,15 @@ def run_demo(opts: DemoOptions) -> int:
         procs.append(mon)
         api = _Proc(
             "api",
-            ["api", "--host", "127.0.0.1", "--port", str(opts.port), *transport["api"]],
+            [
+                "api",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(opts.port),
+                *historian,
+                *transport["api"],
+            ],
             run_dir / "api.log",
             env,
         )
@@ -715,7 +731,8 @@ def run_demo(opts: DemoOptions) -> int:
         procs.append(sim)
         print(f"clearmon demo: dashboard at {base}/  (Ctrl-C to stop)", flush=True)
         print(
-            f"clearmon demo: logs of the processes in {run_dir}, MCAP in {mcap_dir}",
+            f"clearmon demo: logs of the processes in {run_dir}, MCAP in {mcap_dir}, "
+            f"historian {historian_db}",
             flush=True,
         )
         code = _watch(opts, base, procs, sim, mon, ctx, machine_id)

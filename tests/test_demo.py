@@ -89,6 +89,14 @@ def test_make_demo_until_done(tmp_path):
     recs = list(iter_records(data / "mcap"))
     assert len({(r.bearing, r.window_start_ns) for r in recs}) == N * 6
     assert not leftover(data)
+    # the historian the dashboard read: every logged record, once
+    from service.historian.url import open_historian
+
+    assert "historian " + str(data / "historian.db") in out
+    with open_historian(f"sqlite:///{data / 'historian.db'}") as h:
+        stored = {(r[1], r[3]) for r in h.table_rows("records")}
+        assert len(h.table_rows("records")) == N * 6
+        assert stored == {(r.bearing, r.window_start_ns) for r in recs}
     # The streamed trend equals `clearmon analyze` on the same synthesized dataset, exactly,
     # with the demo's machine file (the preset with the demo's baseline).
     from schemas.machine import load_machine

@@ -297,7 +297,8 @@ def _historian_trend(
                 }
                 for t, p in zip(iso_times([p.t_ns for p in pts]), pts, strict=True)
             ],
-            "total": len(pts),
+            # the windows in the range (of a rollup, those with a value), as the monitors count
+            "total": len(pts) if tr.resolution_s == 0 else sum(p.count for p in pts),
             "next": None,
             "sensor": None if per_bearing else tr.sensor,
             "sensors": list(tr.sensors),
