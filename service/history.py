@@ -263,6 +263,65 @@ class TrendHistory:
         """Store many records; return how many were new."""
         return sum(1 for r in records if self.add(r))
 
+    def load_columns(
+        self,
+        bearing: str,
+        sensors: Mapping[str, tuple[array[int], list[array[float]]]],
+        health_t: array[int],
+        health: list[array[Any]],
+        latest: IndicatorRecord | None,
+    ) -> int:
+        """Load a bearing's whole series at once (a restart from the historian), in place of
+        one :meth:`add` per record; only into a bearing that holds nothing yet.
+
+        Parameters
+        ----------
+        bearing : str
+            The bearing.
+        sensors : mapping
+            Per sensor the window starts (ns, ``array('q')``, increasing, unique) and one
+            ``array('d')`` per indicator of :data:`INDICATOR_NAMES` (NaN where absent).
+        health_t : array
+            Window starts of the health series (ns, increasing, unique).
+        health : list of array
+            One ``array('d')`` per :data:`HEALTH_SERIES` (NaN where absent), then the codes
+            ``array('b')`` of :data:`HEALTH_CODED_SERIES` (-1 where absent).
+        latest : IndicatorRecord or None
+            The bearing's latest record (its health is the bearing's health now).
+
+        Returns
+        -------
+        int
+            Indicator points loaded.
+
+        Raises
+        ------
+        ValueError
+            If the bearing already has points, or a column's length differs from its times.
+        """
+        n_h = len(HEALTH_SERIES) + len(HEALTH_CODED_SERIES)
+        if len(health) != n_h or any(len(c) != len(health_t) for c in health):
+            raise ValueError(f"health: {n_h} columns of {len(health_t)} values expected")
+        for sensor, (t, cols) in sensors.items():
+            if len(cols) != len(INDICATOR_NAMES) or any(len(c) != len(t) for c in cols):
+                raise ValueError(
+                    f"sensor {sensor}: {len(INDICATOR_NAMES)} columns of {len(t)} values expected"
+                )
+        with self._lock:
+            if self._series.get(bearing):
+                raise ValueError(f"bearing {bearing} already holds points")
+            b = self._series[bearing] = _Bearing()
+            for sensor in sorted(sensors):
+                t, cols = sensors[sensor]
+                c = b.sensors[sensor] = _Columns(len(INDICATOR_NAMES))
+                c.t, c.cols = t, list(cols)
+            b.health.t, b.health.cols = health_t, list(health)
+            b.latest = latest
+            n = len(b)
+            if self.max_points is not None:
+                b.trim(self.max_points)
+            return n
+
     def bearings(self) -> list[str]:
         """Bearings with at least one point."""
         with self._lock:

@@ -291,8 +291,12 @@ def test_restart_rebuilds_the_history_from_the_historian(
                 (again.history.count(b.id), again.history.query_json(b.id, q))
                 for b in MACHINE.bearings
             ]
+            for series in ("msb_se", "velocity_rms", "health_index", "rul_s", "state"):
+                qs = parse_trend_query({"indicator": series, "limit": "100"})
+                answers[name] += [again.history.query_json(b.id, qs) for b in MACHINE.bearings]
+            answers[name] += [again.history.latest(b.id) for b in MACHINE.bearings]
             assert again.core.health.header_metadata()  # health resumed from the logs
-    assert [n for n, _ in answers["historian"]] == [19, 19]
+    assert [n for n, _ in answers["historian"][:2]] == [19, 19]
     assert answers["historian"] == answers["logs"]
     text = caplog.text
     assert "trend history rebuilt from the historian: 38 records (38 new)" in text

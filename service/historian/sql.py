@@ -9,7 +9,9 @@ twice is stored once and counted once in every rollup, in any order and however 
 from __future__ import annotations
 
 import logging
+import math
 import threading
+from array import array
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
@@ -157,6 +159,10 @@ _SELECT_RECORDS = (
     "LEFT JOIN health h ON h.machine = r.machine AND h.bearing = r.bearing "
     "AND h.window_start_ns = r.window_start_ns"
 )
+
+
+def _floats(values: Sequence[float | None]) -> array[float]:
+    return array("d", [math.nan if v is None else v for v in values])
 
 
 def _range(start_ns: int | None, end_ns: int | None) -> tuple[int, int]:
@@ -797,6 +803,52 @@ class SqlHistorian:
         )
         ((total,),) = self._query(f"SELECT COUNT(*) FROM {table} WHERE {key}", kpar)
         return [(int(t), None if v is None else float(v)) for t, v in reversed(rows)], int(total)
+
+    def history_columns(
+        self, machine: str, bearing: str, start_ns: int | None = None
+    ) -> tuple[dict[str, tuple[array[int], list[array[float]]]], array[int], list[array[Any]]]:
+        """A bearing's stored series from ``start_ns`` on, as columns (a monitor's restart:
+        :meth:`~service.history.TrendHistory.load_columns`), without building a record each.
+
+        Returns
+        -------
+        sensors : dict
+            Per sensor the window starts (``array('q')``) and one ``array('d')`` per
+            indicator (NaN where absent).
+        health_t : array
+            The health windows' starts.
+        health : list of array
+            One ``array('d')`` per health series (NaN where absent), then the codes of the
+            state and the RUL's source (``array('b')``, -1 where absent).
+        """
+        lo, hi = _range(start_ns, None)
+        rows = self._query(
+            f"SELECT sensor, window_start_ns, {', '.join(INDICATOR_NAMES)} FROM records "
+            "WHERE machine = ? AND bearing = ? AND window_start_ns >= ? AND window_start_ns < ? "
+            "ORDER BY sensor, window_start_ns",
+            (machine, bearing, lo, hi),
+        )
+        sensors: dict[str, tuple[array[int], list[array[float]]]] = {}
+        i = 0
+        while i < len(rows):
+            j = i
+            while j < len(rows) and rows[j][0] == rows[i][0]:
+                j += 1
+            cols = list(zip(*rows[i:j], strict=True))
+            sensors[rows[i][0]] = (array("q", cols[1]), [_floats(c) for c in cols[2:]])
+            i = j
+        codes = ", ".join(f"COALESCE({self._code_sql(c)}, -1)" for c in HEALTH_CODED_SERIES)
+        hrows = self._query(
+            f"SELECT window_start_ns, {', '.join(HEALTH_SERIES)}, {codes} FROM health "
+            "WHERE machine = ? AND bearing = ? AND window_start_ns >= ? AND window_start_ns < ? "
+            "ORDER BY window_start_ns",
+            (machine, bearing, lo, hi),
+        )
+        n = 1 + len(HEALTH_SERIES)
+        hcols = list(zip(*hrows, strict=True)) if hrows else [()] * (n + len(HEALTH_CODED_SERIES))
+        health: list[array[Any]] = [_floats(c) for c in hcols[1:n]]
+        health += [array("b", c) for c in hcols[n:]]
+        return sensors, array("q", hcols[0]), health
 
     @staticmethod
     def _roll_where(table: str, key: str) -> str:

@@ -148,14 +148,13 @@ class Monitor:
         from_historian = False
         if s.historian_url is not None and s.load_history:
             t0 = time.monotonic()
-            got = load_historian_history(s.historian_url, m, s.history_max_points)
+            got = load_historian_history(s.historian_url, m, self.history, s.history_max_points)
             if got is not None:
                 from_historian = True
-                n = self.history.extend(got)
                 log.info(
                     "trend history rebuilt from the historian: %d records (%d new) in %.2f s",
-                    len(got),
-                    n,
+                    got,
+                    got,
                     time.monotonic() - t0,
                 )
         if s.log_dir is not None and s.load_history and not from_historian:

@@ -20,6 +20,7 @@ from schemas.machine import MachineConfig
 from schemas.records import IndicatorRecord
 from service.health import MachineHealth, health_from_metadata
 from service.historian.url import open_historian
+from service.history import TrendHistory
 from service.monitor.settings import MonitorSettings
 from service.storage.layout import holds_records
 from service.storage.logger import McapLogger
@@ -135,14 +136,15 @@ def resume_health(log_dir: Path, machine: MachineConfig) -> MachineHealth | None
 
 
 def load_historian_history(
-    url: str, machine: MachineConfig, max_points: int | None
-) -> list[IndicatorRecord] | None:
-    """The recent indicator records of ``machine`` from the historian at ``url``.
+    url: str, machine: MachineConfig, history: TrendHistory, max_points: int | None
+) -> int | None:
+    """Load the recent series of ``machine`` from the historian at ``url`` into ``history``.
 
-    Per bearing, the records from ``max_points`` hops before its latest window (every
-    record when ``max_points`` is None): at least what the in-memory history keeps, which
-    trims the rest. None when the historian cannot be read or holds no record of the machine
-    (the caller then reads the MCAP logs).
+    Per bearing, the windows from ``max_points`` hops before its latest window (every one
+    when ``max_points`` is None): at least what the in-memory history keeps, which trims the
+    rest. They are read as columns (:meth:`SqlHistorian.history_columns`), not as one record
+    each. Returns the indicator points loaded; None when the historian cannot be read or
+    holds no record of the machine (the caller then reads the MCAP logs).
     """
     try:
         h = open_historian(url)
@@ -159,13 +161,16 @@ def load_historian_history(
             )
             return None
         hop_ns = int(machine.indicator.hop_s * 1e9)
-        out: list[IndicatorRecord] = []
-        for b in sorted({r.bearing for r in latest}):
-            end = max(r.window_start_ns for r in latest if r.bearing == b)
+        loaded: list[tuple[str, Any]] = []
+        for rec in latest:
+            end = rec.window_start_ns
             start = None if max_points is None else end - max_points * hop_ns
-            out.extend(h.records(machine.machine, b, start_ns=start))
-        out.sort(key=lambda r: r.window_start_ns)
-        return out
+            # the latest of the bearing's records: on a tie, the last sensor in sorted order
+            last = list(h.records(machine.machine, rec.bearing, start_ns=end))[-1]
+            loaded.append(
+                (rec.bearing, (*h.history_columns(machine.machine, rec.bearing, start), last))
+            )
+        return sum(history.load_columns(b, *cols) for b, cols in loaded)
     except Exception as exc:
         log.warning("trend history not read from the historian: %s", exc)
         return None
