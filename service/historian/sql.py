@@ -804,6 +804,15 @@ class SqlHistorian:
         ((total,),) = self._query(f"SELECT COUNT(*) FROM {table} WHERE {key}", kpar)
         return [(int(t), None if v is None else float(v)) for t, v in reversed(rows)], int(total)
 
+    def records_at(self, machine: str, bearing: str, t_ns: int) -> list[IndicatorRecord]:
+        """The bearing's records of the window starting at ``t_ns``, by sensor."""
+        rows = self._query(
+            f"{_SELECT_RECORDS} WHERE r.machine = ? AND r.bearing = ? AND r.window_start_ns = ? "
+            "ORDER BY r.sensor",
+            (machine, bearing, int(t_ns)),
+        )
+        return [_record_of(row) for row in rows]
+
     def history_columns(
         self, machine: str, bearing: str, start_ns: int | None = None
     ) -> tuple[dict[str, tuple[array[int], list[array[float]]]], array[int], list[array[Any]]]:

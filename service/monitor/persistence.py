@@ -166,7 +166,7 @@ def load_historian_history(
             end = rec.window_start_ns
             start = None if max_points is None else end - max_points * hop_ns
             # the latest of the bearing's records: on a tie, the last sensor in sorted order
-            last = list(h.records(machine.machine, rec.bearing, start_ns=end))[-1]
+            last = h.records_at(machine.machine, rec.bearing, end)[-1]
             loaded.append(
                 (rec.bearing, (*h.history_columns(machine.machine, rec.bearing, start), last))
             )
