@@ -175,7 +175,8 @@ def build(d: Path, days: int, url: str) -> dict[str, Any]:
 
 _LINE = re.compile(r"trend history rebuilt from (\S+?):? .*?(\d+) records .* in ([0-9.]+) s")
 _RET = re.compile(
-    r"retention: state changes read from (\d+) record file\(s\) \((\d+) skipped.* in ([0-9.]+) s"
+    r"retention: state changes read from (?:the historian and )?(\d+) record file\(s\) "
+    r"\((\d+) skipped.* in ([0-9.]+) s"
 )
 
 

@@ -19,7 +19,9 @@ from test_monitor import FS, frames_of
 from schemas import keys
 from schemas.errors import ConfigError
 from schemas.machine import load_machine, machine_from_dict, machine_to_toml
+from service.historian.url import open_historian
 from service.monitor import Monitor, MonitorSettings
+from service.monitor.persistence import historian_changes
 from service.offline.audit import audit
 from service.storage.layout import META_SPANS, REMOVAL_LOG, file_kind
 from service.storage.reader import iter_records, log_files, read_metadata
@@ -229,6 +231,17 @@ def test_restart_reads_only_the_record_files_that_can_keep_frames(tmp_path):
     read, skipped = again.observe_logs()
     assert (read, skipped) == (3, 1)  # the first record file overlaps only the snapshot
     assert again.apply(now_ns=FAR_FUTURE) == []
+    # with a historian holding the records: its state changes, and no record file read
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    with open_historian(url) as h:
+        h.write(iter_records(tmp_path))
+    known = historian_changes(url, MACHINE)
+    assert known is not None
+    hist = Retention(mdir, pol, window_ns=window_ns)
+    hist.observe_changes(known[0])
+    assert sorted(set(hist.changes)) == sorted(set(full.changes))
+    assert hist.observe_logs(known[1]) == (0, 4)
+    assert hist.apply(now_ns=FAR_FUTURE) == []
     blind = Retention(mdir, pol, window_ns=window_ns)  # no changes known: they would go
     gone = blind.apply(now_ns=FAR_FUTURE)
     assert gone and len(log_files(tmp_path, "frames")) == len(kept) - len(gone)

@@ -41,6 +41,7 @@ from service.monitor.core import MonitorCore
 from service.monitor.evidence import EvidenceKeeper
 from service.monitor.outputs import MonitorOutputs
 from service.monitor.persistence import (
+    historian_changes,
     load_historian_history,
     load_logged_history,
     open_storage,
@@ -182,12 +183,21 @@ class Monitor:
             try:
                 if ret.machine_dir.is_dir():
                     t0 = time.monotonic()
-                    read, skipped = ret.observe_logs()
+                    known = (
+                        historian_changes(s.historian_url, m)
+                        if from_historian and s.historian_url is not None
+                        else None
+                    )
+                    if known is not None:
+                        ret.observe_changes(known[0])
+                    read, skipped = ret.observe_logs(None if known is None else known[1])
                     log.info(
-                        "retention: state changes read from %d record file(s) (%d skipped: "
-                        "no frames file they could keep) in %.2f s",
+                        "retention: state changes read from %s%d record file(s) (%d skipped: "
+                        "no frames file they could keep%s) in %.2f s",
+                        "the historian and " if known is not None else "",
                         read,
                         skipped,
+                        ", or in the historian" if known is not None else "",
                         time.monotonic() - t0,
                     )
             except (LogReadError, OSError) as exc:

@@ -181,6 +181,30 @@ def load_historian_history(
             log.debug("historian close failed", exc_info=True)
 
 
+def historian_changes(
+    url: str, machine: MachineConfig
+) -> tuple[list[tuple[int, str | None, str]], int] | None:
+    """The machine's state changes in the historian, and the log time up to which it holds
+    every bearing's records (the earliest of the bearings' latest window ends, ns): what a
+    restart's retention need not read from the record files. None when it cannot be read or
+    holds nothing of the machine."""
+    try:
+        with open_historian(url) as h:
+            latest = h.latest(machine.machine)
+            if not latest:
+                return None
+            changes = [
+                (c.t_ns, c.from_state, c.to_state)
+                for b in sorted({r.bearing for r in latest})
+                for c in h.state_changes(machine.machine, b)
+            ]
+            window_ns = round(machine.indicator.window_s * 1e9)
+            return changes, min(r.window_start_ns for r in latest) + window_ns
+    except Exception as exc:
+        log.warning("state changes not read from the historian: %s", exc)
+        return None
+
+
 def load_logged_history(log_dir: Path, machine_id: str) -> list[IndicatorRecord]:
     """Indicator records of earlier runs, from the MCAP logs (empty when none or unreadable)."""
     try:

@@ -169,14 +169,23 @@ class Retention:
                 start = int(r.window_start_ns)
                 self.changes.append((start, start + round(r.window_s * 1e9)))
 
-    def observe_logs(self) -> tuple[int, int]:
+    def observe_changes(self, changes: Iterable[tuple[int, str | None, str]]) -> None:
+        """Note state changes given as ``(window start in ns, from state, to state)`` (the
+        historian's ``state_changes``): those into or out of ``watch``/``alarm``."""
+        for t, prev, new in changes:
+            if prev is not None and prev != new and _ALARMING & {prev, new}:
+                self.changes.append((int(t), int(t) + self.window_ns))
+
+    def observe_logs(self, covered_until_ns: int | None = None) -> tuple[int, int]:
         """Note the logged state changes that can still keep a frames file: those in the
         record files whose time overlaps (+- the margin and a window) a closed frames file
         that no snapshot keeps, or that are newer than every closed frames file; files
         without spans (recovered, open) and of the earlier layout are always read.
 
         So a restart reads the last day's record files and those around old kept changes,
-        not every record ever logged. Returns (record files read, skipped).
+        not every record ever logged. ``covered_until_ns``: the changes up to this log time
+        are known already (:meth:`observe_changes` from the historian): the record files that
+        end by then are skipped too. Returns (record files read, skipped).
         """
         frames = self._closed("frames", set())
         step = round(self.policy.snapshot_every_s * 1e9)
@@ -199,6 +208,10 @@ class Retention:
         for _, _, _, p, f in sorted(keyed, key=lambda k: k[:3]):
             # a record's log time is its window's end: the file's change windows lie in
             # [first - window, end]; they keep a frames file within the margin of them
+            if f is not None and covered_until_ns is not None and f.end_ns <= covered_until_ns:
+                skipped += 1
+                after_skip = True
+                continue
             if f is not None and newest is not None and f.end_ns + margin < newest:
                 lo, hi = f.first_ns - self.window_ns - margin, f.end_ns + margin
                 if not any(c.first_ns <= hi and c.end_ns >= lo for c in cands):
