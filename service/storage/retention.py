@@ -194,17 +194,27 @@ class Retention:
         ]
         margin = round(self.policy.keep_around_changes_s * 1e9)
         newest = max((f.end_ns for f in frames), default=None)
+        skipped = 0
         # in time order: the earlier layout's files, the record files by their first record,
         # then those without spans (recovered or open: the newest), by name
         keyed: list[tuple[int, int, str, Path, LogFile | None]] = []
-        for p in self.machine_dir.glob("*.mcap"):
+        covered = False  # with covered_until_ns: the files named before this one end by then
+        # newest name first: once a record file ends by covered_until_ns, the older ones (by
+        # name: by opening time) are covered too, and their spans are not read
+        for p in sorted(self.machine_dir.glob("*.mcap"), reverse=True):
             if not holds_records(p.name):
                 continue
-            f = self._file(p) if file_kind(p.name) == "records" and is_clean(p) else None
-            group = 0 if file_kind(p.name) == "mixed" else 1 if f is not None else 2
+            kind = file_kind(p.name)
+            if kind == "records" and covered:
+                skipped += 1
+                continue
+            f = self._file(p) if kind == "records" and is_clean(p) else None
+            if f is not None and covered_until_ns is not None and f.end_ns <= covered_until_ns:
+                covered = True
+            group = 0 if kind == "mixed" else 1 if f is not None else 2
             keyed.append((group, f.first_ns if f is not None else 0, p.name, p, f))
-        read = skipped = 0
-        after_skip = False
+        read = 0
+        after_skip = skipped > 0
         for _, _, _, p, f in sorted(keyed, key=lambda k: k[:3]):
             # a record's log time is its window's end: the file's change windows lie in
             # [first - window, end]; they keep a frames file within the margin of them
