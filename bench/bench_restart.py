@@ -14,10 +14,11 @@ written through its own write path in batches of 5000.
 Each restart is a real :class:`~service.monitor.Monitor` ``start()`` on loopback Zenoh
 (the trend history rebuilt, the health resumed, the retention's state changes read, the
 logger and the node opened) and ``stop()``, timed from the monitor's own log lines and as a
-whole; both ways alternate, ``--repeat`` (3) times each, in one run.
+whole; the ways (:data:`KINDS`: from the historian, from the logs, from the historian
+keeping 7 days in memory) alternate, ``--repeat`` (3) times each, in one run.
 
-``python -m bench.bench_restart [--days 30] [--repeat 3] [--keep DIR]`` or ``clearmon bench
---only restart``.
+``python -m bench.bench_restart [--days 30] [--repeat 3] [--keep DIR] [--only KINDS]`` or
+``clearmon bench --only restart``.
 """
 
 from __future__ import annotations
@@ -189,13 +190,20 @@ class _Lines(logging.Handler):
         self.lines.append(record.getMessage())
 
 
-def restart(d: Path, url: str | None) -> dict[str, Any]:
-    """One timed start and stop of a monitor over the logs (and the historian at ``url``)."""
+def restart(d: Path, url: str | None, max_points: int | None = 1_000_000) -> dict[str, Any]:
+    """One timed start and stop of a monitor over the logs (and the historian at ``url``),
+    keeping ``max_points`` trend points per bearing in memory (the default: 1 000 000)."""
     machine = load_machine("huddersfield-2stage")
     grab = _Lines()
     logging.getLogger("service.monitor.node").addHandler(grab)
     logging.getLogger("service.monitor.node").setLevel(logging.INFO)
-    s = MonitorSettings(monitor_id="bench", log_dir=d, historian_url=url, status_interval_s=60)
+    s = MonitorSettings(
+        monitor_id="bench",
+        log_dir=d,
+        historian_url=url,
+        status_interval_s=60,
+        history_max_points=max_points,
+    )
     mon = Monitor(machine, loopback_options(_free_port(), serve=True), s)
     t = time.perf_counter()
     mon.start()
@@ -214,11 +222,21 @@ def restart(d: Path, url: str | None) -> dict[str, Any]:
     return out
 
 
+#: The ways a monitor restarts: from the historian, from the logs, and from the historian
+#: keeping 7 days in memory (``--history-max-points``: the API reads longer ranges from the
+#: historian).
+KINDS = ("historian", "logs", "historian_7d")
+
+
 def run(
-    days: int = 30, repeat: int = 3, keep: Path | None = None, quick: bool = False
+    days: int = 30,
+    repeat: int = 3,
+    keep: Path | None = None,
+    quick: bool = False,
+    kinds: tuple[str, ...] = KINDS,
 ) -> dict[str, Any]:
-    """Build (or reuse, ``keep``) the logs and the historian, then time the restarts;
-    ``quick``: 2 days, one restart each (``clearmon bench --quick``)."""
+    """Build (or reuse, ``keep``) the logs and the historian, then time the restarts of
+    ``kinds``; ``quick``: 2 days, one restart each (``clearmon bench --quick``)."""
     if quick:
         days, repeat = 2, 1
     with tempfile.TemporaryDirectory(dir="/var/tmp") as tmp:
@@ -232,10 +250,16 @@ def run(
             root.mkdir(parents=True, exist_ok=True)
             built = build(logs, days, url)
             done.write_text(json.dumps(built))
-        runs: dict[str, list[dict[str, Any]]] = {"historian": [], "logs": []}
+        week = round(7 * 86400 / load_machine("huddersfield-2stage").indicator.hop_s)
+        how = {
+            "historian": lambda: restart(logs, url),
+            "logs": lambda: restart(logs, None),
+            "historian_7d": lambda: restart(logs, url, max_points=week),
+        }
+        runs: dict[str, list[dict[str, Any]]] = {k: [] for k in kinds}
         for _ in range(repeat):
-            runs["historian"].append(restart(logs, url))
-            runs["logs"].append(restart(logs, None))
+            for k in kinds:
+                runs[k].append(how[k]())
         out: dict[str, Any] = {"built": built}
         for name, rs in runs.items():
             med = {
@@ -245,7 +269,7 @@ def run(
             }
             out[name] = {"median": med, "runs": rs}
         out["goal_s"] = GOAL_S
-        out["met"] = out["historian"]["median"]["start_s"] < GOAL_S
+        out["met"] = {k: out[k]["median"]["start_s"] < GOAL_S for k in kinds}
         return out
 
 
@@ -257,8 +281,15 @@ def main() -> None:
         "--keep", type=Path, default=None, metavar="DIR",
         help="build into DIR and keep it; an earlier build there is reused",
     )  # fmt: skip
+    p.add_argument(
+        "--only", default=",".join(KINDS), help=f"comma-separated kinds ({','.join(KINDS)})"
+    )
     a = p.parse_args()
-    print(json.dumps(run(days=a.days, repeat=a.repeat, keep=a.keep), indent=1))
+    kinds = tuple(k for k in a.only.split(",") if k)
+    bad = sorted(set(kinds) - set(KINDS))
+    if bad:
+        p.error(f"--only: unknown kind(s) {', '.join(bad)}; known: {', '.join(KINDS)}")
+    print(json.dumps(run(days=a.days, repeat=a.repeat, keep=a.keep, kinds=kinds), indent=1))
 
 
 if __name__ == "__main__":
