@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sqlite3
 import threading
 from collections import defaultdict
 from collections.abc import Iterator
@@ -28,6 +29,7 @@ from schemas.records import (
 )
 from service.historian.errors import HistorianConfigError
 from service.historian.model import RAW, Historian
+from service.historian.schema import MIGRATIONS
 from service.historian.sql import SqlHistorian
 from service.historian.url import open_historian
 from service.storage.logger import McapLogger
@@ -135,6 +137,41 @@ class TestWrite:
             for r in before["rollups"]:
                 if r[3] == 60 and r[4] // (60 * 10**9) < first:
                     assert h2[(r[0], r[1], r[2], r[3], r[4])] == r
+
+    def test_schema_1_database_migrated_in_place(
+        self, url: str, records: list[IndicatorRecord]
+    ) -> None:
+        # A version 1 database (before hf_energy): built here by dropping the columns that
+        # MIGRATIONS["1"] adds from a new one holding records without hf_energy.
+        old = [
+            r.model_copy(update={"indicators": r.indicators.model_copy(update={"hf_energy": None})})
+            for r in records[:300]
+        ]
+        with open_(url) as h:
+            assert h.write(old) == 300
+            before = {t: h.table_rows(t) for t in ("records", "rollups", "health", "latest")}
+        drops = [f"ALTER TABLE {t} DROP COLUMN {c.split()[0]}" for t, c in MIGRATIONS["1"][1]]
+        version = "UPDATE meta SET value = '1' WHERE key = 'schema_version'"
+        if url.startswith("sqlite"):
+            with sqlite3.connect(url.removeprefix("sqlite:///")) as conn:
+                for stmt in [*drops, version]:
+                    conn.execute(stmt)
+                n_cols = len(conn.execute("SELECT * FROM records LIMIT 1").description)
+        else:
+            import psycopg
+
+            with psycopg.connect(url, autocommit=True) as conn:
+                for stmt in [*drops, version]:
+                    conn.execute(stmt)
+                cur = conn.execute("SELECT * FROM records LIMIT 1")
+                n_cols = len(cur.description or ())
+        assert n_cols == len(before["records"][0]) - 1  # a version 1 table: no hf_energy
+        with open_(url) as h:  # opened: migrated, nothing lost, rows as before
+            assert {t: h.table_rows(t) for t in before} == before
+            assert h.write(records[300:]) == len(records) - 300  # new records with hf_energy
+            check_rollups(h, old + records[300:])
+        with open_(url) as h:  # the version stays 2: no second migration
+            assert len(h.table_rows("records")) == len(records)
 
     def test_rollups_equal_numpy_under_disorder_and_duplicates(
         self, url: str, records: list[IndicatorRecord]

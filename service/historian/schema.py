@@ -26,6 +26,36 @@ from schemas.records import HEALTH_SERIES, INDICATOR_NAMES
 
 SCHEMA_VERSION = "2"
 
+#: What each older schema version lacks: ``{version: (next version, ((table, column
+#: definition), ...))}``. Opening an older database adds the columns in one transaction (rows
+#: stored before have NULL values and rollup counts of 0) and records the next version, until
+#: :data:`SCHEMA_VERSION`. Version 2 added the ``hf_energy`` indicator.
+MIGRATIONS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
+    "1": (
+        "2",
+        (
+            ("records", "hf_energy DOUBLE PRECISION"),
+            ("rollups", "hf_energy_n BIGINT NOT NULL DEFAULT 0"),
+            ("rollups", "hf_energy_sum DOUBLE PRECISION"),
+            ("rollups", "hf_energy_min DOUBLE PRECISION"),
+            ("rollups", "hf_energy_max DOUBLE PRECISION"),
+        ),
+    ),
+}
+
+
+def migration_statements(version: str) -> tuple[str, list[str]]:
+    """The version after ``version`` and the ``ALTER TABLE`` statements that reach it.
+
+    Raises
+    ------
+    KeyError
+        If no migration starts at ``version``.
+    """
+    new, columns = MIGRATIONS[version]
+    return new, [f"ALTER TABLE {table} ADD COLUMN {col}" for table, col in columns]
+
+
 #: Columns of ``records``, in order (the staging table ``incoming`` has the same).
 RECORD_COLUMNS: tuple[str, ...] = (
     "machine",

@@ -41,10 +41,12 @@ from .model import (
 from .schema import (
     HEALTH_COLUMNS,
     HEALTH_KEY,
+    MIGRATIONS,
     RECORD_COLUMNS,
     RECORD_KEY,
     SCHEMA_VERSION,
     create_statements,
+    migration_statements,
     rollup_upsert,
     staging_statements,
 )
@@ -231,6 +233,8 @@ class SqlHistorian:
                 ("schema_version", SCHEMA_VERSION, "resolutions_s", res),
             )
             meta = dict(b.execute("SELECT key, value FROM meta"))
+        if meta.get("schema_version") in MIGRATIONS:
+            meta["schema_version"] = self._migrate()
         if meta.get("schema_version") != SCHEMA_VERSION:
             raise HistorianConfigError(
                 "schema_version",
@@ -249,6 +253,29 @@ class SqlHistorian:
         b.after_create()
         self._connected = True
         logger.debug("historian %s open (resolutions %s s)", b.describe(), stored)
+
+    def _migrate(self) -> str:
+        """Bring an older database to :data:`SCHEMA_VERSION` (:data:`MIGRATIONS`), in one
+        transaction; returns the version reached."""
+        b = self._backend
+        b.begin(())
+        try:
+            # the write lock first (SQLite: BEGIN IMMEDIATE; PostgreSQL: the meta row's lock),
+            # so a second process opening the same old database waits, then sees the new version
+            b.execute("UPDATE meta SET value = value WHERE key = 'schema_version'")
+            version = dict(b.execute("SELECT key, value FROM meta"))["schema_version"]
+            while version in MIGRATIONS:
+                new, statements = migration_statements(version)
+                for stmt in statements:
+                    b.execute(stmt)
+                b.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (new,))
+                logger.info("historian %s: schema %s -> %s", b.describe(), version, new)
+                version = new
+            b.commit()
+        except BaseException:
+            b.rollback()
+            raise
+        return version
 
     def _guard(self, fn: Any, *args: Any) -> Any:
         """Run ``fn`` (lock held), turning the backend's errors into :class:`HistorianUnavailable`
