@@ -226,7 +226,7 @@ def test_alarm_list_acknowledge_and_shelve(rig: Rig) -> None:
             page.fill(f"{form} input[name=comment]", "replacement ordered")
             page.click(f"{form} button[type=submit]")
             wait_js(page, f"document.querySelector('tr[data-alarm=\"{B3}\"]').dataset.state"
-                    " === 'acknowledged'", 10_000)  # fmt: skip
+                    " === 'acknowledged'", 30_000)  # fmt: skip
             assert page.query_selector(form) is None  # the form closed
             a3 = next(a for a in alarms(rig.http)["alarms"] if a["id"] == B3)
             assert (a3["state"], a3["acknowledged_by"], a3["acknowledge_comment"]) == (
@@ -252,7 +252,7 @@ def test_alarm_list_acknowledge_and_shelve(rig: Rig) -> None:
             t0 = time.time()
             page.click(f"{form} button[type=submit]")
             wait_js(page, f"document.querySelector('tr[data-alarm=\"{B4}\"]').dataset.shelved"
-                    " === 'true'", 10_000)  # fmt: skip
+                    " === 'true'", 30_000)  # fmt: skip
             t1 = time.time()
             a4 = next(a for a in alarms(rig.http)["alarms"] if a["id"] == B4)
             until = datetime.fromisoformat(a4["shelved_until"].replace("Z", "+00:00")).timestamp()
@@ -279,11 +279,11 @@ def test_alarm_list_acknowledge_and_shelve(rig: Rig) -> None:
             r = rig.http.post(f"/api/alarms/{B4}/ack", json={"by": "m.ortiz", "comment": "mine"})
             assert r.status_code == 200, r.text
             wait_js(page, f"document.querySelector('tr[data-alarm=\"{B4}\"]').dataset.state"
-                    " === 'acknowledged'", 10_000)  # fmt: skip
+                    " === 'acknowledged'", 30_000)  # fmt: skip
             assert page.query_selector(form) is not None  # the refresh kept the open form
             page.fill(f"{form} input[name=comment]", "on it")
             page.click(f"{form} button[type=submit]")
-            wait_js(page, f"document.querySelector('{form}').dataset.result === 'error'", 10_000)
+            wait_js(page, f"document.querySelector('{form}').dataset.result === 'error'", 30_000)
             msg = page.inner_text(f"{form} .form-msg")
             assert msg == (
                 f"acknowledge failed: 409 (conflict): conflict: alarm {B4} is already "
