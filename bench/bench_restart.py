@@ -43,6 +43,7 @@ from schemas.machine import MachineConfig, load_machine
 from schemas.records import INDICATOR_NAMES, BearingHealth, BearingIndicators, IndicatorRecord
 from service.historian.url import open_historian
 from service.monitor import Monitor, MonitorCore, MonitorSettings
+from service.monitor.settings import DEFAULT_HISTORY_RELOAD_S
 from service.storage.logger import McapLogger
 from service.storage.reader import log_files
 from service.storage.retention import read_spans
@@ -190,9 +191,15 @@ class _Lines(logging.Handler):
         self.lines.append(record.getMessage())
 
 
-def restart(d: Path, url: str | None, max_points: int | None = 1_000_000) -> dict[str, Any]:
+def restart(
+    d: Path,
+    url: str | None,
+    max_points: int | None = 1_000_000,
+    reload_s: float | None = DEFAULT_HISTORY_RELOAD_S,
+) -> dict[str, Any]:
     """One timed start and stop of a monitor over the logs (and the historian at ``url``),
-    keeping ``max_points`` trend points per bearing in memory (the default: 1 000 000)."""
+    keeping ``max_points`` trend points per bearing in memory (the default: 1 000 000) and,
+    from a historian, reading the last ``reload_s`` s (the default: 7 days; None: all)."""
     machine = load_machine("huddersfield-2stage")
     grab = _Lines()
     logging.getLogger("service.monitor.node").addHandler(grab)
@@ -203,6 +210,7 @@ def restart(d: Path, url: str | None, max_points: int | None = 1_000_000) -> dic
         historian_url=url,
         status_interval_s=60,
         history_max_points=max_points,
+        history_reload_s=reload_s,
     )
     mon = Monitor(machine, loopback_options(_free_port(), serve=True), s)
     t = time.perf_counter()
@@ -222,9 +230,9 @@ def restart(d: Path, url: str | None, max_points: int | None = 1_000_000) -> dic
     return out
 
 
-#: The ways a monitor restarts: from the historian, from the logs, and from the historian
-#: keeping 7 days in memory (``--history-max-points``: the API reads longer ranges from the
-#: historian).
+#: The ways a monitor restarts: from the historian reading every day it holds
+#: (``--history-reload-d 0``), from the logs, and from the historian reading the default 7
+#: days (the API reads longer ranges from the historian).
 KINDS = ("historian", "logs", "historian_7d")
 
 
@@ -250,11 +258,10 @@ def run(
             root.mkdir(parents=True, exist_ok=True)
             built = build(logs, days, url)
             done.write_text(json.dumps(built))
-        week = round(7 * 86400 / load_machine("huddersfield-2stage").indicator.hop_s)
         how = {
-            "historian": lambda: restart(logs, url),
+            "historian": lambda: restart(logs, url, reload_s=None),
             "logs": lambda: restart(logs, None),
-            "historian_7d": lambda: restart(logs, url, max_points=week),
+            "historian_7d": lambda: restart(logs, url),
         }
         runs: dict[str, list[dict[str, Any]]] = {k: [] for k in kinds}
         for _ in range(repeat):

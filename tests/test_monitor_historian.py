@@ -160,6 +160,17 @@ def test_cli_refuses_a_bad_historian_url(tmp_path: Path) -> None:
     assert "historian url: scheme must be one of sqlite://, postgresql://, postgres://" in out
 
 
+@pytest.mark.parametrize("days", ["-1", "nan"])
+def test_cli_refuses_a_bad_reload_window(
+    days: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from clearmon.cli import main
+
+    argv = ["monitor", "--machine", "paper-spur", "--log-dir", str(tmp_path)]
+    assert main([*argv, f"--history-reload-d={days}"]) == 2
+    assert f"--history-reload-d must be >= 0 (days), got {float(days)}" in capsys.readouterr().err
+
+
 def _ns(iso: str) -> int:
     dt = datetime.fromisoformat(iso.replace("Z", "+00:00"))
     return (dt - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
@@ -298,6 +309,15 @@ def test_restart_rebuilds_the_history_from_the_historian(
             assert again.core.health.header_metadata()  # health resumed from the logs
     assert [n for n, _ in answers["historian"][:2]] == [19, 19]
     assert answers["historian"] == answers["logs"]
+    # restarted with a short reload window: only the windows that start within it of each
+    # bearing's latest are read into memory (the rest stay in the historian for the API)
+    hop_s = MACHINE.indicator.hop_s
+    s3 = monitor_mod.MonitorSettings(
+        monitor_id="hr", log_dir=logs, historian_url=url, history_reload_s=4 * hop_s
+    )
+    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(free_port(), serve=True), s3) as m3:
+        assert [m3.history.count(b.id) for b in MACHINE.bearings] == [5, 5]  # latest - 4 hops on
+        assert [m3.history.latest(b.id) for b in MACHINE.bearings] == answers["logs"][-2:]
     text = caplog.text
     assert "trend history rebuilt from the historian: 38 records (38 new)" in text
     assert text.count(f"trend history rebuilt from {logs}: 38 records (38 new)") == 1

@@ -72,6 +72,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "1000000; 0: no limit; the MCAP logs keep everything)",
     )
     parser.add_argument(
+        "--history-reload-d",
+        type=float,
+        default=None,
+        metavar="DAYS",
+        help="with --historian: how many days of trend history a restart reads into memory "
+        "(default 7; 0: as many as --history-max-points keeps); the API with --historian "
+        "serves older ranges from the historian",
+    )
+    parser.add_argument(
         "--allow-reset",
         action="store_true",
         help="apply health resets (the API's POST .../health/reset) sent to this monitor; "
@@ -119,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     from service.historian.errors import HistorianConfigError
     from service.historian.url import check_url
     from service.monitor import MonitorSettings, default_monitor_id, run_monitor
+    from service.monitor.settings import DEFAULT_HISTORY_RELOAD_S
 
     try:
         machine = load_machine(args.machine)
@@ -141,6 +151,11 @@ def run(args: argparse.Namespace) -> int:
         rotate_s=args.rotate_s,
         queue_size=args.queue_size,
         history_max_points=args.history_max_points or None,
+        history_reload_s=(
+            DEFAULT_HISTORY_RELOAD_S
+            if args.history_reload_d is None
+            else args.history_reload_d * 86_400 or None
+        ),
         allow_reset=args.allow_reset,
         historian_url=args.historian,
         raw_max_age_h=args.raw_max_age_h,
@@ -156,6 +171,13 @@ def run(args: argparse.Namespace) -> int:
     if args.raw_max_bytes is not None and not args.raw_max_bytes > 0:
         print(
             f"clearmon monitor: --raw-max-bytes must be > 0, got {args.raw_max_bytes}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.history_reload_d is not None and not args.history_reload_d >= 0:  # also NaN
+        print(
+            "clearmon monitor: --history-reload-d must be >= 0 (days), "
+            f"got {args.history_reload_d}",
             file=sys.stderr,
         )
         return 2

@@ -149,7 +149,9 @@ class Monitor:
         from_historian = False
         if s.historian_url is not None and s.load_history:
             t0 = time.monotonic()
-            got = load_historian_history(s.historian_url, m, self.history, s.history_max_points)
+            got = load_historian_history(
+                s.historian_url, m, self.history, s.history_max_points, s.history_reload_s
+            )
             if got is not None:
                 from_historian = True
                 log.info(

@@ -136,15 +136,21 @@ def resume_health(log_dir: Path, machine: MachineConfig) -> MachineHealth | None
 
 
 def load_historian_history(
-    url: str, machine: MachineConfig, history: TrendHistory, max_points: int | None
+    url: str,
+    machine: MachineConfig,
+    history: TrendHistory,
+    max_points: int | None,
+    reload_s: float | None = None,
 ) -> int | None:
     """Load the recent series of ``machine`` from the historian at ``url`` into ``history``.
 
     Per bearing, the windows from ``max_points`` hops before its latest window (every one
-    when ``max_points`` is None): at least what the in-memory history keeps, which trims the
-    rest. They are read as columns (:meth:`SqlHistorian.history_columns`), not as one record
-    each. Returns the indicator points loaded; None when the historian cannot be read or
-    holds no record of the machine (the caller then reads the MCAP logs).
+    when ``max_points`` is None), and no older than ``reload_s`` seconds before it (None: no
+    age limit): at least what the in-memory history keeps, which trims the rest; the API with
+    the same historian serves the older windows. They are read as columns
+    (:meth:`SqlHistorian.history_columns`), not as one record each. Returns the indicator
+    points loaded; None when the historian cannot be read or holds no record of the machine
+    (the caller then reads the MCAP logs).
     """
     try:
         h = open_historian(url)
@@ -165,6 +171,9 @@ def load_historian_history(
         for rec in latest:
             end = rec.window_start_ns
             start = None if max_points is None else end - max_points * hop_ns
+            if reload_s is not None:
+                newest = end - int(reload_s * 1e9)
+                start = newest if start is None else max(start, newest)
             # the latest of the bearing's records: on a tie, the last sensor in sorted order
             last = h.records_at(machine.machine, rec.bearing, end)[-1]
             loaded.append(

@@ -15,6 +15,10 @@ from service.windows import DEFAULT_HORIZON, DEFAULT_REORDER_TIMEOUT_S
 #: Trend points kept in memory per bearing by default: 76 MB a bearing at most, 116 days of
 #: one sensor at a 10 s hop.
 DEFAULT_HISTORY_POINTS = 1_000_000
+#: How far back a restart with a historian reads the trend history into memory (s): 7 days, a
+#: week of context for a monitor's own trend answers; the API reads older ranges from the
+#: historian, where they stay.
+DEFAULT_HISTORY_RELOAD_S = 7 * 86_400.0
 
 _NOT_ID_RE = re.compile(f"[^{PART_ID_CHARS}]+")
 
@@ -55,6 +59,13 @@ class MonitorSettings:
         76 bytes each; None: no limit). The MCAP logs keep every record.
     load_history : bool
         Rebuild the trend history from ``log_dir`` at start.
+    history_reload_s : float, optional
+        With a historian, how far back (s before each bearing's latest window) a restart reads
+        the trend history into memory (default ``DEFAULT_HISTORY_RELOAD_S``, 7 days; None: as
+        far as ``history_max_points`` allows). The API with ``--historian`` serves older ranges
+        from the historian itself; 30 days of a six-bearing machine load in 2.4-3.3 s this way
+        against 10-12 s for all of them (docs/historian.md). Without a historian the logs are
+        read in full.
     compute_indicators : bool
         False: cut windows but do not analyse them (benchmarks of the ingest path).
     allow_reset : bool
@@ -100,6 +111,7 @@ class MonitorSettings:
     rotate_s: float | None = None
     history_max_points: int | None = DEFAULT_HISTORY_POINTS
     load_history: bool = True
+    history_reload_s: float | None = DEFAULT_HISTORY_RELOAD_S
     compute_indicators: bool = True
     allow_reset: bool = False
     historian_url: str | None = None
