@@ -122,6 +122,13 @@ class HealthParams(HealthLevels):
     indicators: tuple[str, ...] = Field(
         default=("rms", "peak"), min_length=1, description="indicators fused into the index"
     )
+    rul_indicators: tuple[str, ...] | None = Field(
+        default=None,
+        min_length=1,
+        description="indicators fused into the index the RUL follows (its degradation model, "
+        "failure level and episode onset); default: the same as indicators. The state "
+        "(watch, alarm) follows indicators either way",
+    )
     baseline_h: float | None = Field(
         default=None, gt=0, description="the baseline lasts at least this long (h), if given"
     )
@@ -134,6 +141,17 @@ class HealthParams(HealthLevels):
     smooth: int = Field(
         default=1, ge=1, le=1000, description="windows in the running median of the index"
     )
+
+    @property
+    def rul_index_indicators(self) -> tuple[str, ...]:
+        """The indicators of the index the RUL follows: :attr:`rul_indicators`, or
+        :attr:`indicators` when not given."""
+        return self.indicators if self.rul_indicators is None else tuple(self.rul_indicators)
+
+    @property
+    def rul_decoupled(self) -> bool:
+        """Whether the RUL follows an index of its own (other indicators than the state's)."""
+        return self.rul_index_indicators != tuple(self.indicators)
 
     @property
     def baseline_s(self) -> float | None:

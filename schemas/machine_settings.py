@@ -111,10 +111,13 @@ class HealthConfig(HealthParams):
     #: Where the priors come from (free text, stored with them).
     priors_source: str = "configured defaults"
 
-    @field_validator("indicators")
+    @field_validator("indicators", "rul_indicators")
     @classmethod
-    def _known_indicators(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+    def _known_indicators(cls, v: tuple[str, ...] | None) -> tuple[str, ...] | None:
         from schemas.records import INDICATOR_NAMES
+
+        if v is None:
+            return v
 
         unknown = [k for k in v if k not in INDICATOR_NAMES]
         if unknown:

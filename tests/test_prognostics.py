@@ -987,3 +987,104 @@ class TestBandScale:
         # the priors' round trip keeps the factor (the monitor's logs, the audit)
         p = dataclasses.replace(base, rul_band_scale=1.5)
         assert Priors.from_dict(json.loads(json.dumps(p.to_dict()))).rul_band_scale == 1.5
+
+
+# ---- detection and prognosis on two indices ([health] rul_indicators) ----------------------
+class TestRulIndicators:
+    """The state follows ``indicators``, the RUL a second index fused from ``rul_indicators``:
+    on the same windows, the decoupled tracker's state is that of a tracker fusing
+    ``indicators`` alone and its RUL that of a tracker fusing ``rul_indicators`` alone."""
+
+    G = 0.0005  # ln x grows by 0.0005 per second after window 30 (an e-fold in 2000 s)
+
+    @staticmethod
+    def priors():
+        # the index model reaches ln HI = 3 (HI 20: ln x = 1, the 0.05 scale floor); life long
+        return Priors(
+            life=LifeParams(scale_s=1.0e6, shape=1.5),
+            degradation=DegradationPrior(
+                (math.log(2.5), 1e-3), ((0.25, 0.0), (0.0, 1e-6)), 0.09, 3.0
+            ),
+        )
+
+    def tracker(self, indicators, rul_indicators=None):
+        params = HealthParams(
+            indicators=indicators, rul_indicators=rul_indicators, baseline_windows=10
+        )
+        return BearingTracker(("s",), params, self.priors())
+
+    def series(self, growing, n=110):
+        """rms and velocity_rms at 1 (sensor unit); ``growing`` rises from window 30."""
+        out = []
+        for i in range(n):
+            w = {"rms": 1.0, "velocity_rms": 1.0}
+            w[growing] = math.exp(self.G * max(0.0, (i - 30) * DT))
+            out.append({"s": w})
+        return out
+
+    def answers(self, tr, series):
+        return [tr.update(i * DT, w) for i, w in enumerate(series)]
+
+    @staticmethod
+    def state_part(e):
+        return (e.state, e.health_index, e.deviations, e.indicator_states, e.onset_s)
+
+    def test_default_is_the_state_index(self):
+        p = HealthParams(indicators=("rms", "peak"))
+        assert p.rul_index_indicators == ("rms", "peak") and not p.rul_decoupled
+        assert not HealthParams(indicators=("rms",), rul_indicators=("rms",)).rul_decoupled
+        assert "rul_track" not in self.tracker(("rms",)).state_dict()
+
+    def test_damage_on_the_rul_index_moves_the_rul_not_the_state(self):
+        s = self.series("velocity_rms")
+        got = self.answers(self.tracker(("rms",), ("velocity_rms",)), s)
+        state = self.answers(self.tracker(("rms",)), s)
+        rul = self.answers(self.tracker(("velocity_rms",)), s)
+        assert [self.state_part(e) for e in got] == [self.state_part(e) for e in state]
+        assert [e.rul for e in got] == [e.rul for e in rul]
+        # the state stays ok (rms flat) while the RUL index alarmed and its model answers
+        assert {e.state for e in got[10:]} == {"ok"} and got[-1].onset_s is None
+        assert rul[-1].state == "alarm" and got[-1].rul_source == "model"
+        assert got[-1].deviations == {"rms": 0.0}
+        # the state's index alone answers the life prior; the RUL index's model far less
+        life = self.priors().life
+        prior = residual_life_quantiles(got[-1].age_s, life.scale_s, life.shape, [0.5])[0]
+        assert state[-1].rul_source == "prior" and state[-1].rul_s == pytest.approx(prior)
+        assert got[-1].rul_s < 0.01 * prior
+
+    def test_damage_on_the_state_index_raises_the_state_not_the_rul(self):
+        s = self.series("rms")
+        got = self.answers(self.tracker(("rms",), ("velocity_rms",)), s)
+        state = self.answers(self.tracker(("rms",)), s)
+        rul = self.answers(self.tracker(("velocity_rms",)), s)
+        assert [self.state_part(e) for e in got] == [self.state_part(e) for e in state]
+        assert [e.rul for e in got] == [e.rul for e in rul]
+        assert got[-1].state == "alarm" and got[-1].onset_s is not None
+        # the RUL index is at its baseline: the life prior's answer at this age
+        life = self.priors().life
+        want = residual_life_quantiles(got[-1].age_s, life.scale_s, life.shape, [0.1, 0.5, 0.9])
+        e = got[-1]
+        assert (e.rul_low_s, e.rul_s, e.rul_high_s) == tuple(float(v) for v in want)
+        assert e.rul_source == "prior" and state[-1].rul_source == "model"
+
+    @pytest.mark.parametrize("split", [5, 40, 70])
+    def test_round_trip_mid_run_is_bit_for_bit(self, split):
+        s = self.series("velocity_rms")
+        want = self.answers(self.tracker(("rms",), ("velocity_rms",)), s)
+        a = self.tracker(("rms",), ("velocity_rms",))
+        for i, w in enumerate(s[:split]):
+            a.update(i * DT, w)
+        blob = json.dumps(a.state_dict())
+        assert "rul_track" in json.loads(blob)
+        b = self.tracker(("rms",), ("velocity_rms",))
+        b.load_state(json.loads(blob))
+        got = [b.update(i * DT, w) for i, w in enumerate(s) if i >= split]
+        assert got == want[split:]
+
+    def test_state_of_a_single_index_tracker_refused(self):
+        single = self.tracker(("rms",))
+        two = self.tracker(("rms",), ("velocity_rms",))
+        with pytest.raises(ValueError, match="rul_indicators"):
+            two.load_state(single.state_dict())
+        with pytest.raises(ValueError, match="rul_indicators"):
+            single.load_state(two.state_dict())

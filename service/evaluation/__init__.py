@@ -33,6 +33,7 @@ from service.evaluation.runs import (
     history,
     read_actual_rul,
     read_run,
+    rul_history,
 )
 from service.evaluation.scores import (
     CHALLENGE_FRACTIONS,
@@ -75,6 +76,7 @@ __all__ = [
     "priors_toml",
     "read_actual_rul",
     "read_run",
+    "rul_history",
     "score_truncated",
     "select_states",
     "tune_states",

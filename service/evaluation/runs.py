@@ -1,7 +1,7 @@
 """A run to failure as the evaluation holds it: its windows' indicators, faults and health
 (:class:`RunData`, read by :func:`read_run` through :func:`service.batch.analyze_paths`), its
 health again with other settings or priors (:func:`health_of`), a bearing's tracker history
-(:func:`history`), and the actual-RUL file of truncated runs (:func:`read_actual_rul`)."""
+(:func:`history`) and that of the index its RUL follows (:func:`rul_history`), and the actual-RUL file of truncated runs (:func:`read_actual_rul`)."""
 
 from __future__ import annotations
 
@@ -136,6 +136,20 @@ def history(
         np.array([np.nan if h["onset_s"] is None else h["onset_s"] for h in hs]),
         eq,
     )
+
+
+def rul_history(run: RunData, bearing: str, machine: MachineConfig) -> RunHistory:
+    """The history of the index the RUL follows, which priors are fitted on: the bearing's
+    own (:func:`history`), or, where ``[health] rul_indicators`` differs from ``indicators``,
+    that of a tracker fusing ``rul_indicators`` over the same windows (its index, states and
+    onset: what the RUL side of the machine's tracker computes)."""
+    if not machine.health.rul_decoupled:
+        return history(run, bearing, machine=machine)
+    cfg = machine.health.model_copy(
+        update={"indicators": machine.health.rul_index_indicators, "rul_indicators": None}
+    )
+    m = machine.model_copy(update={"health": cfg})
+    return history(run, bearing, health_of(run, m, None), machine)
 
 
 def read_actual_rul(path: Path) -> dict[str, float]:

@@ -29,7 +29,7 @@ import numpy as np
 
 from schemas.machine import MachineConfig
 from service.dsp.trend import PAPER_INSTANTS, monotonicity, prognosability, trendability
-from service.evaluation.runs import RunData, health_of, history
+from service.evaluation.runs import RunData, health_of, history, rul_history
 from service.health import health_priors
 from service.prognostics.fit import RunHistory, fit_band_scale, fit_priors
 from service.prognostics.metrics import (
@@ -157,8 +157,9 @@ def evaluate_runs(
 def fold_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -> dict[str, Priors]:
     """The leave-one-out folds' priors: for each run, the priors fitted on all the others
     (what :func:`evaluate_runs` scores that run with); lives in equivalent time where the
-    machine has operating points, the machine's configured failure criterion kept."""
-    hist = {r.name: history(r, bearing, machine=machine) for r in runs}
+    machine has operating points, the machine's configured failure criterion kept; fitted on
+    the index the RUL follows (:func:`~service.evaluation.runs.rul_history`)."""
+    hist = {r.name: rul_history(r, bearing, machine) for r in runs}
     return {
         r.name: _fit(
             [hist[o.name] for o in runs if o.name != r.name],
@@ -256,7 +257,7 @@ def fit_machine_priors(
     equivalent time at the machine's first operating point, if it has any; the RUL band's
     calibration from the runs' leave-one-out estimates at ``fractions`` (three runs or
     more; else 1)."""
-    priors = _fit([history(r, bearing, machine=machine) for r in runs], machine, None)
+    priors = _fit([rul_history(r, bearing, machine) for r in runs], machine, None)
     c = band_scale(runs, machine, bearing, fractions) if len(runs) >= 3 else 1.0
     return dataclasses.replace(priors, rul_band_scale=c)
 

@@ -12,6 +12,12 @@ plus the configured age at the start of monitoring. Where the life prior has ope
 the tracker also accumulates the age in equivalent time at the reference point (each window's
 step at its own speed, ISO 281 with Palmgren-Miner: :mod:`service.prognostics.life`), which is
 what the life prior reads.
+
+Where ``[health] rul_indicators`` differs from ``indicators``, detection and prognosis follow
+two indices: the state (watch, alarm), its onset and the deviations follow ``indicators``; the
+RUL follows a second tracker of the same bearing fusing ``rul_indicators`` (the same baseline
+windows, levels and confirmation), whose own onset, alarm and degradation model anchor the
+episode priors and reach the failure level. Its state is part of :meth:`state_dict`.
 """
 
 from __future__ import annotations
@@ -60,8 +66,19 @@ class BearingTracker:
     def __init__(self, sensors: Sequence[str], params: HealthParams, priors: Priors):
         self.sensors = tuple(sensors)
         self.params = params
-        self.priors = priors
+        self._priors = priors
         self.reset(priors.life.age_at_start_s)
+
+    @property
+    def priors(self) -> Priors:
+        """The life and degradation priors (set: also those of the RUL's own index tracker)."""
+        return self._priors
+
+    @priors.setter
+    def priors(self, priors: Priors) -> None:
+        self._priors = priors
+        if self._rul_track is not None:
+            self._rul_track.priors = priors
 
     # ---- state ---------------------------------------------------------------------------
     def reset(self, age_at_start_s: float = 0.0) -> None:
@@ -73,6 +90,14 @@ class BearingTracker:
             Age of the (new or serviced) bearing at the next window (s).
         """
         k = len(self.params.indicators)
+        #: the tracker of the index the RUL follows, where it is not this one's
+        self._rul_track: BearingTracker | None = None
+        if self.params.rul_decoupled:
+            sub = self.params.model_copy(
+                update={"indicators": self.params.rul_index_indicators, "rul_indicators": None}
+            )
+            self._rul_track = BearingTracker(self.sensors, sub, self.priors)
+            self._rul_track.reset(age_at_start_s)
         self._baselines = {s: RobustBaseline(k, self.params.min_scale) for s in self.sensors}
         self._learned = 0
         self._learning = True
@@ -98,8 +123,9 @@ class BearingTracker:
         self._fmodel = ExponentialModel()
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue exactly (JSON-able)."""
-        return {
+        """Everything needed to continue exactly (JSON-able); with an index of its own for the
+        RUL, that tracker's state under ``rul_track``."""
+        d = {
             "sensors": list(self.sensors),
             "baselines": {s: b.state_dict() for s, b in self._baselines.items()},
             "learned": self._learned,
@@ -120,11 +146,21 @@ class BearingTracker:
             "model": self._model.state_dict(),
             "fmodel": self._fmodel.state_dict(),
         }
+        if self._rul_track is not None:
+            d["rul_track"] = self._rul_track.state_dict()
+        return d
 
     def load_state(self, d: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` wrote (same sensors and parameters)."""
         if tuple(d["sensors"]) != self.sensors:
             raise ValueError(f"state is for sensors {d['sensors']}, tracker has {self.sensors}")
+        if (self._rul_track is None) != (d.get("rul_track") is None):
+            raise ValueError(
+                "state and tracker differ in whether the RUL follows an index of its own "
+                "([health] rul_indicators)"
+            )
+        if self._rul_track is not None:
+            self._rul_track.load_state(d["rul_track"])
         for s, bd in d["baselines"].items():
             self._baselines[s].load_state(bd)
         self._learned = int(d["learned"])
@@ -180,6 +216,9 @@ class BearingTracker:
         """
         p = self.params
         faults = faults or {}
+        rul_answer = (
+            None if self._rul_track is None else self._rul_track.update(t_s, values, faults, rpm)
+        )
         if self._t0 is None:
             self._t0 = float(t_s)
         age = float(t_s) - self._t0 + self._age0
@@ -238,7 +277,7 @@ class BearingTracker:
             indicator_states=ind_states,
             onset_s=self._onset,
             age_s=age,
-            **self._rul(age).fields(),
+            **self._rul_answer(age, rul_answer).fields(),
             sensor_faults=flagged,
             missing_sensors=missing,
             baseline_windows=self._learned,
@@ -307,6 +346,16 @@ class BearingTracker:
         self._alarm = new
         for i, k in enumerate(p.indicators):
             self._ind_alarm[i] = step(self._ind_alarm[i], max(devs.get(k, 0.0), 0.0), **kw)
+
+    def _rul_answer(self, age: float, other: BearingHealth | None) -> RulDistribution:
+        """The RUL: this tracker's own (:meth:`_rul`), or that of the tracker of the index
+        the RUL follows (``other``: its answer to this window; its life prior alone while its
+        baseline is still learning)."""
+        if self._rul_track is None:
+            return self._rul(age)
+        assert other is not None
+        r = other.rul
+        return r if r is not None else self._rul_track._rul(age)
 
     def _rul(self, age: float) -> RulDistribution:
         """The RUL distribution: the earliest of what the life prior gives this age, what the
