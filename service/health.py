@@ -37,7 +37,7 @@ from service.prognostics.tracker import BearingTracker
 from service.storage.layout import META_HEALTH, META_HEALTH_RESET
 
 #: Version of the health computation written with its state (bump when results change).
-HEALTH_VERSION = "4"
+HEALTH_VERSION = "5"
 #: Time from watch to failure that the default degradation-rate prior assumes (h).
 DEFAULT_WATCH_TO_FAILURE_H = 720.0
 

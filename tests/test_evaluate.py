@@ -306,12 +306,12 @@ class TestEvaluateFemto:
         rul = femto_report["rul"]
         ch = [x for x in rul["estimates"] if x["challenge"]]
         assert len(ch) == 6 * len(CHALLENGE_FRACTIONS) == 66
-        # measured (docs/health.md, "The high band in the pipeline"): 0.047 with hf_energy's
-        # states (0.163 with rms, peak: their alarms come near the end, where the episode
-        # priors are sharp), the actual RUL inside the calibrated band in 61 of 90 (68 %)
-        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
-        assert rul["band_coverage"] == pytest.approx(61 / 90)  # 42 / 90 before calibration
-        assert sum(x["rul_source"] == "model" for x in ch) == 11
+        # measured (docs/health.md, "Detection and prognosis on two indices"): hf_energy's
+        # states, the RUL on its own index (rms, peak): 0.162 (0.047 with the RUL on
+        # hf_energy's), the actual RUL inside the calibrated band in 69 of 90 (77 %; 61 of 90)
+        assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1625, abs=5e-5)
+        assert rul["band_coverage"] == pytest.approx(69 / 90)  # 65 / 90 before calibration
+        assert sum(x["rul_source"] == "model" for x in ch) == 8
         assert rul["mean_score_challenge_fractions"] == pytest.approx(
             np.mean([x["score"] for x in ch])
         )

@@ -80,17 +80,22 @@ def test_leave_one_out_rul_figures(report):
     rul = report["rul"]
     ch = [x for x in rul["estimates"] if x["challenge"]]
     assert len(ch) == 66 and len(rul["estimates"]) == 90
-    assert rul["mean_score_challenge_fractions"] == pytest.approx(0.0472, abs=5e-5)
+    # the RUL on its own index (rul_indicators rms, peak) while the state follows hf_energy:
+    # 0.047 -> 0.162 (docs/health.md, "Detection and prognosis on two indices")
+    assert rul["mean_score_challenge_fractions"] == pytest.approx(0.1625, abs=5e-5)
     # the band calibrated by nested leave one out (each fold's factor from the other five
-    # runs' own leave one out): 42 -> 61 of 90 (47 -> 68 %), 30 -> 45 of 66
-    assert rul["band_coverage"] == pytest.approx(61 / 90)
-    assert sum(x["in_band"] for x in ch) == 45
+    # runs' own leave one out): 61 -> 69 of 90 (68 -> 77 %) with the RUL's own index,
+    # 45 -> 53 of 66
+    assert rul["band_coverage"] == pytest.approx(69 / 90)
+    assert sum(x["in_band"] for x in ch) == 53
     scales = [round(rul["band_scale"][n], 3) for n in RUNS]
-    assert scales == [1.071, 1.4, 1.371, 1.301, 4.234, 1.139]
-    assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 36  # late: 55 %
-    assert sum(x["rul_source"] == "model" for x in ch) == 11
+    assert scales == [1.088, 1.157, 1.08, 1.059, 1.022, 1.069]
+    assert sum(x["rul_s"] > x["actual_rul_s"] for x in ch) == 37  # late: 56 % (36 before)
+    assert sum(x["rul_source"] == "model" for x in ch) == 8
+    # no band without width (14 of 90 model answers of 0 on Bearing2_2 with hf_energy's index)
+    assert all(x["rul_high_s"] - x["rul_low_s"] > 1.0 for x in rul["estimates"])
     by = rul["mean_score_by_condition"]
-    assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.066, 0.039, 0.037)
+    assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.134, 0.219, 0.134)
 
 
 @pytest.mark.data

@@ -78,6 +78,9 @@ class TestHealthConfig:
             ({"failure_iso_zone": "A"}, "health.failure_iso_zone", "'C' or 'D'"),
             ({"iso_group": 3}, "health.iso_group", "1 or 2"),
             ({"failure_noise_sd": 0}, "health.failure_noise_sd", "greater than 0"),
+            ({"rul_indicators": ["rms", "bogus"]}, "health.rul_indicators", "unknown indicator"),
+            ({"rul_indicators": ["rms", "rms"]}, "health.rul_indicators", "must not repeat"),
+            ({"rul_indicators": []}, "health.rul_indicators", "at least 1"),
         ],
     )
     def test_bad_values_name_the_field(self, health, field, rule):

@@ -1,7 +1,8 @@
 """A run to failure as the evaluation holds it: its windows' indicators, faults and health
 (:class:`RunData`, read by :func:`read_run` through :func:`service.batch.analyze_paths`), its
 health again with other settings or priors (:func:`health_of`), a bearing's tracker history
-(:func:`history`) and that of the index its RUL follows (:func:`rul_history`), and the actual-RUL file of truncated runs (:func:`read_actual_rul`)."""
+(:func:`history`) and that of the index its RUL follows (:func:`rul_history`), and the
+actual-RUL file of truncated runs (:func:`read_actual_rul`)."""
 
 from __future__ import annotations
 
