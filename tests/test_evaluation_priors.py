@@ -42,13 +42,20 @@ RUNS = [run_to_failure("r1", 60, 30, 0.12), run_to_failure("r2", 80, 50, 0.1)]
 THREE = [*RUNS, run_to_failure("r3", 120, 70, 0.08)]
 
 
+def femto():
+    """The femto preset with its RUL on the state's index (the runs above are histories
+    without indicators: a second index could not be computed from them)."""
+    m = load_machine("femto")
+    return m.model_copy(update={"health": m.health.model_copy(update={"rul_indicators": None})})
+
+
 @pytest.mark.parametrize(
     "criterion",
     [{"failure_indicator": "peak", "failure_level": 20.0}, {"failure_iso_zone": "D"}],
     ids=["indicator", "iso-zone"],
 )
 def test_fitted_priors_keep_the_configured_failure_criterion(criterion):
-    base = load_machine("femto")
+    base = femto()
     cfg = HealthConfig.model_validate({**base.health.model_dump(), **criterion})
     machine = base.model_copy(update={"health": cfg})
     priors = fit_machine_priors(RUNS, machine, "B1")
@@ -64,7 +71,7 @@ def test_a_folds_priors_exclude_the_held_out_run():
     """Fold r3's life prior is the Weibull of r1's and r2's lives alone (590 s and 790 s),
     not of all three; its failure level the median of theirs; its source names the run left
     out."""
-    machine = load_machine("femto")
+    machine = femto()
     folds = fold_priors(THREE, machine, "B1")
     lives = {"r1": 590.0, "r2": 790.0, "r3": 1190.0}
     for held, p in folds.items():
@@ -84,6 +91,6 @@ def test_a_folds_priors_exclude_the_held_out_run():
 
 
 def test_without_a_criterion_the_fitted_priors_have_none():
-    machine = load_machine("femto")
+    machine = femto()
     assert machine.health.failure_criterion() is None
     assert fit_machine_priors(RUNS, machine, "B1").indicator_failure is None

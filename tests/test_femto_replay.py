@@ -5,8 +5,9 @@ band and its source) and the indicators.
 
 Bearing3_1 (515 snapshots, 0.1 s every 10 s) goes through the whole health life cycle at the
 femto preset: 100 windows learning, ``ok`` with the life prior's RUL, ``watch`` from window
-240 and ``alarm`` for the last 20 windows with the episode priors' RUL (the degradation model's
-answer is never the earliest on this run with the preset's high band, ``hf_energy``). Ages are
+240 and ``alarm`` for the last 20 windows (the states of the preset's high band,
+``hf_energy``); the RUL follows the preset's ``rul_indicators`` (``rms``, ``peak``): the priors'
+answer until the last 20 windows, the degradation model's in them. Ages are
 differences of window times, so the replay must keep each snapshot's start (its offset in the
 run); with the first record at a whole second the monitor's times in seconds are exact and the
 answers equal analyze's bit for bit.
@@ -196,7 +197,7 @@ def test_replayed_femto_run_has_the_health_of_analyze(tmp_path: Path, shared_dat
     assert all(h["rul_s"] is None for h in seq[:100])
     assert seq[100]["state"] == "ok" and seq[100]["rul_source"] == "prior"
     assert [h["state"] for h in seq[100:]] == ["ok"] * 140 + ["watch"] * 255 + ["alarm"] * 20
-    assert seq[-1]["rul_source"] == "prior"
+    assert [h["rul_source"] for h in seq[100:]] == ["prior"] * 395 + ["model"] * 20
     assert seq[-1]["onset_s"] is not None and seq[-1]["onset_s"] < seq[-1]["age_s"]
     assert seq[-1]["rul_low_s"] < seq[-1]["rul_s"] < seq[-1]["rul_high_s"]
 

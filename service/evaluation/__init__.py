@@ -6,7 +6,8 @@ Rooms:
   health per bearing), :func:`read_run` (through :func:`service.batch.analyze_paths`, the path of
   ``clearmon analyze`` and of the monitor), :func:`health_of` (the run's health again with other
   settings or priors), :func:`history` (a bearing's tracker history), :func:`rul_history`
-  (that of the index its RUL follows), :func:`read_actual_rul` (the truncated runs' file) and :func:`ground_truth_path` (a synthesized dataset's sidecar).
+  (that of the index its RUL follows), :func:`read_actual_rul` (the truncated runs' file) and
+  :func:`ground_truth_path` (a synthesized dataset's sidecar).
 - :mod:`~service.evaluation.scores`: :func:`evaluate_runs` (monotonicity, trendability,
   prognosability, alarm leads, nuisance episodes, leave-one-run-out RUL with the IEEE PHM 2012
   score), :func:`fold_priors` (each leave-one-out fold's priors), :func:`score_truncated` (the
