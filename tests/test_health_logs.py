@@ -214,7 +214,7 @@ def test_the_running_monitor_answers_a_reset_query(tmp_path):
         assert ok.ok
         reply = HealthResetReply.model_validate_json(ok.payload)
         assert reply.applied and reply.monitor == "r1" and reply.bearing == "B1"
-        assert mon.core._resets == [req]
+        assert mon.core.pipeline.pending_resets == [req]
         (bad,) = client.get(keys.health_reset("stream-rig"), payload=b"{}")
         assert not bad.ok and b"bad health reset" in bad.payload
         (none,) = client.get(keys.health_reset("stream-rig"))

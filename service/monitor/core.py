@@ -3,18 +3,17 @@ threads).
 
 :class:`MonitorCore` decodes and validates a raw frame, checks that machine and sensor are
 known, feeds the sensor's :class:`~service.windows.SensorStream` (reordering, gap detection,
-window grid) and turns every complete window into :class:`~schemas.records.IndicatorRecord`\\ s
-with :class:`service.analysis.WindowAnalyzer`, joined over the sensors of each bearing and
-given the bearing's health. Accepted frames go to ``on_accepted`` and released records to
-``on_records`` (the monitor's outputs) as well as being returned. It keeps the
+window grid) and hands every complete window to its
+:class:`~service.pipeline.records.RecordPipeline`, which returns the finished
+:class:`~schemas.records.IndicatorRecord`\\ s with their bearing's health. Accepted frames
+go to ``on_accepted`` and released records to ``on_records`` (the monitor's outputs) as well
+as being returned. It keeps the
 :class:`~service.monitor.counters.Counters`. Unit tests drive it directly.
 """
 
 from __future__ import annotations
 
 import logging
-import math
-import threading
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -22,7 +21,6 @@ from schemas import keys
 from schemas.frames import MAX_FRAME_BYTES, Frame, FrameError, decode_frame
 from schemas.machine import MachineConfig
 from schemas.records import (
-    BearingIndicators,
     HealthReset,
     HealthResetReply,
     IndicatorRecord,
@@ -30,10 +28,9 @@ from schemas.records import (
 from service.analysis import AnalysisError, WindowAnalyzer
 from service.health import MachineHealth
 from service.monitor.counters import Counters
-from service.pipeline.analyzers import AnalyzerCache, sensor_stream
-from service.pipeline.join import WindowJoin
+from service.pipeline.analyzers import sensor_stream
+from service.pipeline.records import RecordPipeline
 from service.pipeline.sizes import MIN_WINDOW_SAMPLES
-from service.prognostics.signal_check import signal_fault
 from service.windows import (
     DEFAULT_HORIZON,
     DEFAULT_REORDER_TIMEOUT_S,
@@ -92,22 +89,13 @@ class MonitorCore:
         self._streams: dict[str, SensorStream] = {}
         self._key_ids: dict[str, tuple[str, str]] = {}  # keys seen to match their frames
         self._max_analyzers = MAX_ANALYZERS_PER_SENSOR * max(1, len(self._sensor_ids))
-        # bounded: a peer cycling through sample rates must not grow it without end
-        self._analyzers = AnalyzerCache(machine, self._max_analyzers)
+        #: The step from a complete window to the records with health: the analyzer cache
+        #: (bounded: a peer cycling through sample rates must not grow it without end), the
+        #: multi-sensor join and the bearings' health (baseline, state, RUL).
+        self.pipeline = RecordPipeline(machine, monitor_id, max_analyzers=self._max_analyzers)
+        self.pipeline.on_skip = lambda reason, n: self.counters.skip(reason, n)
         #: Called with ``(reason, message)`` the first time a reason occurs in an interval.
         self.on_problem: Callable[[str, str], None] = lambda reason, msg: None
-        #: Bearing health (baseline, state, RUL), fused over the sensors of each window.
-        self.health = MachineHealth(machine)
-        hop_ns = round(machine.indicator.hop_s * 1e9)
-        self._joins: dict[str, WindowJoin[tuple[IndicatorRecord, str | None]]] = {
-            b: WindowJoin(sensors, tolerance_ns=max(1, hop_ns // 2))
-            for b, sensors in self.health.sensors_of.items()
-        }
-        self._resets: list[HealthReset] = []
-        self._resets_lock = threading.Lock()
-        self._resumed: set[str] = set()
-        #: Called with each reset applied (the monitor logs it).
-        self.on_reset: Callable[[HealthReset], None] = lambda req: None
         #: Called with each window before it is analysed (the monitor keeps its samples for
         #: evidence snapshots).
         self.on_window: Callable[[WindowReady], None] = lambda w: None
@@ -117,6 +105,22 @@ class MonitorCore:
         #: Called with the records of every call that released some, before they are
         #: returned (the monitor's outputs: log, history, Zenoh, historian).
         self.on_records: Callable[[list[IndicatorRecord]], None] = lambda records: None
+
+    @property
+    def health(self) -> MachineHealth:
+        """The bearings' health (the pipeline's)."""
+        health = self.pipeline.health
+        assert health is not None
+        return health
+
+    @property
+    def on_reset(self) -> Callable[[HealthReset], None]:
+        """Called with each reset applied (the monitor logs it)."""
+        return self.pipeline.on_reset
+
+    @on_reset.setter
+    def on_reset(self, fn: Callable[[HealthReset], None]) -> None:
+        self.pipeline.on_reset = fn
 
     @property
     def sensors_seen(self) -> list[str]:
@@ -131,7 +135,7 @@ class MonitorCore:
         AnalysisError
             If the machine cannot be analysed at that rate.
         """
-        return self._analyzers.get(sensor, fs_hz)
+        return self.pipeline.analyzers.get(sensor, fs_hz)
 
     def _drop(self, reason: str, msg: str) -> None:
         self.counters.drop(reason)
@@ -184,7 +188,7 @@ class MonitorCore:
             if len(self._key_ids) >= 4 * self._max_analyzers:
                 self._key_ids.clear()
             self._key_ids[key] = (frame.machine, frame.sensor)
-        if (frame.sensor, frame.sample_rate_hz) not in self._analyzers:
+        if (frame.sensor, frame.sample_rate_hz) not in self.pipeline.analyzers:
             try:
                 self.analyzer(frame.sensor, frame.sample_rate_hz)
             except AnalysisError as exc:
@@ -210,9 +214,7 @@ class MonitorCore:
         out: list[IndicatorRecord] = []
         for stream in self._streams.values():
             out.extend(self._events(stream.close()))
-        for b, join in self._joins.items():
-            for start_ns, group in join.flush():
-                out.extend(self._with_health(b, start_ns, group))
+        out.extend(self.pipeline.flush_records())
         return self._released(out)
 
     def _released(self, records: list[IndicatorRecord]) -> list[IndicatorRecord]:
@@ -231,8 +233,7 @@ class MonitorCore:
                 message=f"monitor {self.monitor_id} has no bearing {req.bearing!r} of machine "
                 f"{req.machine!r}",
             )
-        with self._resets_lock:
-            self._resets.append(req)
+        self.pipeline.queue_reset(req)
         return HealthResetReply(
             monitor=self.monitor_id,
             machine=req.machine,
@@ -241,55 +242,9 @@ class MonitorCore:
             message="baseline, state and age restart from the next window",
         )
 
-    def _apply_resets(self) -> None:
-        with self._resets_lock:
-            todo, self._resets = self._resets, []
-        for req in todo:
-            self.health.reset(req.bearing, req.age_at_start_h * 3600.0)
-            log.warning(
-                "health of bearing %s reset (by %s, as claimed): %s",
-                req.bearing,
-                req.by,
-                req.reason,
-            )
-            self.on_reset(req)
-
     def resume(self, health: MachineHealth) -> None:
         """Continue from a health state read back from the logs."""
-        self.health = health
-        self._resumed = set(health.last_t)
-
-    def _with_health(
-        self, bearing: str, start_ns: int, group: dict[str, tuple[IndicatorRecord, str | None]]
-    ) -> list[IndicatorRecord]:
-        t = start_ns / 1e9
-        if t <= self.health.last_t.get(bearing, -math.inf):
-            if bearing in self._resumed:
-                # data older than the resumed state: another run replayed, not a continuation
-                log.warning(
-                    "bearing %s: window at %.3f s precedes the resumed health state (%.3f s): "
-                    "health restarts from a new baseline",
-                    bearing,
-                    t,
-                    self.health.last_t[bearing],
-                )
-                self.health.reset(bearing)
-                self.health.last_t.pop(bearing, None)
-            else:
-                # a window released after a later one (a lagging sensor): logged without
-                # health rather than feeding the tracker time backwards
-                self.counters.skip("health_out_of_order")
-                self._resumed.discard(bearing)
-                return [rec for rec, _ in group.values()]
-        self._resumed.discard(bearing)
-        h = self.health.update(
-            bearing,
-            start_ns / 1e9,
-            {s: rec.indicators for s, (rec, _) in group.items()},
-            {s: fault for s, (_, fault) in group.items()},
-            next(iter(group.values()))[0].rpm,
-        )
-        return [rec.model_copy(update={"health": h}) for rec, _ in group.values()]
+        self.pipeline.resume(health)
 
     def _events(self, events: Iterable[object]) -> list[IndicatorRecord]:
         out: list[IndicatorRecord] = []
@@ -317,36 +272,11 @@ class MonitorCore:
             return []
         self.on_window(w)
         try:
-            result: dict[str, BearingIndicators] = self.analyzer(w.sensor, w.fs_hz).analyze(
-                w.x, w.rpm
-            )
-        except (AnalysisError, ValueError, FloatingPointError) as exc:
+            recs = self.pipeline.window(w)
+        except AnalysisError as exc:
             c.skip("analysis_error")
             self.on_problem("analysis_error", f"sensor {w.sensor}: {exc}")
             return []
-        rpm = w.rpm if w.rpm is not None else self.machine.reference_speed_rpm
-        if self._resets:
-            self._apply_resets()
-        fault = signal_fault(w.x)
-        partial = [
-            IndicatorRecord(
-                machine=self.machine.machine,
-                sensor=w.sensor,
-                bearing=bearing,
-                window_start_ns=w.start_ns,
-                window_s=w.x.shape[0] / w.fs_hz,
-                rpm=rpm,
-                first_seq=w.first_seq,
-                last_seq=w.last_seq,
-                monitor=self.monitor_id,
-                indicators=ind,
-            )
-            for bearing, ind in result.items()
-        ]
-        recs: list[IndicatorRecord] = []
-        for rec in partial:
-            for start_ns, group in self._joins[rec.bearing].add(w.sensor, w.start_ns, (rec, fault)):
-                recs.extend(self._with_health(rec.bearing, start_ns, group))
         c.computed(w.start_ns, len(recs))
         return recs
 
