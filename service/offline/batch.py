@@ -14,9 +14,7 @@ from typing import Any, TypedDict, Unpack
 
 from schemas.machine import MachineConfig
 from service.analysis import WindowResult, analyze_array
-from service.health import MachineHealth
-from service.pipeline.analyzers import AnalyzerCache
-from service.pipeline.join import WindowJoin
+from service.pipeline.records import Member, RecordPipeline
 from service.prognostics.params import Priors
 from service.prognostics.signal_check import signal_fault
 from service.readers import RawRecord, ReaderError, read_path
@@ -172,9 +170,9 @@ def analyze_paths(
     """Yield one row per window per sensor over every record of ``paths``, read as one run.
 
     Each row carries ``run_time_s`` (seconds from the run's start) and, per bearing, its
-    ``health`` after the window (:class:`service.health.MachineHealth`: the same code as the
-    monitor's), fused over the sensors of the same window, so every row of a window carries
-    the same health.
+    ``health`` after the window (:class:`service.pipeline.records.RecordPipeline`: the same
+    step as the monitor's), fused over the sensors of the same window, so every row of a
+    window carries the same health.
 
     Parameters
     ----------
@@ -190,9 +188,8 @@ def analyze_paths(
     ReaderError, KeyError
         As for :func:`sensor_records` (unreadable input, unknown sensor).
     """
-    analyzers = AnalyzerCache(machine)
-    health = MachineHealth(machine, priors) if with_health else None
-    tolerance_ns = max(1, round(machine.indicator.hop_s * 1e9) // 2)
+    # every group takes its health: a run's records are read in the order given
+    pipeline = RecordPipeline(machine, with_health=with_health, priors=priors, in_order=False)
     clock = _RunClock()
     for rec, columns in _records_columns(paths, machine, selection):
         per_sensor: list[tuple[str, int, float, list[WindowResult]]] = []
@@ -205,7 +202,7 @@ def analyze_paths(
                 sid,
                 rpm=sc.rpm,
                 start_ns=rec.start_ns,
-                analyzer=analyzers.get(sid, fs),
+                analyzer=pipeline.analyzers.get(sid, fs),
             )
             per_sensor.append((sid, col, fs, results))
         t_rec = clock.record_start_s(rec)
@@ -219,8 +216,8 @@ def analyze_paths(
             key=lambda item: (item[0], item[1]),
         )
         healths: dict[tuple[float, str], dict[str, Any]] = {}
-        if health is not None:
-            healths = _record_health(health, rec, windows, t_rec, tolerance_ns)
+        if pipeline.health is not None:
+            healths = _record_health(pipeline, rec, windows, t_rec)
         for offset, _k, sid, _col, _fs, w in windows:
             row: dict[str, Any] = {
                 "source": rec.source,
@@ -244,48 +241,40 @@ def analyze_paths(
 
 #: A window of a record: (offset in the record (s), column index, sensor, column, fs, result).
 _Window = tuple[float, int, str, int, float, WindowResult]
-#: What the join holds of a window: (offset (s), result, sensor fault).
-_Member = tuple[float, WindowResult, str | None]
 
 
 def _record_health(
-    health: MachineHealth,
+    pipeline: RecordPipeline,
     rec: RawRecord,
     windows: list[_Window],
     t_rec: float,
-    tolerance_ns: int,
 ) -> dict[tuple[float, str], dict[str, Any]]:
     """Each bearing's health after each window of one record, ``{(offset, bearing): health}``.
 
-    The windows of the sensors that watch a bearing are grouped by the monitor's
-    :class:`~service.pipeline.join.WindowJoin` (over the sensors present in the record,
-    flushed at its end), so a window's health fuses every sensor that gave it.
+    The pipeline joins the windows of the sensors that watch a bearing (over the sensors
+    present in the record, flushed at its end), so a window's health fuses every sensor that
+    gave it; the health time is the window's run time (s).
     """
     present: dict[str, list[str]] = {}
     for _o, _k, sid, _c, _f, w in windows:
         for b in w.bearings:
             if sid not in present.setdefault(b, []):
                 present[b].append(sid)
-    joins = {
-        b: WindowJoin[_Member](tuple(sensors), tolerance_ns, max_pending=len(windows) + 1)
-        for b, sensors in present.items()
-    }
-    groups: list[tuple[str, dict[str, _Member]]] = []
+    pipeline.set_joins({b: tuple(s) for b, s in present.items()}, max_pending=len(windows) + 1)
+    released = []
     for offset, _k, sid, col, fs, w in windows:
         i0 = round(w.window_start_s * fs)
-        member = (offset, w, signal_fault(rec.data[i0 : i0 + w.n_samples, col]))
-        for b in w.bearings:
-            groups.extend((b, g) for _, g in joins[b].add(sid, round(offset * 1e9), member))
-    for b, join in joins.items():
-        groups.extend((b, g) for _, g in join.flush())
+        fault = signal_fault(rec.data[i0 : i0 + w.n_samples, col])
+        t_s = round(t_rec + offset, 6)
+        for b, ind in w.bearings.items():
+            member = Member((offset, b), ind, fault, w.rpm, t_s)
+            released.extend(pipeline.join(b, sid, round(offset * 1e9), member))
+    released.extend(pipeline.flush())
     out: dict[tuple[float, str], dict[str, Any]] = {}
-    for b, group in groups:
-        offset, w0, _ = next(iter(group.values()))
-        inds = {sid: w.bearings[b] for sid, (_, w, _) in group.items()}
-        faults = {sid: fault for sid, (_, _, fault) in group.items()}
-        h = health.update(b, round(t_rec + offset, 6), inds, faults, w0.rpm)
-        for o, _, _ in group.values():
-            out[o, b] = h.model_dump()
+    for items, h in released:
+        assert h is not None  # in_order=False: every group takes its health
+        for key in items:
+            out[key] = h.model_dump()
     return out
 
 
