@@ -3,7 +3,8 @@
 :class:`Session` holds one logging session's sensor streams (the monitor's own,
 :func:`service.pipeline.analyzers.sensor_stream`), fed in logged order with the receive times
 as the clock, and the recent windows its evidence snapshots are recomputed from.
-:class:`Auditor` feeds it frames, analyses every window, and matches recomputed windows with
+:class:`Auditor` feeds it frames, analyses every window (the indicators of the monitor's
+:class:`~service.pipeline.records.RecordPipeline`), and matches recomputed windows with
 logged records and snapshots in whichever order they come
 (:mod:`service.offline.audit_compare` compares them).
 """
@@ -23,7 +24,8 @@ from service.analysis import AnalysisError, WindowAnalyzer
 from service.evidence import evidence_record
 from service.offline.audit_compare import Recomputed, compare_evidence, compare_record
 from service.offline.audit_report import MAX_REPORTED, AuditReport
-from service.pipeline.analyzers import AnalyzerCache, sensor_stream
+from service.pipeline.analyzers import sensor_stream
+from service.pipeline.records import RecordPipeline
 from service.storage.frame_codec import decode_frame_message
 from service.storage.layout import MAX_INVALID_MESSAGES
 from service.windows import (
@@ -52,7 +54,9 @@ class Session:
         self.horizon = int(params.get("reorder_horizon_frames", DEFAULT_HORIZON))
         self.timeout_s = float(params.get("reorder_timeout_s", DEFAULT_REORDER_TIMEOUT_S))
         self.streams: dict[str, SensorStream] = {}
-        self.analyzers = AnalyzerCache(machine)
+        #: The monitor's window-to-record step, without join and health (the audit compares
+        #: each window's indicators; health is recomputed from the logged records).
+        self.pipeline = RecordPipeline(machine, with_health=False)
         self._unanalysable: set[tuple[str, float]] = set()
         self.next_stale = -math.inf
         #: The last KEEP_WINDOWS windows of each sensor, for the evidence logged after them.
@@ -94,7 +98,7 @@ class Session:
 
     def analyzer(self, sensor: str, fs: float) -> WindowAnalyzer | None:
         try:
-            return self.analyzers.get(sensor, fs)
+            return self.pipeline.analyzers.get(sensor, fs)
         except AnalysisError as exc:
             if (sensor, fs) not in self._unanalysable:
                 self._unanalysable.add((sensor, fs))
@@ -131,12 +135,11 @@ class Auditor:
         for ev in events:
             if not isinstance(ev, WindowReady):
                 continue
-            an = sess.analyzer(ev.sensor, ev.fs_hz)
-            if an is None:
+            if sess.analyzer(ev.sensor, ev.fs_hz) is None:
                 continue
             try:
-                result = an.analyze(ev.x, ev.rpm)
-            except (AnalysisError, ValueError, FloatingPointError) as exc:
+                result = sess.pipeline.indicators(ev.sensor, ev.fs_hz, ev.x, ev.rpm)
+            except AnalysisError as exc:
                 logger.info("window %s@%d not analysable: %s", ev.sensor, ev.start_ns, exc)
                 continue
             self.report.windows += 1
