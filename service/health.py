@@ -1,5 +1,6 @@
 """Bearing health of a machine, window by window: the one code path of analyze, monitor,
-audit and evaluate.
+audit and evaluate (reached from a window through
+:class:`service.pipeline.records.RecordPipeline`).
 
 :class:`MachineHealth` holds one :class:`~service.prognostics.tracker.BearingTracker` per
 bearing, built from the machine's ``[health]`` section (:func:`health_params`: the section's

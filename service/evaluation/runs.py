@@ -1,5 +1,7 @@
 """A run to failure as the evaluation holds it: its windows' indicators, faults and health
-(:class:`RunData`, read by :func:`read_run` through :func:`service.batch.analyze_paths`), its
+(:class:`RunData`, read by :func:`read_run` through
+:func:`service.offline.batch.analyze_paths`, the monitor's
+:class:`~service.pipeline.records.RecordPipeline`), its
 health again with other settings or priors (:func:`health_of`), a bearing's tracker history
 (:func:`history`) and that of the index its RUL follows (:func:`rul_history`), and the
 actual-RUL file of truncated runs (:func:`read_actual_rul`)."""
@@ -93,7 +95,9 @@ def health_of(
     other settings or priors; the run itself is not changed.
 
     ``resets`` maps a bearing to the window index before which it is reset (a replacement,
-    as the engineer's reset call would do it in the running system).
+    as the engineer's reset call would do it in the running system). Only the pipeline's last
+    part runs again (:meth:`service.health.MachineHealth.update`): the windows are already
+    analysed and joined, each holds every sensor of its bearing.
     """
     mh = MachineHealth(machine, priors)
     out = []

@@ -48,7 +48,8 @@ MAX_ANALYZERS_PER_SENSOR = 4
 
 
 class MonitorCore:
-    """Raw frames in, indicator records out: validation, streams, windows and analysis.
+    """Raw frames in, indicator records out: validation, streams, windows, and the
+    :class:`~service.pipeline.records.RecordPipeline` that turns each window into records.
 
     Parameters
     ----------

@@ -13,7 +13,14 @@
   in a stream or over a record), and
   :func:`~service.pipeline.join.logged_groups`, which reads the join's groups back from logged
   records (as the monitor wrote them, so a replay gives the logged health bit for bit).
+- :mod:`~service.pipeline.records`: :class:`~service.pipeline.records.RecordPipeline`, the
+  step itself: a sensor's complete window in (its indicators from the analyzer cache, the
+  health resets, the sensor-fault check, one record per bearing), the join, the health update
+  (:class:`service.health.MachineHealth`), the records with their health out. The monitor's
+  core, ``analyze`` (which joins a record's present sensors and gives the run time as the
+  health time), the audit (indicators only) and, through ``analyze``, the evaluation use it.
 
 The package ``__init__`` imports nothing, so :mod:`service.analysis` and
-:mod:`service.health` can use its pure rooms without an import cycle.
+:mod:`service.health` can use its pure rooms (``sizes``, ``join``) without an import cycle;
+``records`` builds on both.
 """
