@@ -257,7 +257,7 @@ class TestCoreRules:
                 "stream-rig", "acc2", i, T0 + i * 10**8, FS + 0.37 * i, np.zeros(N, np.float32)
             )
             core.handle(raw)
-        assert len(core._analyzers) <= 4 * len(M3.sensors)
+        assert len(core.pipeline.analyzers) <= 4 * len(M3.sensors)
         assert len(core._streams["acc2"].windower._sizes_cache) <= 16
         assert core.counters.snapshot()["gaps"] == {"rate_change": 399}
         # the configured rate still works after the churn

@@ -148,7 +148,7 @@ def test_secured_reset_end_to_end(plant, tmp_path: Path) -> None:
     )
     for key in (keys.health_reset(MACHINE_ID), keys.health_reset(MACHINE_ID, "mon-r")):
         assert sim.get(key, payload=req.model_dump_json().encode(), timeout_s=1.0) == []
-    assert mon.core._resets == []
+    assert mon.core.pipeline.pending_resets == []
 
     body = {"reason": "bearing replaced", "by": "j.doe", "age_at_start_h": 2.0}
     r = api.post(RESET, json=body, headers=AUTH)
@@ -217,4 +217,4 @@ def test_a_monitor_without_allow_reset_refuses_and_the_api_says_403(tmp_path: Pa
         assert r.status_code == 403, r.text
         assert r.json() == {"detail": refusal}
         assert elapsed < 2.5  # the refusal, not the 5 s reset timeout
-        assert mon.core._resets == []
+        assert mon.core.pipeline.pending_resets == []
