@@ -35,12 +35,15 @@ __all__ = ["CHROMIUM", "FLAGS", "page_with_errors", "serve_api", "wait_js"]
 
 
 @contextmanager
-def serve_api(client: MonitorClient, token: str | None = None) -> Iterator[str]:
-    """The API over ``client`` served by uvicorn on a free loopback port; yields its URL."""
+def serve_api(
+    client: MonitorClient, token: str | None = None, historian_url: str | None = None
+) -> Iterator[str]:
+    """The API over ``client`` (and the historian at ``historian_url``, if given) served by
+    uvicorn on a free loopback port; yields its URL."""
     import uvicorn
 
     port = free_port()
-    app = create_app(build_settings(port=port, token=token), client)
+    app = create_app(build_settings(port=port, token=token, historian_url=historian_url), client)
     server = uvicorn.Server(
         uvicorn.Config(
             app, host="127.0.0.1", port=port, log_level="warning", timeout_graceful_shutdown=2

@@ -4,9 +4,11 @@
 // its 10-90 % band and its source per point, per-indicator deviations marked as information,
 // trend plots of MSB-SE beside envelope BPFO, RMS and kurtosis in the sensor's units, the
 // Table 11 comparison (the paper's method or rank, ties and shared sensors shown), a time range
-// and a state filter, and live updates from the API's Server-Sent Events; the notifiers'
-// alarms (active, acknowledged, cleared) with acknowledgement and shelving. No build step, no
-// external resources, nothing the Content-Security-Policy forbids (no inline code, no eval).
+// and a state filter (with a historian each indicator plot asks again for what a zoom or the
+// range shows: a rollup's mean with its min-max band, down to single windows), and live updates
+// from the API's Server-Sent Events; the notifiers' alarms (active, acknowledged, cleared) with
+// acknowledgement and shelving. No build step, no external resources, nothing the
+// Content-Security-Policy forbids (no inline code, no eval).
 "use strict";
 
 // [name, label, how its unit follows from the sensor's unit]
@@ -26,6 +28,11 @@ const SOURCE_COLORS = { prior: "#78909c", model: "#6a1b9a" };
 const ACCELERATION = ["g", "m/s^2", "mm/s^2"];
 const PAGE = 5000;
 const MAX_PAGES = 20;
+// With a historian the indicator plots ask for the visible range with a point budget about
+// twice the plot's width in pixels, within these bounds, and ask again this long after a zoom.
+const BUDGET_MIN = 1000;
+const BUDGET_MAX = 2000;
+const ZOOM_DEBOUNCE_MS = 300;
 const REFRESH_MS = 15000;
 const EMPTY_HINT_MS = 3000; // no monitor for this long: show what to run
 const EMPTY_POLL_MS = 3000;
@@ -281,21 +288,75 @@ function stateLegend() {
   return p;
 }
 
-async function fetchTrend(machine, bearing, indicator) {
+// A series: from the monitors page by page; from a historian (its answer says the
+// `resolution_s` it served) in one answer of at most `opts.budget` points over
+// [opts.from, opts.to] (ms, both optional), each point the mean with its bucket's min and max.
+async function fetchTrend(machine, bearing, indicator, opts = {}) {
   const x = [];
   const y = [];
+  const lo = [];
+  const hi = [];
   let cursor = null;
   let sensor = null;
+  let resolution = null;
   for (let i = 0; i < MAX_PAGES; i++) {
     const q = new URLSearchParams({ indicator, limit: String(PAGE) });
+    if (opts.budget) q.set("max_points", String(opts.budget));
+    if (opts.from !== undefined && opts.from !== null) q.set("start", new Date(opts.from).toISOString());
+    if (opts.to !== undefined && opts.to !== null) q.set("end", new Date(opts.to + 1).toISOString());
+    if (opts.sensor) q.set("sensor", opts.sensor);
     if (cursor) q.set("cursor", cursor);
     const page = await getJSON(`${api(machine, "bearings", bearing, "trend")}?${q}`);
-    for (const p of page.points) { x.push(p.time); y.push(p.value); }
+    for (const p of page.points) {
+      x.push(p.time);
+      y.push(p.value);
+      lo.push(p.min === undefined ? p.value : p.min);
+      hi.push(p.max === undefined ? p.value : p.max);
+    }
     sensor = page.sensor;
+    if (page.resolution_s !== undefined) { resolution = page.resolution_s; break; }
     cursor = page.next;
     if (!cursor) break;
   }
-  return { x, y, sensor };
+  return { x, y, lo, hi, sensor, resolution };
+}
+
+function budgetOf(div) {
+  const px = Math.round((div.clientWidth || 0) * 2);
+  return Math.min(BUDGET_MAX, Math.max(BUDGET_MIN, px));
+}
+
+// "single windows", "1 min buckets", "1 h buckets", "1 d buckets" (resolution in s).
+function resolutionText(s) {
+  if (s === 0) return "single windows";
+  if (s % 86400 === 0) return `${s / 86400} d buckets`;
+  if (s % 3600 === 0) return `${s / 3600} h buckets`;
+  if (s % 60 === 0) return `${s / 60} min buckets`;
+  return `${s} s buckets`;
+}
+
+// A Plotly date-axis value (a UTC wall-clock string, or ms) as ms since the epoch.
+function axisMs(v) {
+  if (typeof v === "number") return v;
+  let t = String(v).trim().replace(" ", "T");
+  if (t.length === 10) t += "T00:00:00";
+  return Date.parse(t.endsWith("Z") ? t : `${t}Z`);
+}
+
+// The mean line and, of a rollup, the band from each bucket's min to its max: a spike of
+// one window stays the band's top however wide the bucket.
+function indicatorTraces(ind, data) {
+  const traces = [{ x: data.x, y: data.y, mode: "lines", name: ind,
+    line: { color: "#1565c0", width: 1.5 } }];
+  if (data.resolution) {
+    traces.push(
+      { x: data.x, y: data.lo, mode: "lines", line: { width: 0 }, name: "bucket min",
+        hoverinfo: "skip", showlegend: false },
+      { x: data.x, y: data.hi, mode: "lines", line: { width: 0 }, fill: "tonexty",
+        fillcolor: "rgba(21, 101, 192, 0.22)", name: "bucket min-max", showlegend: false },
+    );
+  }
+  return traces;
 }
 
 function indicatorDef(ind) {
@@ -307,7 +368,7 @@ async function loadIndicator(machine, bearing, ind, shapes = []) {
   const div = document.getElementById(`plot-${bearing}-${ind}`);
   let data;
   try {
-    data = await fetchTrend(machine, bearing, ind);
+    data = await fetchTrend(machine, bearing, ind, { budget: budgetOf(div) });
   } catch (e) {
     div.textContent = e.message;
     return;
@@ -320,6 +381,7 @@ async function loadIndicator(machine, bearing, ind, shapes = []) {
   div.dataset.unit = unit;
   div.dataset.label = label;
   div.dataset.sensor = data.sensor || "";
+  markResolution(div, data);
   const layout = {
     title: { text: plotTitle(div), font: { size: 13 } },
     margin: MARGIN,
@@ -328,15 +390,76 @@ async function loadIndicator(machine, bearing, ind, shapes = []) {
     showlegend: false,
     shapes,
   };
-  await Plotly.newPlot(div, [{ x: data.x, y: data.y, mode: "lines", name: ind,
-    line: { color: "#1565c0", width: 1.5 } }], layout, CONFIG);
+  await Plotly.newPlot(div, indicatorTraces(ind, data), layout, CONFIG);
   div.dataset.points = String(data.y.length);
+  div.dataset.fetched = "all";
+  div.on("plotly_relayout", (ev) => onZoom(machine, bearing, ind, div, ev));
+}
+
+function markResolution(div, data) {
+  if (data.resolution === null) {
+    delete div.dataset.resolution;
+    delete div.dataset.budget;
+  } else {
+    div.dataset.resolution = String(data.resolution);
+    div.dataset.budget = String(data.budget || budgetOf(div));
+  }
+}
+
+// A zoom, a pan or the time range of a plot served by a historian: ask again for what is
+// visible (both edges included), debounced; the monitors' plots keep what they hold.
+function onZoom(machine, bearing, ind, div, ev) {
+  if (div.dataset.resolution === undefined) return;
+  let range;
+  if (ev["xaxis.autorange"]) range = "all";
+  else if (ev["xaxis.range[0]"] !== undefined) range = [ev["xaxis.range[0]"], ev["xaxis.range[1]"]];
+  else if (Array.isArray(ev["xaxis.range"])) range = ev["xaxis.range"];
+  else return;
+  if (range !== "all") range = range.map(axisMs);
+  const key = range === "all" ? "all" : range.join("/");
+  if (key === div.dataset.fetched || key === div.dataset.wanted) return;
+  div.dataset.wanted = key;
+  clearTimeout(div.zoomTimer);
+  div.zoomTimer = setTimeout(() => refetchIndicator(machine, bearing, ind, div, range, key),
+    ZOOM_DEBOUNCE_MS);
+}
+
+async function refetchIndicator(machine, bearing, ind, div, range, key) {
+  const budget = budgetOf(div);
+  const opts = range === "all" ? { budget } : { budget, from: range[0], to: range[1] };
+  let data;
+  try {
+    data = await fetchTrend(machine, bearing, ind, { ...opts, sensor: div.dataset.sensor });
+  } catch (e) {
+    notice(e.message);
+    return;
+  }
+  if (div.dataset.wanted !== key) return; // a later zoom asked for another range
+  data.budget = budget;
+  markResolution(div, data);
+  const xaxis = range === "all" ? { ...div.layout.xaxis, autorange: true }
+    : { ...div.layout.xaxis, autorange: false, range: range.map(plotDate) };
+  if (range === "all") {
+    delete div.dataset.from;
+    delete div.dataset.to;
+  } else {
+    div.dataset.from = String(range[0]);
+    div.dataset.to = String(range[1]);
+  }
+  const layout = { ...div.layout, xaxis, title: { ...div.layout.title, text: plotTitle(div) } };
+  await Plotly.react(div, indicatorTraces(ind, data), layout, CONFIG);
+  div.dataset.points = String(data.y.length);
+  div.dataset.fetched = key;
+  delete div.dataset.wanted;
+  fitY(div);
 }
 
 function plotTitle(div) {
   const sensor = div.dataset.sensor ? `, ${div.dataset.sensor}` : "";
   const mono = div.dataset.mono ? `  (monotonicity ${div.dataset.mono})` : "";
-  return `${div.dataset.label}${sensor}${mono}`;
+  const r = div.dataset.resolution;
+  const res = r === undefined ? "" : ` [${resolutionText(Number(r))}${r === "0" ? "" : ", band: min-max"}]`;
+  return `${div.dataset.label}${sensor}${res}${mono}`;
 }
 
 async function loadBearing(machine, bearing) {
@@ -801,8 +924,9 @@ function visible(div) {
 function fitY(div) {
   if (!div.data || !div.data.length) return;
   const inside = visible(div);
-  const tr = div.data[0];
-  const ys = tr.y.filter((v, i) => v !== null && Number.isFinite(v) && inside(tr.x[i]));
+  // an indicator's min-max band counts (its spikes stay in view); the state band does not
+  const trs = div.id.startsWith("hi-") ? [div.data[0]] : div.data;
+  const ys = trs.flatMap((tr) => tr.y.filter((v, i) => v !== null && Number.isFinite(v) && inside(tr.x[i])));
   if (!ys.length || !div.dataset.from) {
     Plotly.relayout(div, { "yaxis.autorange": true });
     return;
