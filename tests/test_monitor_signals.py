@@ -10,10 +10,22 @@ from _util import clearmon, free_port
 from service.storage.reader import iter_records
 
 
+def catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (Linux: the SigCgt mask of
+    /proc/PID/status, one bit per signal)."""
+    with open(f"/proc/{pid}/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return False
+
+
 def sigterm_while_waiting(tmp_path, *args: str) -> tuple[int, str]:
     """Start ``clearmon ARGS`` as a client of a router that never comes (nothing listens on
-    the port, connect timeout -1), check it is still waiting after 3 s, send SIGTERM and
-    return its exit code and output."""
+    the port, connect timeout -1), wait until it has installed its SIGTERM handler (a loaded
+    machine takes seconds to import the CLI: a fixed wait sent the signal before it, exit
+    -15), check it is still waiting 3 s later, send SIGTERM and return its exit code and
+    output."""
     port = free_port()
     cfg = tmp_path / "client.json5"
     cfg.write_text(
@@ -24,6 +36,10 @@ def sigterm_while_waiting(tmp_path, *args: str) -> tuple[int, str]:
         *args, "--zenoh-config", str(cfg), "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"
     )
     try:
+        deadline = time.monotonic() + 60.0
+        while not catches_sigterm(p.pid):
+            assert p.poll() is None and time.monotonic() < deadline, "no SIGTERM handler"
+            time.sleep(0.05)
         time.sleep(3.0)
         assert p.poll() is None  # still waiting for the router
         p.send_signal(signal.SIGTERM)
