@@ -9,8 +9,11 @@
 ``queries``        what routes ask of monitors (machines, trend pages, whole series)
 ``cache``          a bearing's finished answers, void when its next record arrives
 ``historian``      the API's historian connection (``Settings.historian_url``), opened lazily
-``models``         response models (pydantic) with OpenAPI examples; the health answer
+``models``         response models (pydantic) with OpenAPI examples: machines, trends,
+                   comparisons, request bodies, probes; re-exports the two below
+``health_models``  the health, evidence and health reset models; the health answer
                    derives from the records' :class:`schemas.health.BearingHealth`
+``responses``      what routes share to answer: JSON writing, bodies, times, errors
 ``alarm_models``   response models of the alarms API (the notifiers' journal)
 ``security``       HTTP hardening: body size, origin, security headers, login limits
 ``errors``         the exception tree, mapped to 404 / 422 / 503

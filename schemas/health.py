@@ -8,7 +8,7 @@ One definition of each, shared by every process:
   (:class:`service.prognostics.tracker.BearingTracker`) reads it and the API shows its levels.
 - :class:`BearingHealth`: a bearing's health after one window. The tracker returns it,
   indicator records carry it (:class:`schemas.records.IndicatorRecord`) and the API's answer
-  (``dashboard_api.models.HealthOut``) derives from it. Its remaining useful life is a
+  (``dashboard_api.health_models.HealthOut``) derives from it. Its remaining useful life is a
   :class:`RulDistribution` (:attr:`BearingHealth.rul`): median, 10-90 % band and source; on
   the wire and in MCAP logs these are the four flat fields ``rul_s``, ``rul_low_s``,
   ``rul_high_s`` and ``rul_source``.
