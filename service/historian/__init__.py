@@ -17,8 +17,11 @@ module        holds
               SQL both dialects share
 ``dialects``  the small adapter: ``SqliteBackend``, ``PostgresBackend`` (placeholders,
               transactions and locks, bulk loading, TimescaleDB detection)
-``sql``       ``SqlHistorian``: writes (idempotent batches) and queries (trend within a point
-              budget, health series, state changes, latest records, records)
+``sql``       ``SqlHistorian``: the connection and the writes (idempotent batches, pruning,
+              state changes); its queries come from ``queries``
+``queries``   ``HistorianQueries``, the queries ``SqlHistorian`` derives: trend within a point
+              budget, health series, state changes, latest records, records, history columns
+``rows``      the row codecs: a record to its rows and back, the records' select, time ranges
 ``url``       ``open_historian(url)``: ``sqlite:///PATH`` or ``postgresql://...``
 ``buffered``  ``BufferedHistorianWriter``: a writer's bounded queue and thread; a database
               that is down or full never stops the writer (records lost are counted)
