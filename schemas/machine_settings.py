@@ -86,6 +86,18 @@ class HealthConfig(HealthParams):
     onset_life_shape: float = Field(default=1.5, gt=0, le=20)
     alarm_life_scale_h: float | None = Field(default=None, gt=0)
     alarm_life_shape: float = Field(default=1.5, gt=0, le=20)
+    #: The RUL while its index has no onset: "life", the life prior given survival to the
+    #: present age; "onset_then_episode", the time to onset given none by the present age
+    #: (the Weibull of the onset ages below) plus the time from onset to end of life (the
+    #: episode prior above), their sum's quantiles by numerical convolution. Learned priors
+    #: (``clearmon evaluate --fit-priors``, leave one out) include the onset ages' Weibull
+    #: only with "onset_then_episode"; without it, or without an episode prior, "life".
+    rul_while_ok: Literal["life", "onset_then_episode"] = "life"
+    #: Weibull scale (h, equivalent time at the first operating point) and shape of the age at
+    #: the onset of the degradation that ends the life (learned; read with
+    #: ``rul_while_ok = "onset_then_episode"``).
+    onset_age_scale_h: float | None = Field(default=None, gt=0)
+    onset_age_shape: float = Field(default=1.5, gt=0, le=20)
     #: Factor on the RUL band's distances from its median (learned: ``clearmon evaluate
     #: --fit-priors``, so that the actual RUL falls inside the 10-90 % band of 80 % of the
     #: leave-one-out estimates; 1: the band as the answers give it).

@@ -92,6 +92,9 @@ def health_priors(cfg: HealthConfig) -> Priors:
         version=HEALTH_VERSION,
         after_onset=_episode(cfg.onset_life_scale_h, cfg.onset_life_shape, cfg.priors_source),
         after_alarm=_episode(cfg.alarm_life_scale_h, cfg.alarm_life_shape, cfg.priors_source),
+        before_onset=_episode(cfg.onset_age_scale_h, cfg.onset_age_shape, cfg.priors_source)
+        if cfg.rul_while_ok == "onset_then_episode"
+        else None,
         rul_band_scale=cfg.rul_band_scale,
         indicator_failure=_indicator_failure(cfg),
     )

@@ -5,6 +5,8 @@ failure criterion."""
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 
@@ -94,3 +96,36 @@ def test_without_a_criterion_the_fitted_priors_have_none():
     machine = femto()
     assert machine.health.failure_criterion() is None
     assert fit_machine_priors(RUNS, machine, "B1").indicator_failure is None
+
+
+def test_onset_ages_are_learned_where_the_rul_while_ok_reads_them():
+    """With ``rul_while_ok = "onset_then_episode"`` each fold learns the Weibull of the other
+    runs' onset ages (the first window of the last watch-or-worse stretch: index 3 reached
+    at windows 45, 68 and 93, ages 450, 680 and 930 s), and ``--fit-priors`` prints it as
+    keys that read back into the same priors; without it, none is learned."""
+    from service.evaluation import priors_toml
+
+    assert fold_priors(THREE, femto(), "B1")["r3"].before_onset is None
+    base = femto()
+    cfg = base.health.model_copy(update={"rul_while_ok": "onset_then_episode"})
+    machine = base.model_copy(update={"health": cfg})
+    folds = fold_priors(THREE, machine, "B1")
+    ages = {"r1": 450.0, "r2": 680.0, "r3": 930.0}
+    for held, p in folds.items():
+        assert p.before_onset is not None
+        want = fit_weibull([v for k, v in ages.items() if k != held])
+        assert (p.before_onset.scale_s, p.before_onset.shape) == pytest.approx(want, rel=1e-12)
+    fitted = fit_machine_priors(RUNS, machine, "B1")  # two runs: no band calibration
+    assert fitted.before_onset is not None
+    assert (fitted.before_onset.scale_s, fitted.before_onset.shape) == pytest.approx(
+        fit_weibull([450.0, 680.0]), rel=1e-12
+    )
+    keys = tomllib.loads(priors_toml(fitted))
+    assert keys["onset_age_scale_h"] == pytest.approx(fitted.before_onset.scale_s / 3600, 1e-5)
+    back = health_priors(HealthConfig.model_validate({**cfg.model_dump(), **keys}))
+    assert back.before_onset is not None
+    assert back.before_onset.scale_s == pytest.approx(fitted.before_onset.scale_s, rel=1e-5)
+    assert back.before_onset.shape == pytest.approx(fitted.before_onset.shape, rel=1e-5)
+    # the same keys without "onset_then_episode": the machine's RUL while ok stays the life's
+    plain = {**base.health.model_dump(), **keys}
+    assert health_priors(HealthConfig.model_validate(plain)).before_onset is None

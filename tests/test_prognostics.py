@@ -7,6 +7,7 @@ state machine's counters) or computed by numpy from the same array (median, MAD)
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -1088,3 +1089,119 @@ class TestRulIndicators:
             two.load_state(single.state_dict())
         with pytest.raises(ValueError, match="rul_indicators"):
             single.load_state(two.state_dict())
+
+
+# ---- the RUL while ok: time to onset given none yet, then the episode ----------------------
+class TestOnsetThenEpisode:
+    """While the RUL's index has no onset, with a prior of the onset age: the remaining life is
+    the time to onset (given none by this age) plus the time from onset to end of life."""
+
+    @staticmethod
+    def hypoexponential_quantile(l1: float, l2: float, q: float) -> float:
+        # the sum of independent exponentials of rates l1 != l2 (1/s):
+        # P(R > r) = (l2 exp(-l1 r) - l1 exp(-l2 r)) / (l2 - l1); solved by bisection
+        lo, hi = 0.0, 100.0 / min(l1, l2)
+        for _ in range(200):
+            r = 0.5 * (lo + hi)
+            surv = (l2 * math.exp(-l1 * r) - l1 * math.exp(-l2 * r)) / (l2 - l1)
+            lo, hi = (r, hi) if 1.0 - surv < q else (lo, r)
+        return 0.5 * (lo + hi)
+
+    def test_exponential_onset_and_episode_is_the_hypoexponential(self):
+        from service.prognostics.life import onset_then_episode_quantiles
+
+        # exponential onset ages (shape 1, mean 2 h): memoryless, the age survived (5 h) does
+        # not change the time to onset; episode exponential of mean 0.5 h
+        q = [0.05, 0.1, 0.5, 0.9, 0.95]
+        got = onset_then_episode_quantiles(5 * 3600.0, 7200.0, 1.0, 1800.0, 1.0, q)
+        want = [self.hypoexponential_quantile(1 / 7200.0, 1 / 1800.0, p) for p in q]
+        assert got == pytest.approx(want, rel=2e-5)
+        # the band and median (mean 9000 s): 2002.8, 6962.3, 18 649.2 s
+        assert got[1:4] == pytest.approx([2002.8, 6962.3, 18649.2], abs=0.2)
+
+    def test_gamma_of_equal_rates_and_a_weibull_age_shortens_it(self):
+        from service.prognostics.life import onset_then_episode_quantiles
+
+        # equal rates: the sum is a gamma of shape 2
+        got = onset_then_episode_quantiles(0.0, 100.0, 1.0, 100.0, 1.0, [0.1, 0.5, 0.9])
+        assert got == pytest.approx(stats.gamma(2, scale=100.0).ppf([0.1, 0.5, 0.9]), rel=2e-5)
+        # wear-out onset (shape 3): a bearing still healthy at 150 s has less time to onset
+        # than a new one, so less life left; the episode's part stays the same
+        new = onset_then_episode_quantiles(0.0, 100.0, 3.0, 50.0, 1.5, [0.5])
+        old = onset_then_episode_quantiles(150.0, 100.0, 3.0, 50.0, 1.5, [0.5])
+        assert old[0] < new[0]
+        # an onset almost surely at once (tiny scale): the episode's own quantiles
+        ep = onset_then_episode_quantiles(0.0, 1e-9, 1.0, 50.0, 1.5, [0.1, 0.5, 0.9])
+        assert ep == pytest.approx(residual_life_quantiles(0.0, 50.0, 1.5, [0.1, 0.5, 0.9]))
+        # the same bits on every call (no random sampling: the audit replays it)
+        again = onset_then_episode_quantiles(150.0, 100.0, 3.0, 50.0, 1.5, [0.5])
+        assert again.tobytes() == old.tobytes()
+
+    def test_tracker_answers_it_while_ok_and_the_episode_after_onset(self):
+        from service.prognostics.life import onset_then_episode_quantiles
+
+        before = LifeParams(scale_s=5000.0, shape=1.2, source="test")
+        after = LifeParams(scale_s=3000.0, shape=1.3, source="test")
+        priors = Priors(
+            life=LifeParams(scale_s=1.0e9, shape=1.8),
+            degradation=DegradationPrior(
+                (math.log(2.5), 1e-12), ((1e-4, 0.0), (0.0, 1e-24)), 1e-4, math.log(1e6)
+            ),
+            after_onset=after,
+            before_onset=before,
+        )
+        tr = one_indicator_tracker(baseline_windows=10, confirm=5, priors=priors)
+        est = [tr.update(i * DT, {"s": {"rms": 1.0}}) for i in range(20)]
+        e = est[-1]
+        assert e.state == "ok" and e.onset_s is None and e.rul_source == "prior"
+        want = onset_then_episode_quantiles(e.age_s, 5000.0, 1.2, 3000.0, 1.3, [0.1, 0.5, 0.9])
+        assert (e.rul_low_s, e.rul_s, e.rul_high_s) == tuple(float(v) for v in want)
+        # without the onset-age prior: the life prior given survival (as before)
+        plain = one_indicator_tracker(
+            baseline_windows=10, confirm=5, priors=dataclasses.replace(priors, before_onset=None)
+        )
+        p = [plain.update(i * DT, {"s": {"rms": 1.0}}) for i in range(20)][-1]
+        life = residual_life_quantiles(p.age_s, 1.0e9, 1.8, [0.5])
+        assert p.rul_s == float(life[0])
+        # after onset, the episode prior from onset, as without it
+        est += [tr.update(i * DT, {"s": {"rms": math.exp(3.0 * 0.05)}}) for i in range(20, 60)]
+        e = est[-1]
+        assert e.state == "watch" and e.onset_s == pytest.approx(20 * DT)
+        want = residual_life_quantiles(e.age_s - e.onset_s, 3000.0, 1.3, [0.1, 0.5, 0.9])
+        assert (e.rul_low_s, e.rul_s, e.rul_high_s) == pytest.approx(tuple(want), rel=1e-9)
+
+    def test_priors_round_trip_with_before_onset(self):
+        p = Priors(
+            life=LifeParams(scale_s=1.0e6, shape=1.5, operating_points=tuple(PRONOSTIA)),
+            degradation=default_priors().degradation,
+            after_onset=LifeParams(scale_s=3000.0, shape=1.3, source="fit"),
+            before_onset=LifeParams(scale_s=5000.0, shape=1.2, source="fit"),
+        )
+        back = Priors.from_dict(json.loads(json.dumps(p.to_dict())))
+        assert back == p and back.before_onset == LifeParams(5000.0, 1.2, source="fit")
+        # priors written before the field read as without it
+        d = p.to_dict()
+        del d["before_onset"]
+        assert Priors.from_dict(d).before_onset is None
+
+    def test_fit_learns_the_onset_ages_only_when_asked(self):
+        from service.prognostics.fit import RunHistory, fit_priors
+
+        # three runs ending in watch from ages 600, 900, 1500 s: onset ages those, episodes
+        # the lives less them; the onset ages' Weibull is the ML fit of 600, 900, 1500
+        runs = []
+        for k, (onset, life) in enumerate([(600.0, 1000.0), (900.0, 1500.0), (1500.0, 2000.0)]):
+            age = np.arange(0.0, life + 1.0, 100.0)
+            lvl = np.where(age >= onset, 1, 0).astype(np.int64)
+            hi = np.where(age >= onset, np.exp(1.0 + (age - onset) / 500.0), 1.0)
+            on = np.where(age >= onset, onset, np.nan)
+            runs.append(RunHistory(f"r{k}", age, hi, lvl, on))
+        assert fit_priors(runs).before_onset is None
+        p = fit_priors(runs, before_onset=True)
+        assert p.before_onset is not None
+        assert (p.before_onset.scale_s, p.before_onset.shape) == pytest.approx(
+            fit_weibull([600.0, 900.0, 1500.0])
+        )
+        assert (p.after_onset.scale_s, p.after_onset.shape) == pytest.approx(
+            fit_weibull([400.0, 600.0, 500.0])
+        )

@@ -61,6 +61,8 @@ def _fit(hists: Sequence[RunHistory], machine: MachineConfig, source: str | None
         load_exponent=machine.health.load_life_exponent,
         # a configured failure criterion is not learned: fitted priors keep the machine's
         indicator_failure=health_priors(machine.health).indicator_failure,
+        # the onset ages' Weibull only where the machine's RUL while ok reads it
+        before_onset=machine.health.rul_while_ok == "onset_then_episode",
     )
 
 
@@ -360,6 +362,14 @@ def priors_toml(priors: Priors) -> str:
                 f"alarm_life_shape = {priors.after_alarm.shape:.6g}",
             ]
             if priors.after_alarm is not None
+            else []
+        ),
+        *(
+            [
+                f"onset_age_scale_h = {priors.before_onset.scale_s / 3600.0:.6g}",
+                f"onset_age_shape = {priors.before_onset.shape:.6g}",
+            ]
+            if priors.before_onset is not None
             else []
         ),
         f"rul_band_scale = {priors.rul_band_scale:.6g}",

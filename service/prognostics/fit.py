@@ -11,7 +11,8 @@ end of life of a run to failure). The fit:
 - failure level: the median over runs of ``ln HI`` at end of life (median of the last
   ``END_WINDOWS`` windows of each run);
 - episode priors: Weibulls of the time from the start of the last watch-or-worse stretch
-  (and of the last alarm stretch) to end of life;
+  (and of the last alarm stretch) to end of life, and (where asked) of the age at that start,
+  the onset of the degradation that ends the life;
 - degradation prior: per run, the least-squares line of ``ln HI`` against the time since the
   onset of the departure that lasts to the end of life; the prior mean and covariance of
   ``(a, b)`` are those of the runs' lines, the noise variance their pooled residual variance.
@@ -108,6 +109,7 @@ def fit_priors(
     operating_points: Sequence[tuple[float, float]] = (),
     load_exponent: float = 3.0,
     indicator_failure: IndicatorFailure | None = None,
+    before_onset: bool = False,
 ) -> Priors:
     """Learn life, failure-level and degradation priors from runs to failure.
 
@@ -186,8 +188,14 @@ def fit_priors(
         degradation=deg,
         after_onset=_episode_life([r.final_episode_s(1) for r in runs], src),
         after_alarm=_episode_life([r.final_episode_s(2) for r in runs], src),
+        before_onset=_episode_life([_onset_age(r) for r in runs], src) if before_onset else None,
         indicator_failure=indicator_failure,
     )
+
+
+def _onset_age(r: RunHistory) -> float | None:
+    ep = r.final_episode_s(1)
+    return None if ep is None else r.equivalent_life_s - ep
 
 
 def _episode_life(durations: list[float | None], src: str) -> LifeParams | None:

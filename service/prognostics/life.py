@@ -136,6 +136,80 @@ def residual_life_quantiles(
     return scale_s * (x - np.log1p(-qa)) ** (1.0 / shape) - max(age_s, 0.0)
 
 
+#: Points of the midpoint rule over the onset residual's probability in
+#: :func:`onset_then_episode_quantiles`.
+CONVOLUTION_POINTS = 2048
+#: Bisection steps on each quantile of the sum (the bracket shrinks by 2^-steps).
+CONVOLUTION_STEPS = 48
+
+
+def onset_then_episode_quantiles(
+    age_s: float,
+    onset_scale_s: float,
+    onset_shape: float,
+    episode_scale_s: float,
+    episode_shape: float,
+    q: ArrayLike,
+    n: int = CONVOLUTION_POINTS,
+) -> NDArray[np.float64]:
+    """Quantiles of the remaining life (s) of a bearing still healthy at ``age_s`` (s): the
+    time to the onset of its degradation, given no onset by that age (Weibull of the onset
+    ages), plus the time from onset to end of life (Weibull of the episodes), independent.
+
+    The distribution of the sum ``R = U + V`` is ``F_R(r) = E[F_V(r - U)] = int_0^1 F_V(r -
+    Q_U(p)) dp``, with ``Q_U`` the onset residual's quantile function
+    (:func:`residual_life_quantiles`) and ``F_V(v) = 1 - exp(-(v/eta)^k)`` for ``v > 0``; the
+    integral is the midpoint rule over ``n`` probabilities and each quantile is found by
+    bisection: deterministic, the same bits on every run (no random sampling).
+
+    Parameters
+    ----------
+    age_s : float
+        Age survived without onset (s), >= 0.
+    onset_scale_s, onset_shape : float
+        Weibull scale (s) and shape of the age at onset.
+    episode_scale_s, episode_shape : float
+        Weibull scale (s) and shape of the time from onset to end of life.
+    q : array_like
+        Probabilities in (0, 1).
+    n : int
+        Points of the midpoint rule.
+
+    Returns
+    -------
+    ndarray
+        Remaining life at each probability (s).
+
+    Examples
+    --------
+    Two exponentials of the same mean 1 s sum to a gamma of shape 2, median 1.678 s:
+
+    >>> round(float(onset_then_episode_quantiles(5.0, 1.0, 1.0, 1.0, 1.0, [0.5])[0]), 3)
+    1.678
+    """
+    qa = np.atleast_1d(np.asarray(q, dtype=np.float64))
+    p = (np.arange(n, dtype=np.float64) + 0.5) / n
+    u = residual_life_quantiles(age_s, onset_scale_s, onset_shape, p)
+
+    def cdf(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        v = np.maximum(r[:, None] - u[None, :], 0.0)
+        return np.mean(-np.expm1(-((v / episode_scale_s) ** episode_shape)), axis=1)
+
+    lo = np.zeros_like(qa)
+    # the sum of both parts' (1 - (1 - q)/2)-quantiles a, b bounds the q-quantile of R from
+    # above: P(U + V > a + b) <= P(U > a) + P(V > b) = 1 - q
+    qq = 1.0 - (1.0 - qa) / 2.0
+    hi = residual_life_quantiles(age_s, onset_scale_s, onset_shape, qq) + residual_life_quantiles(
+        0.0, episode_scale_s, episode_shape, qq
+    )
+    for _ in range(CONVOLUTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        below = cdf(mid) < qa
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
 def fit_weibull(lives_s: ArrayLike) -> tuple[float, float]:
     """Maximum-likelihood Weibull scale (s) and shape from observed lives (s), location 0."""
     from scipy import stats  # only here: scipy.stats costs ~1 s to import at every start

@@ -104,6 +104,10 @@ class Priors:
     extra: dict[str, Any] = field(default_factory=dict)
     #: Weibull of the time from onset to end of life (``age_at_start_s`` unused), if known.
     after_onset: LifeParams | None = None
+    #: Weibull of the age at the onset of the degradation that ends the life, if known: while
+    #: the RUL's index has no onset, the RUL is the time to onset given none by the present
+    #: age plus ``after_onset`` (None: the life prior given survival to the present age).
+    before_onset: LifeParams | None = None
     #: Weibull of the time from the first alarm of the last episode to end of life, if known.
     after_alarm: LifeParams | None = None
     #: A configured failure criterion on an indicator, if any.
@@ -120,18 +124,15 @@ class Priors:
     def from_dict(cls, d: dict[str, Any]) -> Priors:
         """Inverse of :meth:`to_dict`."""
         deg = d["degradation"]
-        life = dict(d["life"])
-        life["operating_points"] = tuple(
-            (float(n), float(p)) for n, p in life.get("operating_points", ())
-        )
         fail = d.get("indicator_failure")
         return cls(
-            life=LifeParams(**life),
+            life=_life(d["life"]),
             degradation=_degradation(deg),
             version=str(d.get("version", "1")),
             extra=dict(d.get("extra", {})),
-            after_onset=None if d.get("after_onset") is None else LifeParams(**d["after_onset"]),
-            after_alarm=None if d.get("after_alarm") is None else LifeParams(**d["after_alarm"]),
+            after_onset=None if d.get("after_onset") is None else _life(d["after_onset"]),
+            after_alarm=None if d.get("after_alarm") is None else _life(d["after_alarm"]),
+            before_onset=None if d.get("before_onset") is None else _life(d["before_onset"]),
             rul_band_scale=float(d.get("rul_band_scale", 1.0)),
             indicator_failure=None
             if fail is None
@@ -139,6 +140,14 @@ class Priors:
                 str(fail["indicator"]), float(fail["level"]), _degradation(fail["prior"])
             ),
         )
+
+
+def _life(d: dict[str, Any]) -> LifeParams:
+    life = dict(d)
+    life["operating_points"] = tuple(
+        (float(n), float(p)) for n, p in life.get("operating_points", ())
+    )
+    return LifeParams(**life)
 
 
 def _degradation(deg: dict[str, Any]) -> DegradationPrior:

@@ -35,6 +35,7 @@ from service.prognostics.fusion import health_index, indicator_deviations
 from service.prognostics.life import (
     episode_from_degradation,
     life_use_factor,
+    onset_then_episode_quantiles,
     residual_life_quantiles,
 )
 from service.prognostics.params import Priors
@@ -358,7 +359,8 @@ class BearingTracker:
         return r if r is not None else self._rul_track._rul(age)
 
     def _rul(self, age: float) -> RulDistribution:
-        """The RUL distribution: the earliest of what the life prior gives this age, what the
+        """The RUL distribution: the earliest of what the life prior gives this age (while no
+        onset is seen and an onset-age prior is known: the time to onset plus the episode), what the
         episode priors give the time since onset (and since the alarm), the degradation
         model, and (with a configured indicator failure level, after
         ``FAILURE_MODEL_MIN_WINDOWS`` windows of the episode) the indicator's own model.
@@ -366,10 +368,22 @@ class BearingTracker:
         kept because a late answer costs a failure in service, an early one a planned repair
         (the PHM 2012 score weighs them 4:1 the same way)."""
         pr = self.priors
-        q = (
-            residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
-            / self._use
-        )
+        b, e = pr.before_onset, pr.after_onset
+        if self._onset_eq is None and b is not None and e is not None:
+            # no onset yet, with a prior of the onset age: the time to onset given none by
+            # this age, then the episode (a bearing still healthy late in its life is not a
+            # new one, nor one whose degradation has begun)
+            q = (
+                onset_then_episode_quantiles(
+                    self._eq_age, b.scale_s, b.shape, e.scale_s, e.shape, RUL_QUANTILES
+                )
+                / self._use
+            )
+        else:
+            q = (
+                residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
+                / self._use
+            )
         source: RulSource = "prior"
         # the episode priors in equivalent time too: the time from onset (or alarm) to the
         # end of life is fatigue damage like the life, and runs faster at a heavier duty
