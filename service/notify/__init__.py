@@ -8,7 +8,8 @@ has the design, the configuration and the measured figures.
 ``config``     the TOML configuration (pydantic): channels, rules, timings; errors name the
                file, the field and the rule
 ``detect``     change detection against each subject's latest state (pure, no IO)
-``store``      SQLite: subject states, changes, the transactional outbox, alarms, journal
+``store``      SQLite: subject states, changes, the transactional outbox (the connection)
+``alarm_store`` the alarms side of that database: alarm list, journal, acknowledge, shelve
 ``channels``   delivery: signed JSON webhooks (httpx) and Apprise URLs; payload and message
 ``notifier``   the process: Zenoh subscriptions and queryables, worker, dispatcher, senders
 ============== ==============================================================================

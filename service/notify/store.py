@@ -16,6 +16,9 @@ Tables
 is ``pending``, ``delivered`` or ``dead`` (the dead letter: attempts exhausted).
 ``alarms(...)``: one row per alarm (:class:`schemas.alarms.Alarm`); at most one open per subject.
 ``journal(seq, alarm_id, time_ns, action, by, comment, change_id)``.
+
+The alarm list, the journal and the operators' commands (acknowledge, shelve) are
+:class:`~service.notify.alarm_store.AlarmJournal`, which :class:`Store` derives from.
 """
 
 from __future__ import annotations
@@ -29,16 +32,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from schemas.alarms import (
-    CONFLICT,
-    UNKNOWN_ALARM,
-    Alarm,
-    Change,
-    JournalEntry,
-    renotify_id,
-    severity_rank,
+from schemas.alarms import Change, renotify_id, severity_rank
+from service.notify.alarm_store import (
+    ALARM_FIELDS,
+    MAX_LIST,
+    STATE_FILTERS,
+    AlarmJournal,
+    CommandError,
 )
 from service.notify.detect import SubjectKey, SubjectState
+
+__all__ = [
+    "ALARM_FIELDS",
+    "MAX_LIST",
+    "SCHEMA",
+    "STATE_FILTERS",
+    "CommandError",
+    "Delivery",
+    "Router",
+    "Store",
+]
 
 log = logging.getLogger(__name__)
 
@@ -83,19 +96,8 @@ CREATE TABLE IF NOT EXISTS journal (
 CREATE INDEX IF NOT EXISTS journal_alarm ON journal (alarm_id, seq);
 """
 
-ALARM_FIELDS: tuple[str, ...] = tuple(f for f in Alarm.model_fields)
-#: Alarm list filters' states: the three states, ``open`` (active or acknowledged), ``all``.
-STATE_FILTERS: tuple[str, ...] = ("active", "acknowledged", "cleared", "open", "all")
-#: Most alarms one list answer holds.
-MAX_LIST = 1000
-
 #: Which channels a change goes to: ``route(change) -> channel names``.
 Router = Callable[[Change], Sequence[str]]
-
-
-class CommandError(ValueError):
-    """An acknowledgement or shelving that cannot be applied; ``str(exc)`` begins with
-    :data:`schemas.alarms.UNKNOWN_ALARM` or :data:`schemas.alarms.CONFLICT`."""
 
 
 @dataclass(frozen=True)
@@ -107,11 +109,7 @@ class Delivery:
     attempts: int
 
 
-def _alarm(row: sqlite3.Row) -> Alarm:
-    return Alarm.model_validate({k: row[k] for k in ALARM_FIELDS})
-
-
-class Store:
+class Store(AlarmJournal):
     """The notifier's SQLite database; every method is one transaction, safe across threads.
 
     Parameters
@@ -281,32 +279,6 @@ class Store:
                 (now_ns, ch.alarm_id),
             )
 
-    @staticmethod
-    def _journal(
-        db: sqlite3.Connection,
-        alarm_id: str,
-        now_ns: int,
-        action: str,
-        by: str,
-        comment: str,
-        change_id: str | None,
-    ) -> JournalEntry:
-        db.execute(
-            "INSERT INTO journal (alarm_id, time_ns, action, by, comment, change_id) "
-            "VALUES (?, ?, ?, ?, ?, ?)",
-            (alarm_id, now_ns, action, by, comment, change_id),
-        )
-        return JournalEntry.model_validate(
-            {
-                "alarm_id": alarm_id,
-                "time_ns": now_ns,
-                "action": action,
-                "by": by,
-                "comment": comment,
-                "change_id": change_id,
-            }
-        )
-
     def remind(self, now_ns: int, every_ns: int, route: Router) -> list[Change]:
         """Re-notify every active alarm (not acknowledged, not shelved now) last notified at
         least ``every_ns`` ago; each reminder is a change of its own (deterministic id:
@@ -416,123 +388,3 @@ class Store:
         with self._lock:
             rows = self._db.execute(sql + " ORDER BY rowid", (change_id,) if change_id else ())
             return [dict(r) for r in rows]
-
-    # ---- alarms and journal --------------------------------------------------------------
-    def alarms(
-        self,
-        *,
-        state: str = "all",
-        machine: str | None = None,
-        subject: str | None = None,
-        kind: str | None = None,
-        min_severity: str | None = None,
-        since_ns: int | None = None,
-        until_ns: int | None = None,
-        limit: int = 100,
-        offset: int = 0,
-        alarm_id: str | None = None,
-    ) -> tuple[list[Alarm], int]:
-        """Alarms matching the filters, newest raised first, and how many match in all."""
-        where, args = ["1 = 1"], []  # type: list[str], list[Any]
-        if state == "open":
-            where.append("state != 'cleared'")
-        elif state != "all":
-            where.append("state = ?")
-            args.append(state)
-        for col, val in (("machine", machine), ("subject", subject), ("kind", kind)):
-            if val is not None:
-                where.append(f"{col} = ?")
-                args.append(val)
-        if alarm_id is not None:
-            where.append("id = ?")
-            args.append(alarm_id)
-        if min_severity is not None:
-            from schemas.alarms import SEVERITIES
-
-            allowed = SEVERITIES[severity_rank(min_severity) :]
-            where.append(f"severity IN ({', '.join('?' * len(allowed))})")
-            args.extend(allowed)
-        if since_ns is not None:
-            where.append("raised_ns >= ?")
-            args.append(since_ns)
-        if until_ns is not None:
-            where.append("raised_ns < ?")
-            args.append(until_ns)
-        cond = " AND ".join(where)
-        with self._lock:
-            total = self._db.execute(f"SELECT COUNT(*) FROM alarms WHERE {cond}", args).fetchone()
-            rows = self._db.execute(
-                f"SELECT * FROM alarms WHERE {cond} ORDER BY raised_ns DESC, id LIMIT ? OFFSET ?",
-                (*args, min(int(limit), MAX_LIST), int(offset)),
-            ).fetchall()
-        return [_alarm(r) for r in rows], int(total[0])
-
-    def journal(self, alarm_id: str) -> list[JournalEntry]:
-        """An alarm's journal, oldest first."""
-        with self._lock:
-            rows = self._db.execute(
-                "SELECT * FROM journal WHERE alarm_id = ? ORDER BY seq", (alarm_id,)
-            ).fetchall()
-        return [
-            JournalEntry.model_validate({k: r[k] for k in JournalEntry.model_fields}) for r in rows
-        ]
-
-    def acknowledge(
-        self, alarm_id: str, by: str, comment: str, now_ns: int
-    ) -> tuple[Alarm, JournalEntry]:
-        """Acknowledge an active alarm (it is not re-notified afterwards).
-
-        Raises
-        ------
-        CommandError
-            Unknown alarm, or one that is cleared or already acknowledged.
-        """
-        with self._tx() as db:
-            row = self._open_row(db, alarm_id)
-            if row["state"] == "acknowledged":
-                raise CommandError(
-                    f"{CONFLICT}: alarm {alarm_id} is already acknowledged by "
-                    f"{row['acknowledged_by']!r}"
-                )
-            db.execute(
-                "UPDATE alarms SET state = 'acknowledged', acknowledged_by = ?, "
-                "acknowledged_ns = ?, acknowledge_comment = ?, updated_ns = ? WHERE id = ?",
-                (by, now_ns, comment, now_ns, alarm_id),
-            )
-            entry = self._journal(db, alarm_id, now_ns, "acknowledged", by, comment, None)
-            return _alarm(self._row(db, alarm_id)), entry
-
-    def shelve(
-        self, alarm_id: str, by: str, comment: str, until_ns: int, now_ns: int
-    ) -> tuple[Alarm, JournalEntry]:
-        """Shelve an open alarm until ``until_ns``: nothing of it is sent before then.
-
-        Raises
-        ------
-        CommandError
-            Unknown or cleared alarm, or ``until_ns`` not in the future.
-        """
-        if until_ns <= now_ns:
-            raise CommandError(f"{CONFLICT}: shelving until a time that has passed")
-        with self._tx() as db:
-            self._open_row(db, alarm_id)
-            db.execute(
-                "UPDATE alarms SET shelved_until_ns = ?, shelved_by = ?, shelve_comment = ?, "
-                "updated_ns = ? WHERE id = ?",
-                (until_ns, by, comment, now_ns, alarm_id),
-            )
-            entry = self._journal(db, alarm_id, now_ns, "shelved", by, comment, None)
-            return _alarm(self._row(db, alarm_id)), entry
-
-    @staticmethod
-    def _row(db: sqlite3.Connection, alarm_id: str) -> sqlite3.Row:
-        row = db.execute("SELECT * FROM alarms WHERE id = ?", (alarm_id,)).fetchone()
-        if row is None:
-            raise CommandError(f"{UNKNOWN_ALARM} {alarm_id}")
-        return row
-
-    def _open_row(self, db: sqlite3.Connection, alarm_id: str) -> sqlite3.Row:
-        row = self._row(db, alarm_id)
-        if row["state"] == "cleared":
-            raise CommandError(f"{CONFLICT}: alarm {alarm_id} is cleared")
-        return row
