@@ -15,6 +15,9 @@ Modules here:
 - ``commands``: one module per subcommand (argument parsing only, then a call into the
   package that does the work).
 - ``progress``: a dependency-free progress bar for long work (synthesis, replay).
+- ``demo``: ``clearmon demo``'s options, setup and orchestration (:func:`~clearmon.demo.run_demo`);
+  ``demo_watch`` its child processes and status watch, ``demo_summary`` its end-of-run
+  summaries (Table 11, health, alarms and deliveries).
 - ``processes``: stopping a child process (a signal, then a kill on timeout), for the demo,
   the tests and the benchmarks.
 """

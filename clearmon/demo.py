@@ -30,35 +30,39 @@ With ``secure`` the same pipeline runs as a secured plant in miniature (``docs/d
 credentials, identities and Zenoh configs in a temporary folder (removed at the end), TLS with
 mutual TLS and passwords on the Zenoh link, the monitor's deny-by-default access control for
 the simulator and the API, and the API over HTTPS with a certificate of the demo's CA.
+
+This module holds the options, the dataset, the secured plant's and the notifier's setup and
+:func:`run_demo`; the processes and the status watch are in :mod:`clearmon.demo_watch`, the
+end-of-run summaries in :mod:`clearmon.demo_summary`.
 """
 
 from __future__ import annotations
 
-import ctypes
 import json
 import logging
-import os
 import shutil
 import signal
-import sqlite3
 import ssl
-import subprocess
 import sys
 import tempfile
 import time
-import urllib.error
-import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from clearmon.processes import stop_process
+from clearmon.demo_summary import alarm_summary, health_summary, table11
+from clearmon.demo_watch import (
+    DemoProcess,
+    answering_notifiers,
+    monitor_counts,
+    wait_http,
+    watch,
+)
 from clearmon.progress import progress
 from service.zenoh_io import free_local_port
 
 log = logging.getLogger(__name__)
 
-TABLE11 = ("msb_se", "bpfo_envelope", "rms", "kurtosis")
 
 #: Hourly records of the default demo run: ten days of the rig. The synthesis spreads the
 #: whole life's wear (20 um of clearance, ``SynthParams.wear_um``) over the run whatever its
@@ -242,22 +246,6 @@ def notify_config(directory: Path, machine: str, url: str | None) -> Path:
     return path
 
 
-def outbox(database: Path) -> dict[str, int]:
-    """Rows of the notifier's outbox per status (``pending``, ``delivered``, ``dead``), read
-    from its SQLite file (read-only; empty when it does not exist yet)."""
-    if not database.is_file():
-        return {}
-    try:
-        db = sqlite3.connect(f"file:{database}?mode=ro", uri=True, timeout=5)
-        try:
-            rows = db.execute("SELECT status, COUNT(*) FROM outbox GROUP BY status").fetchall()
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return {}
-    return {str(k): int(n) for k, n in rows}
-
-
 def _cache_name(machine: str) -> str:
     """A preset's name, or a machine file's id with a digest of its text (files may share a
     name or an id)."""
@@ -325,258 +313,6 @@ def demo_machine(opts: DemoOptions, directory: Path) -> Path:
     return path
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Linux: the child gets SIGTERM if the demo process dies (no orphans after a crash)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-    os.setsid()
-
-
-class _Proc:
-    def __init__(self, name: str, args: list[str], log_path: Path, env: dict[str, str]):
-        self.name = name
-        self.log_path = log_path
-        self.fh = log_path.open("w", encoding="utf-8")
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "clearmon.cli", *args],
-            stdout=self.fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, **env},
-            preexec_fn=_die_with_parent if os.name == "posix" else None,
-        )
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def stop(self, timeout: float = 15.0) -> int | None:
-        code = stop_process(self.p, signal.SIGTERM, timeout, name=self.name)
-        self.fh.close()
-        return code
-
-
-def _get(url: str, timeout: float = 3.0, ctx: ssl.SSLContext | None = None) -> Any:
-    with urllib.request.urlopen(url, timeout=timeout, context=ctx) as r:
-        return json.loads(r.read())
-
-
-def _wait_http(
-    url: str, procs: list[_Proc], timeout: float, ctx: ssl.SSLContext | None = None
-) -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        for p in procs:
-            if not p.alive():
-                raise RuntimeError(f"{p.name} exited early (see {p.log_path})")
-        try:
-            _get(url, timeout=1.0, ctx=ctx)
-            return
-        except (urllib.error.URLError, OSError, ValueError):
-            time.sleep(0.2)
-    raise RuntimeError(f"{url} did not answer within {timeout:.0f} s")
-
-
-def _monitor_counts(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> dict[str, Any]:
-    try:
-        for m in _get(f"{base}/api/machines", ctx=ctx):
-            if m["machine"] == machine:
-                for mon in m["monitors"]:
-                    if mon.get("status"):
-                        return mon["status"]
-    except (urllib.error.URLError, OSError, ValueError, KeyError):
-        pass
-    return {}
-
-
-def _notifiers(base: str, ctx: ssl.SSLContext | None = None) -> list[str]:
-    """The notifiers that answer the API (empty while none does)."""
-    try:
-        return list(_get(f"{base}/api/alarms?limit=1", ctx=ctx)["notifiers"])
-    except (urllib.error.URLError, OSError, ValueError, KeyError):
-        return []
-
-
-def _cell(v: Any) -> str:
-    return "n/a" if v is None else f"{v:.3f}"
-
-
-def _sharing_notes(detail: dict[str, Any]) -> list[str]:
-    """Why cells of Table 11 repeat: bearings on one sensor, bearings with the same lines."""
-    notes = []
-    by_sensor: dict[str, list[str]] = {}
-    for b in detail.get("bearings", []):
-        for sensor in b.get("sensors", []):
-            by_sensor.setdefault(sensor, []).append(b["id"])
-    for sensor, ids in sorted(by_sensor.items()):
-        if len(ids) > 1:
-            notes.append(
-                f"rms, kurtosis: broadband values of sensor {sensor}, which watches "
-                f"{', '.join(ids)}: the same for each of them (they cannot say which wears)"
-            )
-    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
-    for b in detail.get("bearings", []):
-        key = (b.get("shaft", ""), round(float(b["frequencies"]["bpfo_hz"]), 6))
-        groups.setdefault(key, []).append(b)
-    for (shaft, bpfo), bs in groups.items():
-        if len(bs) > 1:
-            notes.append(
-                f"{' = '.join(b['id'] for b in bs)}: the same shaft ({shaft}) and the same "
-                f"geometry (BPFO {bpfo:.2f} Hz): the same lines, so every indicator is equal"
-            )
-    return notes
-
-
-def table11(
-    base: str,
-    machine: str,
-    truth: dict[str, list[float]] | None = None,
-    ctx: ssl.SSLContext | None = None,
-) -> str:
-    """The Table 11 comparison from the API, headed and with its legend, as text.
-
-    Three readings of each trend: the paper's (Eq. (30) over 15 block means, the API's
-    default), Eq. (30) over every window, and ``|Spearman|`` with time.
-    """
-    mono = f"{base}/api/machines/{machine}/monotonicity"
-    paper = _get(mono, timeout=30, ctx=ctx)
-    every = _get(f"{mono}?method=sign&instants=0", timeout=30, ctx=ctx)
-    rank = _get(f"{mono}?method=rank&instants=0", timeout=30, ctx=ctx)
-    detail = _get(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)
-    k = paper.get("instants", 15)
-    ev = {r["bearing"]: r["cells"] for r in every["rows"]}
-    rk = {r["bearing"]: r["cells"] for r in rank["rows"]}
-    head = f"{'bearing':8} {'indicator':14} {'paper':>7} {'every':>7} {'rank':>7} {'n':>5}"
-    lines = [
-        f"Table 11: monotonicity of each indicator's trend (0: none, 1: steady), {machine}",
-        f"  paper: Eq. (30) sign monotonicity over {k} instants, each the mean of one of {k} "
-        f"equal blocks of windows (multiples of 1/{k - 1})",
-        "  every: Eq. (30) over every window; rank: |Spearman correlation| with time",
-        "  n: windows behind the value",
-        head,
-        "-" * len(head),
-    ]
-    for row in paper["rows"]:
-        b = row["bearing"]
-        for ind in TABLE11:
-            c = row["cells"].get(ind, {})
-            lines.append(
-                f"{b:8} {ind:14} {_cell(c.get('value')):>7} "
-                f"{_cell(ev[b].get(ind, {}).get('value')):>7} "
-                f"{_cell(rk[b].get(ind, {}).get('value')):>7} {c.get('n', 0):5d}"
-            )
-    lines += [f"note: {n}" for n in _sharing_notes(detail)]
-    return "\n".join(lines)
-
-
-def _duration(v: Any) -> str:
-    """Seconds as hours below two days, else days."""
-    if v is None:
-        return "n/a"
-    return f"{v / 3600.0:.1f} h" if v < 172800 else f"{v / 86400.0:.1f} d"
-
-
-def health_summary(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
-    """Each bearing's health after the last window, from the API, headed, as text."""
-    lines = [
-        f"Health after the last window, {machine} (index in robust-scale units of the "
-        "baseline; RUL median and 10-90 % band; source: prior = life distribution at this "
-        "age, model = degradation model after onset)"
-    ]
-    for b in _get(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)["bearings"]:
-        h = _get(f"{base}/api/machines/{machine}/bearings/{b['id']}/health", timeout=30, ctx=ctx)
-        hi = h.get("health_index")
-        t = h.get("thresholds") or {}
-        lines.append(
-            f"{b['id']}: {str(h.get('state')).upper():8} index "
-            f"{'n/a' if hi is None else f'{hi:.2f}'} (watch {t.get('watch')}, alarm "
-            f"{t.get('alarm')})  age {_duration(h.get('age_s'))}  onset at age "
-            f"{_duration(h.get('onset_s'))}  RUL {_duration(h.get('rul_s'))} (10-90 %: "
-            f"{_duration(h.get('rul_low_s'))} to {_duration(h.get('rul_high_s'))}, "
-            f"{h.get('rul_source') or 'n/a'})"
-        )
-    return "\n".join(lines)
-
-
-def _states(base: str, machine: str, ctx: ssl.SSLContext | None = None) -> str:
-    """``B1 ok, B2 watch, ...`` from the API (empty when it does not answer)."""
-    try:
-        out = []
-        for b in _get(f"{base}/api/machines/{machine}", ctx=ctx)["bearings"]:
-            h = _get(f"{base}/api/machines/{machine}/bearings/{b['id']}/health", ctx=ctx)
-            out.append(f"{b['id']} {h.get('state')}")
-        return ", ".join(out)
-    except (urllib.error.URLError, OSError, ValueError, KeyError):
-        return ""
-
-
-def _hours(iso: str) -> str:
-    return iso.replace("T", " ").replace("Z", " UTC")
-
-
-def alarm_summary(
-    base: str,
-    machine: str,
-    database: Path,
-    url: str | None,
-    ctx: ssl.SSLContext | None = None,
-    settle_s: float = 1.0,
-    timeout_s: float = 10.0,
-) -> str:
-    """The alarms the demo's notifier raised, and its webhook deliveries, as text.
-
-    Waits until the alarm list and the outbox have not changed for ``settle_s`` and no
-    delivery is pending (at most ``timeout_s``): the notifier hears the last records when the
-    API does.
-    """
-    q = f"{base}/api/alarms?machine={machine}&state=all&limit=1000"
-    t_end = time.monotonic() + timeout_s
-    last: tuple[Any, ...] = ()
-    since = time.monotonic()
-    while True:
-        body = _get(q, timeout=10, ctx=ctx)
-        box = outbox(database)
-        key = (json.dumps(body["alarms"], sort_keys=True), tuple(sorted(box.items())))
-        now = time.monotonic()
-        if key != last:
-            last, since = key, now
-        elif now - since >= settle_s and not box.get("pending"):
-            break
-        if now > t_end:
-            break
-        time.sleep(0.2)
-    alarms = sorted(body["alarms"], key=lambda a: (a["time"], a["subject"]))
-    states = {
-        s: sum(a["state"] == s for a in alarms) for s in ("active", "acknowledged", "cleared")
-    }
-    lines = [
-        f"Alarms of {machine} raised by the notifier ({', '.join(body['notifiers']) or 'none'}):"
-        f" {len(alarms)} ({states['active']} active, {states['acknowledged']} acknowledged, "
-        f"{states['cleared']} cleared); the dashboard lists them with acknowledgement and "
-        "shelving"
-    ]
-    for a in alarms:
-        hi = a.get("health_index")
-        lines.append(
-            f"  {a['subject']}: raised at the window of {_hours(a['time'])} (index "
-            f"{'n/a' if hi is None else f'{hi:.2f}'}, RUL {_duration(a.get('rul_s'))}), "
-            f"severity {a['severity']}, {a['state']} (now {a['condition']})"
-        )
-    if url is not None:
-        lines.append(
-            f"Webhook {url}: {box.get('delivered', 0)} changes delivered, "
-            f"{box.get('pending', 0)} pending, {box.get('dead', 0)} given up"
-            + (
-                " (the pending ones are dropped with the run's journal)"
-                if box.get("pending")
-                else ""
-            )
-        )
-    return "\n".join(lines)
-
-
 def run_demo(opts: DemoOptions) -> int:
     """Run the demo; returns the exit code (0: clean, 1: a part failed)."""
     from schemas.machine import load_machine
@@ -615,7 +351,7 @@ def run_demo(opts: DemoOptions) -> int:
     base = f"http://127.0.0.1:{opts.port}"
     env = {"PYTHONUNBUFFERED": "1", **opts.extra_env}
     run_dir = data / "run"
-    procs: list[_Proc] = []
+    procs: list[DemoProcess] = []
     code = 0
     monitor_id = "demo-monitor"
     transport = {
@@ -647,7 +383,7 @@ def run_demo(opts: DemoOptions) -> int:
 
     previous = signal.signal(signal.SIGTERM, _term)
     try:
-        mon = _Proc(
+        mon = DemoProcess(
             "monitor",
             [
                 "monitor",
@@ -667,7 +403,7 @@ def run_demo(opts: DemoOptions) -> int:
             env,
         )
         procs.append(mon)
-        api = _Proc(
+        api = DemoProcess(
             "api",
             [
                 "api",
@@ -682,25 +418,25 @@ def run_demo(opts: DemoOptions) -> int:
             env,
         )
         procs.append(api)
-        notifier: _Proc | None = None
+        notifier: DemoProcess | None = None
         if with_notifier:
             cfg = notify_config(run_dir, machine_id, opts.notify_url)
             secret = {SECRET_ENV: opts.notify_secret} if opts.notify_secret else {}
-            notifier = _Proc(
+            notifier = DemoProcess(
                 "notifier",
                 ["notify", "--config", str(cfg), *transport["notify"]],
                 run_dir / "notify.log",
                 {**env, **secret},
             )
             procs.insert(1, notifier)  # stopped after the API, before the monitor
-        _wait_http(f"{base}/healthz", procs, 60, ctx)
+        wait_http(f"{base}/healthz", procs, 60, ctx)
         t_ready = time.monotonic() + 60
-        while not _monitor_counts(base, machine_id, ctx):
+        while not monitor_counts(base, machine_id, ctx):
             if time.monotonic() > t_ready or not mon.alive():
                 raise RuntimeError(f"the monitor did not come up (see {mon.log_path})")
             time.sleep(0.3)
         if notifier is not None:
-            while not _notifiers(base, ctx):
+            while not answering_notifiers(base, ctx):
                 if time.monotonic() > t_ready or not notifier.alive():
                     raise RuntimeError(f"the notifier did not come up (see {notifier.log_path})")
                 time.sleep(0.3)
@@ -710,7 +446,7 @@ def run_demo(opts: DemoOptions) -> int:
                 f"{where} (config {run_dir / 'notify.toml'})",
                 flush=True,
             )
-        sim = _Proc(
+        sim = DemoProcess(
             "simulator",
             [
                 "simulate",
@@ -735,7 +471,7 @@ def run_demo(opts: DemoOptions) -> int:
             f"historian {historian_db}",
             flush=True,
         )
-        code = _watch(opts, base, procs, sim, mon, ctx, machine_id)
+        code = watch(opts, base, procs, sim, mon, ctx, machine_id)
         if opts.until_done and code == 0:
             if opts.dataset is None:
                 print(table11(base, machine_id, ctx=ctx), flush=True)
@@ -760,79 +496,3 @@ def run_demo(opts: DemoOptions) -> int:
         if secure_dir is not None:
             shutil.rmtree(secure_dir, ignore_errors=True)
     return code
-
-
-def _watch(
-    opts: DemoOptions,
-    base: str,
-    procs: list[_Proc],
-    sim: _Proc,
-    mon: _Proc,
-    ctx: ssl.SSLContext | None = None,
-    machine_id: str | None = None,
-) -> int:
-    tty = sys.stdout.isatty()
-    t0 = time.monotonic()
-    last_print = 0.0
-    last_key: tuple[Any, ...] = ()
-    done_at: float | None = None
-    last_windows = -1
-    stall_since = time.monotonic()
-    # a synthesized run has one window per record; a recording's count shows once it settled
-    expected = opts.records if opts.dataset is None else None
-    of = "" if expected is None else f"/{expected}"
-    announced = False  # the end of the run, said once (the dashboard stays up until Ctrl-C)
-    while True:
-        time.sleep(0.5)
-        for p in procs:
-            if p is not sim and not p.alive():
-                print(f"\nclearmon demo: {p.name} stopped unexpectedly (see {p.log_path})")
-                return 1
-        st = _monitor_counts(base, machine_id or opts.machine, ctx)
-        windows = int(st.get("windows_computed", 0))
-        dropped = sum(st.get("frames_dropped", {}).values()) if st else 0
-        published = "done" if not sim.alive() else "running"
-        frames = st.get("frames_received", 0)
-        queue = st.get("queue_depth", 0)
-        # a line only when the run moved (not for the clock or the lag alone)
-        key = (published, windows, frames, dropped, queue)
-        line = (
-            f"[{time.monotonic() - t0:6.1f} s] simulator {published}  windows {windows}{of}  "
-            f"frames {frames}  dropped {dropped}  queue {queue}  lag {st.get('lag_s', 0.0):.1f} s"
-        )
-        now = time.monotonic()
-        if key != last_key and (tty or now - last_print >= opts.status_every_s):
-            print(("\r" + line) if tty else line, end="" if tty else "\n", flush=True)
-            last_print, last_key = now, key
-        if windows != last_windows:
-            last_windows, stall_since = windows, now
-        if not sim.alive():
-            if sim.p.returncode != 0:
-                print(f"\nclearmon demo: the simulator failed (see {sim.log_path})")
-                return 1
-            done_at = done_at or now
-            settled = (
-                windows > 0
-                and int(st.get("queue_depth", 0)) == 0
-                and now - max(stall_since, done_at) >= opts.settle_s
-            )
-            done = windows >= expected if expected is not None else settled
-            if done and not announced:
-                if tty:
-                    print()
-                print(
-                    f"clearmon demo: all {windows} windows computed in {now - t0:.1f} s "
-                    f"(frames {st.get('frames_received', 0)}, dropped {dropped})",
-                    flush=True,
-                )
-                states = _states(base, machine_id or opts.machine, ctx)
-                if states:
-                    print(f"clearmon demo: health now {states}", flush=True)
-                if not opts.until_done:
-                    print("clearmon demo: the dashboard stays up; Ctrl-C to stop", flush=True)
-                announced = True
-            if done and opts.until_done:
-                return 0
-            if not done and now - stall_since > 60:
-                print(f"\nclearmon demo: stalled at {windows}{of} windows")
-                return 1

@@ -6,7 +6,8 @@ from __future__ import annotations
 import io
 
 from clearmon.commands.evaluate import print_clearance
-from clearmon.demo import _sharing_notes, demo_baseline_windows
+from clearmon.demo import demo_baseline_windows
+from clearmon.demo_summary import sharing_notes
 from schemas.machine import load_machine
 
 
@@ -51,7 +52,7 @@ def test_sharing_notes_from_the_machine() -> None:
             for b in m.bearings
         ]
     }
-    notes = _sharing_notes(detail)
+    notes = sharing_notes(detail)
     assert len(notes) == 2, notes
     assert notes[0].startswith("rms, kurtosis: broadband values of sensor acc1")
     # B3 and B4: both 6305 on shaft sh2, BPFO 2.5731 x 15.39 Hz
