@@ -4,9 +4,10 @@ Rooms, in the order a frame meets them:
 
 - :mod:`~service.monitor.settings`: :class:`MonitorSettings` (ids, intervals, queue, storage)
   and :func:`default_monitor_id`.
+- :mod:`~service.monitor.run`: :func:`run_monitor`, what ``clearmon monitor`` runs: a
+  :class:`Monitor` until a signal or a stop event.
 - :mod:`~service.monitor.node`: :class:`Monitor`, the Zenoh node (subscriber, publishers,
-  queryables, liveliness; it starts the worker), and :func:`run_monitor`, what
-  ``clearmon monitor`` runs.
+  queryables, liveliness; it starts the worker).
 - :mod:`~service.monitor.queue`: :class:`FrameQueue`, the bounded queue between the Zenoh
   callback and the worker.
 - :mod:`~service.monitor.worker`: :class:`~service.monitor.worker.Worker`, the thread from
@@ -31,7 +32,7 @@ status (``storage_ok``/``storage_error``) and the monitor keeps serving from mem
 
 from service.monitor.core import MAX_ANALYZERS_PER_SENSOR, MonitorCore
 from service.monitor.counters import Counters
-from service.monitor.node import Monitor, run_monitor
+from service.monitor.node import Monitor
 from service.monitor.persistence import (
     NullStorage,
     Storage,
@@ -40,6 +41,7 @@ from service.monitor.persistence import (
     resume_health,
 )
 from service.monitor.queue import FrameQueue
+from service.monitor.run import run_monitor
 from service.monitor.settings import DEFAULT_HISTORY_POINTS, MonitorSettings, default_monitor_id
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""The monitor on Zenoh: :class:`Monitor` (one node, a worker thread) and :func:`run_monitor`.
+"""The monitor on Zenoh: :class:`Monitor` (one node, a worker thread).
 
 :class:`Monitor` is one Zenoh node (:mod:`service.zenoh_io`), a subscriber whose callback only
 puts ``(receipt time, key, bytes)`` on a bounded :class:`~service.monitor.queue.FrameQueue`
@@ -13,15 +13,13 @@ queryable, an evidence queryable per bearing (:mod:`service.monitor.evidence`) a
 liveliness token (keys in :mod:`schemas.keys`). At start it rebuilds the trend history and the
 health state from its MCAP logs.
 
-:func:`run_monitor` is what ``clearmon monitor`` calls: it runs until SIGTERM/SIGINT or a stop
-event, and always closes the MCAP files and the Zenoh session.
+:func:`~service.monitor.run.run_monitor` (``clearmon monitor``) runs one until a signal.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -461,52 +459,3 @@ class Monitor:
         # (service.offline.publishing.drain), spliced in without re-encoding the machine
         n = self.core.counters.snapshot()["frames_received"]
         return True, self._info_bytes[:-1] + b', "frames_received": %d}' % n
-
-
-def run_monitor(
-    machine: MachineConfig,
-    transport: TransportOptions,
-    settings: MonitorSettings,
-    stop_event: threading.Event | None = None,
-) -> int:
-    """Run a monitor until SIGTERM/SIGINT (or ``stop_event``); return the exit code.
-
-    Parameters
-    ----------
-    machine : MachineConfig
-    transport : TransportOptions
-    settings : MonitorSettings
-    stop_event : threading.Event, optional
-        Set it to stop (in-process use); signals are handled only in the main thread.
-    """
-    stop = stop_event or threading.Event()
-    previous: dict[signal.Signals, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        started = threading.Event()
-
-        def _handler(signum: int, _frame: Any) -> None:
-            log.info("signal %d: stopping", signum)
-            stop.set()
-            if not started.is_set():  # still joining the network: abandon the start
-                raise KeyboardInterrupt
-
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            previous[sig] = signal.signal(sig, _handler)
-    try:
-        mon = Monitor(machine, transport, settings)
-        try:
-            mon.start()
-        except KeyboardInterrupt:
-            log.info("stopped while joining the Zenoh network")
-            return 0
-        if previous:
-            started.set()
-        try:
-            while not stop.wait(0.5):
-                pass
-        finally:
-            mon.stop()
-    finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-    return 0
