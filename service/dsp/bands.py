@@ -15,6 +15,9 @@ from numpy.typing import NDArray
 
 __all__ = ["band_mean_square"]
 
+#: Values (real and imaginary parts) squared and summed per block (64 KiB of float64).
+_BLOCK = 8192
+
 
 def band_mean_square(
     spectrum: NDArray[np.complexfloating],
@@ -69,12 +72,18 @@ def band_mean_square(
     k_hi = n_bins if hi is None else min(n_bins, math.ceil(float(hi) / df - 1e-9))
     if k_hi <= k_lo:
         return 0.0
-    # |X_k|^2 summed as one dot product of the interleaved real and imaginary parts in float64
-    # (a window's band holds up to ~256 k bins: this is 5-10x faster than squaring the parts
-    # into new arrays), then the one-sided weights: every bin twice, DC and Nyquist once
+    # |X_k|^2 summed as dot products of the interleaved real and imaginary parts in float64,
+    # in blocks of _BLOCK values: a window's band holds up to ~256 k bins, and squaring the
+    # parts into new arrays (or one float64 copy of them) made megabyte temporaries that cost
+    # the whole analysis 4 ms a 20 s window at 25.6 kHz; then the one-sided weights: every bin
+    # twice, DC and Nyquist once
     a = np.ascontiguousarray(spectrum[k_lo:k_hi])
-    v = a.view(np.float32 if a.dtype == np.complex64 else np.float64).astype(np.float64)
-    total = 2.0 * float(np.dot(v, v))
+    v = a.view(np.float32 if a.dtype == np.complex64 else np.float64)
+    acc = 0.0
+    for i in range(0, v.size, _BLOCK):
+        b = v[i : i + _BLOCK].astype(np.float64)
+        acc += float(np.dot(b, b))
+    total = 2.0 * acc
     if k_lo == 0:
         total -= abs(complex(a[0])) ** 2
     if n_samples % 2 == 0 and k_hi == n_bins:
