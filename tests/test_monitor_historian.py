@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -20,6 +22,7 @@ from dashboard_api import build_settings, create_app
 from dashboard_api.zenoh_client import MonitorClient
 from schemas import keys
 from schemas.frames import encode_frame
+from schemas.machine import MachineConfig
 from schemas.records import HEALTH_STATES, RUL_SOURCES, IndicatorRecord
 from service import monitor as monitor_mod
 from service import zenoh_io
@@ -176,18 +179,21 @@ def _ns(iso: str) -> int:
     return (dt - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
 
 
-def test_api_trend_from_the_historian_a_monitor_writes(tmp_path: Path) -> None:
-    """The monitor writes into an SQLite historian of 1 s and 2 s rollups; the API over it
-    serves the whole range raw (equal to the records the monitor computed), and within a
-    small ``max_points`` the 2 s rollup, equal to numpy's min/mean/max/count per bucket."""
+@contextmanager
+def monitor_into_historian(
+    tmp_path: Path, machine: MachineConfig, monitor_id: str
+) -> Iterator[tuple[str, list[IndicatorRecord], MonitorClient]]:
+    """A real monitor of ``machine`` that has taken 10 s of frames (19 windows of 2 bearings)
+    into an SQLite historian of 1 s and 2 s rollups: the historian's URL, the records the
+    monitor emitted, and a client of its Zenoh network (the monitor runs until the exit)."""
     url = f"sqlite:///{tmp_path / 'h.db'}"
     open_historian(url, resolutions_s=(1, 2)).close()  # resolutions fixed at creation
     port = free_port()
     settings = monitor_mod.MonitorSettings(
-        monitor_id="ha", status_interval_s=0.3, historian_url=url
+        monitor_id=monitor_id, status_interval_s=0.3, historian_url=url
     )
     emitted: list[IndicatorRecord] = []
-    with monitor_mod.Monitor(MACHINE, zenoh_io.loopback_options(port, serve=True), settings) as mon:
+    with monitor_mod.Monitor(machine, zenoh_io.loopback_options(port, serve=True), settings) as mon:
         inner = mon.core.on_records
 
         def spy(records: list[IndicatorRecord]) -> None:
@@ -201,62 +207,70 @@ def test_api_trend_from_the_historian_a_monitor_writes(tmp_path: Path) -> None:
         client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
         try:
             assert wait_for(lambda: client.monitor_infos("stream-rig"))
-            app = create_app(build_settings(historian_url=url, cache_s=0), client)
-            with TestClient(app, base_url="http://127.0.0.1") as api:
-                base = "/api/machines/stream-rig/bearings/B1/trend"
-                recs = sorted((r for r in emitted if r.bearing == "B1"), key=key)
-                assert len(recs) == 19
-                t = api.get(base, params={"indicator": "rms"}).json()
-                assert t["resolution_s"] == 0 and t["total"] == 19 and t["next"] is None
-                assert [_ns(p["time"]) for p in t["points"]] == [r.window_start_ns for r in recs]
-                assert [p["value"] for p in t["points"]] == [r.indicators.rms for r in recs]
-                assert all(p["count"] == 1 for p in t["points"])
-                assert t["sensor"] == "acc1"
-                # the same through the monitor (no historian): the same values
-                plain = TestClient(
-                    create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1"
-                )
-                m = plain.get(base, params={"indicator": "rms"}).json()
-                assert "resolution_s" not in m
-                assert [p["value"] for p in m["points"]] == [p["value"] for p in t["points"]]
-
-                t_ns = np.array([r.window_start_ns for r in recs])
-                v = np.array([r.indicators.rms for r in recs])
-                n1 = np.unique(t_ns // 1_000_000_000).size
-                b2 = t_ns // 2_000_000_000
-                assert np.unique(b2).size < n1 - 1
-                t = api.get(base, params={"indicator": "rms", "max_points": n1 - 1}).json()
-                assert t["resolution_s"] == 2 and t["max_points"] == n1 - 1
-                got = [
-                    (
-                        _ns(p["time"]),
-                        p["min"],
-                        p["value"],
-                        p["max"],
-                        p["count"],
-                    )
-                    for p in t["points"]
-                ]
-                want = [
-                    (
-                        int(b) * 2_000_000_000,
-                        v[b2 == b].min(),
-                        v[b2 == b].mean(),
-                        v[b2 == b].max(),
-                        int((b2 == b).sum()),
-                    )
-                    for b in np.unique(b2)
-                ]
-                assert len(got) == len(want) == np.unique(b2).size
-                for g, w in zip(got, want, strict=True):
-                    assert g[0] == w[0] and g[4] == w[4]
-                    assert g[1] == w[1] and g[3] == w[3]
-                    assert g[2] == pytest.approx(w[2], rel=1e-12)
-                # a health series too: one per bearing
-                hi = api.get(base, params={"indicator": "health_index"}).json()
-                assert hi["resolution_s"] == 0 and hi["sensor"] is None and hi["total"] == 19
+            yield url, emitted, client
         finally:
             client.close()
+
+
+def test_api_trend_from_the_historian_a_monitor_writes(tmp_path: Path) -> None:
+    """The monitor writes into an SQLite historian of 1 s and 2 s rollups; the API over it
+    serves the whole range raw (equal to the records the monitor computed), and within a
+    small ``max_points`` the 2 s rollup, equal to numpy's min/mean/max/count per bucket."""
+    with monitor_into_historian(tmp_path, MACHINE, "ha") as (url, emitted, client):
+        app = create_app(build_settings(historian_url=url, cache_s=0), client)
+        with TestClient(app, base_url="http://127.0.0.1") as api:
+            base = "/api/machines/stream-rig/bearings/B1/trend"
+            recs = sorted((r for r in emitted if r.bearing == "B1"), key=key)
+            assert len(recs) == 19
+            t = api.get(base, params={"indicator": "rms"}).json()
+            assert t["resolution_s"] == 0 and t["total"] == 19 and t["next"] is None
+            assert [_ns(p["time"]) for p in t["points"]] == [r.window_start_ns for r in recs]
+            assert [p["value"] for p in t["points"]] == [r.indicators.rms for r in recs]
+            assert all(p["count"] == 1 for p in t["points"])
+            assert t["sensor"] == "acc1"
+            # the same through the monitor (no historian): the same values
+            plain = TestClient(
+                create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1"
+            )
+            m = plain.get(base, params={"indicator": "rms"}).json()
+            assert "resolution_s" not in m
+            assert [p["value"] for p in m["points"]] == [p["value"] for p in t["points"]]
+
+            t_ns = np.array([r.window_start_ns for r in recs])
+            v = np.array([r.indicators.rms for r in recs])
+            n1 = np.unique(t_ns // 1_000_000_000).size
+            b2 = t_ns // 2_000_000_000
+            assert np.unique(b2).size < n1 - 1
+            t = api.get(base, params={"indicator": "rms", "max_points": n1 - 1}).json()
+            assert t["resolution_s"] == 2 and t["max_points"] == n1 - 1
+            got = [
+                (
+                    _ns(p["time"]),
+                    p["min"],
+                    p["value"],
+                    p["max"],
+                    p["count"],
+                )
+                for p in t["points"]
+            ]
+            want = [
+                (
+                    int(b) * 2_000_000_000,
+                    v[b2 == b].min(),
+                    v[b2 == b].mean(),
+                    v[b2 == b].max(),
+                    int((b2 == b).sum()),
+                )
+                for b in np.unique(b2)
+            ]
+            assert len(got) == len(want) == np.unique(b2).size
+            for g, w in zip(got, want, strict=True):
+                assert g[0] == w[0] and g[4] == w[4]
+                assert g[1] == w[1] and g[3] == w[3]
+                assert g[2] == pytest.approx(w[2], rel=1e-12)
+            # a health series too: one per bearing
+            hi = api.get(base, params={"indicator": "health_index"}).json()
+            assert hi["resolution_s"] == 0 and hi["sensor"] is None and hi["total"] == 19
 
 
 def test_api_trend_historian_down_is_503() -> None:
@@ -331,111 +345,87 @@ def test_api_health_series_changes_and_monotonicity_from_the_historian(tmp_path:
     machine = MACHINE.model_copy(
         update={"health": MACHINE.health.model_copy(update={"baseline_windows": 5})}
     )
-    url = f"sqlite:///{tmp_path / 'h.db'}"
-    open_historian(url, resolutions_s=(1, 2)).close()
-    port = free_port()
-    settings = monitor_mod.MonitorSettings(
-        monitor_id="hh", status_interval_s=0.3, historian_url=url
-    )
-    emitted: list[IndicatorRecord] = []
-    with monitor_mod.Monitor(machine, zenoh_io.loopback_options(port, serve=True), settings) as mon:
-        inner = mon.core.on_records
-
-        def spy(records: list[IndicatorRecord]) -> None:
-            emitted.extend(records)
-            inner(records)
-
-        mon.core.on_records = spy
-        feed(port, frames(10.0))
-        assert wait_for(lambda: mon.core.counters.windows_computed == 19)
-        assert wait_for(lambda: mon.historian is not None and mon.historian.status().written == 38)
-        client = MonitorClient.open(loopback_config([], [f"tcp/127.0.0.1:{port}"]))
-        try:
-            assert wait_for(lambda: client.monitor_infos("stream-rig"))
-            hist = TestClient(
-                create_app(build_settings(historian_url=url, cache_s=0), client),
-                base_url="http://127.0.0.1",
-            )
-            plain = TestClient(
-                create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1"
-            )
-            recs = sorted((r for r in emitted if r.bearing == "B1"), key=key)
-            assert len(recs) == 19 and all(r.health is not None for r in recs)
-            states = [r.health.state for r in recs if r.health is not None]
-            codes = [float(HEALTH_STATES.index(s)) for s in states]
-            base = "/api/machines/stream-rig/bearings/B1"
-            # the coded series, raw: the monitor's codes
-            for series, want in (
-                ("state", codes),
-                (
-                    "rul_source",
-                    [
-                        None
-                        if r.health is None or r.health.rul_source is None
-                        else float(RUL_SOURCES.index(r.health.rul_source))
-                        for r in recs
-                    ],
-                ),
-            ):
-                h = hist.get(f"{base}/trend", params={"indicator": series}).json()
-                m = plain.get(f"{base}/trend", params={"indicator": series}).json()
-                assert h["resolution_s"] == 0 and "resolution_s" not in m
-                assert (
-                    [p["value"] for p in h["points"]] == want == [p["value"] for p in m["points"]]
-                )
-                assert [p["time"] for p in h["points"]] == [p["time"] for p in m["points"]]
-            # above the budget: the 2 s buckets of the health series, the worst state of each
-            t_ns = np.array([r.window_start_ns for r in recs])
-            b2 = t_ns // 2_000_000_000
-            c = np.array(codes)
-            n1 = np.unique(t_ns // 1_000_000_000).size
-            h = hist.get(f"{base}/trend", params={"indicator": "state", "max_points": n1 - 1})
-            hi = hist.get(
-                f"{base}/trend", params={"indicator": "health_index", "max_points": n1 - 1}
-            ).json()
-            h = h.json()
-            assert h["resolution_s"] == hi["resolution_s"] == 2
-            assert [p["time"] for p in h["points"]] == [p["time"] for p in hi["points"]]
-            got = [(_ns(p["time"]), p["value"], p["min"], p["count"]) for p in h["points"]]
-            want_b = [
-                (int(b) * 2_000_000_000, c[b2 == b].max(), c[b2 == b].min(), int((b2 == b).sum()))
-                for b in np.unique(b2)
-            ]
-            assert got == want_b
-            assert {p["value"] for p in h["points"]} == {0.0, 1.0}  # learning, then ok
-            # the state changes: None -> learning at the first window, learning -> ok after 5
-            want_changes = [(recs[0].window_start_ns, None, "learning")] + [
-                (r.window_start_ns, a, b)
-                for r, a, b in zip(recs[1:], states, states[1:], strict=False)
-                if a != b
-            ]
-            assert [x[1:] for x in want_changes] == [(None, "learning"), ("learning", "ok")]
-            assert want_changes[1][0] == recs[5].window_start_ns
-            for api, source in ((hist, "historian"), (plain, "monitor")):
-                r = api.get(f"{base}/state-changes").json()
-                assert r["source"] == source
-                assert [
-                    (c["window_start_ns"], c["from_state"], c["to_state"]) for c in r["changes"]
-                ] == want_changes
-                assert [_ns(c["time"]) for c in r["changes"]] == [w[0] for w in want_changes]
-            # a range after the first change: only the second
-            start = datetime.fromtimestamp(recs[2].window_start_ns / 1e9, UTC).isoformat()
-            r = hist.get(f"{base}/state-changes", params={"start": start}).json()
-            assert [(c["from_state"], c["to_state"]) for c in r["changes"]] == [("learning", "ok")]
-            assert hist.get(f"{base}/state-changes", params={"start": "x"}).status_code == 422
-            assert hist.get("/api/machines/stream-rig/bearings/B9/state-changes").status_code == 404
-            # monotonicity and Table 11: the same numbers from the historian as from the monitor
-            for ind, n in (("rms", 19), ("msb_se", 19), ("health_index", 19 - 5)):
-                for q in ({}, {"method": "rank", "instants": 5}):
-                    h = hist.get(f"{base}/monotonicity", params={"indicator": ind, **q}).json()
-                    m = plain.get(f"{base}/monotonicity", params={"indicator": ind, **q}).json()
-                    assert h == m and h["n"] == n and h["value"] is not None
-            h = hist.get("/api/machines/stream-rig/monotonicity").json()
-            assert h == plain.get("/api/machines/stream-rig/monotonicity").json()
-            v = [r.indicators.rms for r in recs]
-            assert h["rows"][0]["cells"]["rms"]["n"] == len(v) == 19
-        finally:
-            client.close()
+    with monitor_into_historian(tmp_path, machine, "hh") as (url, emitted, client):
+        hist = TestClient(
+            create_app(build_settings(historian_url=url, cache_s=0), client),
+            base_url="http://127.0.0.1",
+        )
+        plain = TestClient(
+            create_app(build_settings(cache_s=0), client), base_url="http://127.0.0.1"
+        )
+        recs = sorted((r for r in emitted if r.bearing == "B1"), key=key)
+        assert len(recs) == 19 and all(r.health is not None for r in recs)
+        states = [r.health.state for r in recs if r.health is not None]
+        codes = [float(HEALTH_STATES.index(s)) for s in states]
+        base = "/api/machines/stream-rig/bearings/B1"
+        # the coded series, raw: the monitor's codes
+        for series, want in (
+            ("state", codes),
+            (
+                "rul_source",
+                [
+                    None
+                    if r.health is None or r.health.rul_source is None
+                    else float(RUL_SOURCES.index(r.health.rul_source))
+                    for r in recs
+                ],
+            ),
+        ):
+            h = hist.get(f"{base}/trend", params={"indicator": series}).json()
+            m = plain.get(f"{base}/trend", params={"indicator": series}).json()
+            assert h["resolution_s"] == 0 and "resolution_s" not in m
+            assert [p["value"] for p in h["points"]] == want == [p["value"] for p in m["points"]]
+            assert [p["time"] for p in h["points"]] == [p["time"] for p in m["points"]]
+        # above the budget: the 2 s buckets of the health series, the worst state of each
+        t_ns = np.array([r.window_start_ns for r in recs])
+        b2 = t_ns // 2_000_000_000
+        c = np.array(codes)
+        n1 = np.unique(t_ns // 1_000_000_000).size
+        h = hist.get(f"{base}/trend", params={"indicator": "state", "max_points": n1 - 1})
+        hi = hist.get(
+            f"{base}/trend", params={"indicator": "health_index", "max_points": n1 - 1}
+        ).json()
+        h = h.json()
+        assert h["resolution_s"] == hi["resolution_s"] == 2
+        assert [p["time"] for p in h["points"]] == [p["time"] for p in hi["points"]]
+        got = [(_ns(p["time"]), p["value"], p["min"], p["count"]) for p in h["points"]]
+        want_b = [
+            (int(b) * 2_000_000_000, c[b2 == b].max(), c[b2 == b].min(), int((b2 == b).sum()))
+            for b in np.unique(b2)
+        ]
+        assert got == want_b
+        assert {p["value"] for p in h["points"]} == {0.0, 1.0}  # learning, then ok
+        # the state changes: None -> learning at the first window, learning -> ok after 5
+        want_changes = [(recs[0].window_start_ns, None, "learning")] + [
+            (r.window_start_ns, a, b)
+            for r, a, b in zip(recs[1:], states, states[1:], strict=False)
+            if a != b
+        ]
+        assert [x[1:] for x in want_changes] == [(None, "learning"), ("learning", "ok")]
+        assert want_changes[1][0] == recs[5].window_start_ns
+        for api, source in ((hist, "historian"), (plain, "monitor")):
+            r = api.get(f"{base}/state-changes").json()
+            assert r["source"] == source
+            assert [
+                (c["window_start_ns"], c["from_state"], c["to_state"]) for c in r["changes"]
+            ] == want_changes
+            assert [_ns(c["time"]) for c in r["changes"]] == [w[0] for w in want_changes]
+        # a range after the first change: only the second
+        start = datetime.fromtimestamp(recs[2].window_start_ns / 1e9, UTC).isoformat()
+        r = hist.get(f"{base}/state-changes", params={"start": start}).json()
+        assert [(c["from_state"], c["to_state"]) for c in r["changes"]] == [("learning", "ok")]
+        assert hist.get(f"{base}/state-changes", params={"start": "x"}).status_code == 422
+        assert hist.get("/api/machines/stream-rig/bearings/B9/state-changes").status_code == 404
+        # monotonicity and Table 11: the same numbers from the historian as from the monitor
+        for ind, n in (("rms", 19), ("msb_se", 19), ("health_index", 19 - 5)):
+            for q in ({}, {"method": "rank", "instants": 5}):
+                h = hist.get(f"{base}/monotonicity", params={"indicator": ind, **q}).json()
+                m = plain.get(f"{base}/monotonicity", params={"indicator": ind, **q}).json()
+                assert h == m and h["n"] == n and h["value"] is not None
+        h = hist.get("/api/machines/stream-rig/monotonicity").json()
+        assert h == plain.get("/api/machines/stream-rig/monotonicity").json()
+        v = [r.indicators.rms for r in recs]
+        assert h["rows"][0]["cells"]["rms"]["n"] == len(v) == 19
 
 
 def test_monitor_prunes_its_historian_by_records_max_age(tmp_path: Path) -> None:
