@@ -316,7 +316,15 @@ def test_sigterm_stops_a_replay_promptly(large_log):
 
 
 @pytest.mark.slow
-def test_sigterm_stops_an_audit_promptly(large_log):
-    rc, dt, log = _stop_after_start(["audit", str(large_log)], "auditing")
+def test_sigterm_stops_an_audit_promptly(large_log, tmp_path):
+    # Ten names for the one large log (hard links, no extra disk), as a rotated log directory
+    # would hold them: 6000 s of signal, about 6 s of auditing here, while one file alone audits
+    # in 0.5-0.8 s, which a fixed wait can outlast (it did: the audit had passed before the signal).
+    d = tmp_path / large_log.parent.name
+    d.mkdir()
+    stem = large_log.stem.rsplit("-", 1)[0]
+    for i in range(10):
+        (d / f"{stem}-{i}.mcap").hardlink_to(large_log)
+    rc, dt, log = _stop_after_start(["audit", str(d)], "auditing")
     assert rc == 130 and dt < 3.0, (rc, dt, log)
     assert "INTERRUPTED" in log and "PASS" not in log
