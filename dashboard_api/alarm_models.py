@@ -78,7 +78,9 @@ class AlarmOut(BaseModel):
     shelved_by: str | None
     shelve_comment: str | None
     health_index: float | None = Field(description="at the raising change")
-    rul_s: float | None = Field(description="median remaining life at the raising change (s)")
+    rul_s: float | None = Field(
+        description="remaining life at the raising change (s), as the health answer gave it"
+    )
     rul_low_s: float | None
     rul_high_s: float | None
     detail: str = Field(description="the sensor fault, the storage error, ...")

@@ -119,7 +119,9 @@ class Change(BaseModel):
     detected_ns: int = Field(description="when the notifier detected it, ns")
     monitor: str = Field(default="", description="the monitor whose message showed it")
     health_index: float | None = None
-    rul_s: float | None = Field(default=None, description="median remaining life (s)")
+    rul_s: float | None = Field(
+        default=None, description="remaining life (s), as the health answer gives it"
+    )
     rul_low_s: float | None = None
     rul_high_s: float | None = None
     detail: str = Field(default="", description="a sensor fault, a storage error, ...")

@@ -9,7 +9,8 @@ One definition of each, shared by every process:
 - :class:`BearingHealth`: a bearing's health after one window. The tracker returns it,
   indicator records carry it (:class:`schemas.records.IndicatorRecord`) and the API's answer
   (``dashboard_api.health_models.HealthOut``) derives from it. Its remaining useful life is a
-  :class:`RulDistribution` (:attr:`BearingHealth.rul`): median, 10-90 % band and source; on
+  :class:`RulDistribution` (:attr:`BearingHealth.rul`): the answer (the median, or the
+  quantile ``[health] rul_quantile`` names), 10-90 % band and source; on
   the wire and in MCAP logs these are the four flat fields ``rul_s``, ``rul_low_s``,
   ``rul_high_s`` and ``rul_source``.
 - :data:`STATE_MEANINGS`: what each state says, in plain words: ``watch`` is the early
@@ -141,6 +142,15 @@ class HealthParams(HealthLevels):
     smooth: int = Field(
         default=1, ge=1, le=1000, description="windows in the running median of the index"
     )
+    rul_quantile: float = Field(
+        default=0.5,
+        ge=0.1,
+        le=0.9,
+        description="quantile of the remaining life given as the answer (rul_s): 0.5, the "
+        "median; where a late answer costs k times an early one, 1 / (1 + k) minimises the "
+        "expected cost (a failure in service against a planned repair). The 10-90 % band is "
+        "the same either way",
+    )
 
     @property
     def rul_index_indicators(self) -> tuple[str, ...]:
@@ -161,17 +171,20 @@ class HealthParams(HealthLevels):
 
 @dataclass(frozen=True, slots=True)
 class RulDistribution:
-    """Remaining useful life as a distribution: its median and 10-90 % band (s), and source.
+    """Remaining useful life as a distribution: the answer, the 10-90 % band (s) and source.
 
     Attributes
     ----------
-    median_s, low_s, high_s : float
-        Median, 10 % and 90 % quantiles of the remaining life (s).
+    estimate_s : float
+        The answer (s): the quantile :attr:`HealthParams.rul_quantile` of the remaining life,
+        the median by default.
+    low_s, high_s : float
+        10 % and 90 % quantiles of the remaining life (s).
     source : str
         ``prior`` (the life distribution given the age) or ``model`` (degradation model).
     """
 
-    median_s: float
+    estimate_s: float
     low_s: float
     high_s: float
     source: RulSource
@@ -179,7 +192,7 @@ class RulDistribution:
     def fields(self) -> dict[str, Any]:
         """The four flat fields of :class:`BearingHealth` that hold it (its wire form)."""
         return {
-            "rul_s": self.median_s,
+            "rul_s": self.estimate_s,
             "rul_low_s": self.low_s,
             "rul_high_s": self.high_s,
             "rul_source": self.source,
@@ -210,7 +223,11 @@ class BearingHealth(BaseModel):
     )
     onset_s: float | None = Field(default=None, description="age at onset of the departure (s)")
     age_s: float = Field(description="age of the bearing at this window (s)")
-    rul_s: float | None = Field(default=None, ge=0, description="median remaining life (s)")
+    rul_s: float | None = Field(
+        default=None,
+        ge=0,
+        description="remaining life (s): the median, or the quantile [health] rul_quantile names",
+    )
     rul_low_s: float | None = Field(default=None, ge=0, description="10 % quantile of RUL (s)")
     rul_high_s: float | None = Field(default=None, ge=0, description="90 % quantile of RUL (s)")
     rul_source: RulSource | None = Field(

@@ -31,6 +31,7 @@ from conftest import SHARED_DATA
 
 from schemas.machine import load_machine
 from service.evaluation import evaluate_runs, fit_machine_priors, priors_toml
+from service.evaluation.scores import CHALLENGE_FRACTIONS, band_scale
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +97,20 @@ def test_leave_one_out_rul_figures(report):
     assert all(x["rul_high_s"] - x["rul_low_s"] > 1.0 for x in rul["estimates"])
     by = rul["mean_score_by_condition"]
     assert (round(by["1"], 3), round(by["2"], 3), round(by["3"], 3)) == (0.134, 0.219, 0.134)
+
+
+def test_the_band_is_calibrated_about_the_median_whatever_the_answers_quantile(runs, machine):
+    """``band_scale`` of three runs (priors of each from the other two) is the same with
+    ``rul_quantile = 0.2`` as with the median, 0.848175 (printed by this call). These three are
+    also the runs whose two-run folds fit a life of shape 81 (two nearly equal lives), whose
+    residual life once came out -1e-12 s and stopped the health answer."""
+    three = [r for r in runs if r.name in ("Bearing1_2", "Bearing2_2", "Bearing3_2")]
+    q20 = machine.model_copy(
+        update={"health": machine.health.model_copy(update={"rul_quantile": 0.2})}
+    )
+    fr = CHALLENGE_FRACTIONS
+    assert band_scale(three, q20, BEARING, fr) == band_scale(three, machine, BEARING, fr)
+    assert band_scale(three, machine, BEARING, fr) == pytest.approx(0.848175, abs=5e-7)
 
 
 @pytest.mark.data

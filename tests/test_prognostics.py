@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 from scipy import stats
 
 from schemas.health import BearingHealth, RulDistribution
@@ -65,6 +66,20 @@ class TestWeibullLife:
         np.testing.assert_allclose(new, 500.0 * -np.log1p(-np.asarray(q)), rtol=1e-12)
         for age in (1.0, 500.0, 2500.0):
             np.testing.assert_allclose(residual_life_quantiles(age, 500.0, 1.0, q), new, rtol=1e-9)
+
+    def test_many_scales_past_a_steep_life_is_small_and_never_negative(self):
+        """A Weibull fitted to two nearly equal lives (shape 81, seen in a nested fold of three
+        FEMTO runs) at 1.5 scales: ``x = 1.5^81 = 1.8e14`` swallows ``h = -ln(1 - q)``, and
+        ``eta (x + h)^(1/k) - t`` came out -1.1e-12 s (a health answer pydantic refused). To
+        first order in ``h / x`` the remaining life is ``t h / (k x)``."""
+        eta, k = 8635.0, 81.0
+        t = 1.5 * eta
+        q = np.array([0.1, 0.5, 0.9])
+        got = residual_life_quantiles(t, eta, k, q)
+        x = (t / eta) ** k
+        want = t * -np.log1p(-q) / (k * x)
+        assert np.all(got > 0)
+        np.testing.assert_allclose(got, want, rtol=1e-10)
 
     def test_wear_out_shortens_residual_life(self):
         # shape > 1: the older the bearing, the shorter its median remaining life
@@ -661,7 +676,7 @@ class TestTrackerBaseline:
         r = est[10].rul
         assert r == RulDistribution(est[10].rul_s, est[10].rul_low_s, est[10].rul_high_s, "prior")
         want = residual_life_quantiles(est[10].age_s, 1.0e6, 1.5, [0.1, 0.5, 0.9])  # the prior
-        assert (r.low_s, r.median_s, r.high_s) == pytest.approx(tuple(want), rel=1e-12)
+        assert (r.low_s, r.estimate_s, r.high_s) == pytest.approx(tuple(want), rel=1e-12)
 
     def test_baseline_s_extends_learning(self):
         params = HealthParams(indicators=("rms",), baseline_windows=5, baseline_h=100.0 / 3600)
@@ -988,6 +1003,33 @@ class TestBandScale:
         # the priors' round trip keeps the factor (the monitor's logs, the audit)
         p = dataclasses.replace(base, rul_band_scale=1.5)
         assert Priors.from_dict(json.loads(json.dumps(p.to_dict()))).rul_band_scale == 1.5
+
+    def test_rul_quantile_answers_with_that_quantile_of_the_prior(self):
+        """``rul_quantile = 0.2``: the answer is the Weibull's residual-life 20 % quantile,
+        written out (survival S(t + r) / S(t) = 0.8), the band the same as the median's."""
+        import dataclasses
+
+        def run(q, c=1.0):
+            params = HealthParams(indicators=("rms",), baseline_windows=10, rul_quantile=q)
+            priors = dataclasses.replace(default_priors(), rul_band_scale=c)
+            tr = BearingTracker(("s",), params, priors)
+            return [tr.update(i * DT, {"s": {"rms": 1.0}}) for i in range(12)][-1]
+
+        med, q20 = run(0.5), run(0.2)
+        eta, k, t = 1.0e6, 1.5, q20.age_s  # default_priors: Weibull scale 1e6 s, shape 1.5
+        want = eta * ((t / eta) ** k - math.log(0.8)) ** (1 / k) - t
+        assert q20.rul_s == pytest.approx(want, rel=1e-12)
+        assert (q20.rul_low_s, q20.rul_high_s) == (med.rul_low_s, med.rul_high_s)
+        assert med.rul_low_s < q20.rul_s < med.rul_s
+        # with a band factor, the answer's distance from the median is stretched like the band's
+        c = run(0.2, c=1.3)
+        assert c.rul_s == pytest.approx(med.rul_s - 1.3 * (med.rul_s - q20.rul_s), rel=1e-12)
+        assert c.rul_low_s == pytest.approx(med.rul_s - 1.3 * (med.rul_s - med.rul_low_s))
+
+    def test_rul_quantile_must_lie_in_the_band(self):
+        for bad in (0.05, 0.95):
+            with pytest.raises(ValidationError, match="rul_quantile"):
+                HealthParams(rul_quantile=bad)
 
 
 # ---- detection and prognosis on two indices ([health] rul_indicators) ----------------------

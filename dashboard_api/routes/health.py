@@ -165,8 +165,9 @@ async def get_health(
     ``state`` is ``learning`` until the bearing's baseline is complete, then ``ok``,
     ``watch`` or ``alarm`` from the fused health index (with the machine's ``[health]``
     thresholds, given in ``thresholds``); per-indicator deviations and states are
-    information. The RUL is the median with its 10-90 % band, from the life prior before
-    onset and from the degradation model after. The ISO 10816-3 zone is given when the
+    information. The RUL is the median (or the quantile ``[health] rul_quantile`` names)
+    with its 10-90 % band, from the life prior before onset and from the degradation model
+    after. The ISO 10816-3 zone is given when the
     record has ``velocity_rms`` (mm/s). ``diagnosis`` is that of the bearing's latest
     evidence snapshot (``GET .../evidence``), null when its monitor holds none.
     """

@@ -119,10 +119,11 @@ def render_metrics(client: MonitorClient) -> str:
 
     Health, per machine and bearing: ``clearmon_bearing_state{state}`` (1 for the current
     state, 0 for the others of ``learning, ok, watch, alarm``), ``clearmon_bearing_health_index``
-    (robust-scale units), ``clearmon_bearing_rul_seconds`` (median) with
-    ``clearmon_bearing_rul_low_seconds`` and ``clearmon_bearing_rul_high_seconds`` (10 and
-    90 % quantiles), ``clearmon_bearing_age_seconds``; a value the health does not have yet
-    (learning) is left out.
+    (robust-scale units), ``clearmon_bearing_rul_seconds`` (the answer: the median or
+    ``rul_quantile``) with ``clearmon_bearing_rul_low_seconds`` and
+    ``clearmon_bearing_rul_high_seconds`` (10 and 90 % quantiles),
+    ``clearmon_bearing_age_seconds``; a value the health does not have yet (learning) is left
+    out.
     """
     latest: dict[tuple[str, str], dict[str, float]] = {}
     health: dict[tuple[str, str], BearingHealth | None] = {}

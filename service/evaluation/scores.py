@@ -212,7 +212,11 @@ def band_scale(
 ) -> float:
     """The RUL band's calibration on ``runs``: :func:`~service.prognostics.fit.fit_band_scale`
     of their leave-one-out estimates at ``fractions`` (each run's with priors fitted on the
-    others), so that 80 % of them hold their actual RUL."""
+    others), so that 80 % of them hold their actual RUL. The band is calibrated about the
+    median, whatever quantile the machine answers with (``[health] rul_quantile``)."""
+    if machine.health.rul_quantile != 0.5:
+        health = machine.health.model_copy(update={"rul_quantile": 0.5})
+        machine = machine.model_copy(update={"health": health})
     folds = fold_priors(runs, machine, bearing)
     rows = [x for r in runs for x in _run_estimates(r, machine, bearing, folds[r.name], fractions)]
     return fit_band_scale(

@@ -122,7 +122,15 @@ def residual_life_quantiles(
     Returns
     -------
     ndarray
-        Remaining life at each probability (s).
+        Remaining life at each probability (s), >= 0.
+
+    Notes
+    -----
+    ``S(t + r) / S(t) = 1 - q`` gives ``r = eta ((t / eta)^k + h)^(1/k) - t`` with ``h = -ln(1
+    - q)``. Written so, the difference of two nearly equal numbers once the age is many
+    scales (``h`` << ``(t / eta)^k``) rounds to below 0 (-1e-12 s seen with an episode prior
+    of 0.4 h at 2.4 h since onset); it is computed as ``t expm1(ln(1 + h / x) / k)``,
+    ``x = (t / eta)^k``, which is never negative.
 
     Examples
     --------
@@ -130,10 +138,19 @@ def residual_life_quantiles(
 
     >>> float(residual_life_quantiles(0.0, 100.0, 1.0, [0.5])[0])  # doctest: +ELLIPSIS
     69.31...
+
+    Memoryless at any age, also far beyond the scale:
+
+    >>> float(residual_life_quantiles(1e4, 1.0, 1.0, [0.5])[0])  # doctest: +ELLIPSIS
+    0.6931...
     """
     qa = np.asarray(q, dtype=np.float64)
-    x = (max(age_s, 0.0) / scale_s) ** shape
-    return scale_s * (x - np.log1p(-qa)) ** (1.0 / shape) - max(age_s, 0.0)
+    h = -np.log1p(-qa)
+    t = max(age_s, 0.0)
+    x = (t / scale_s) ** shape
+    if x < 1e-12:  # (nearly) new: the plain form, exact to rounding
+        return np.maximum(scale_s * (x + h) ** (1.0 / shape) - t, 0.0)
+    return t * np.expm1(np.log1p(h / x) / shape)
 
 
 #: Points of the midpoint rule over the onset residual's probability in

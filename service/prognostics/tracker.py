@@ -43,6 +43,14 @@ from service.prognostics.states import LEVELS, AlarmState, step
 
 #: Probabilities of the RUL band and its median.
 RUL_QUANTILES = (0.1, 0.5, 0.9)
+
+
+def rul_quantiles(answer: float) -> tuple[float, ...]:
+    """The probabilities the RUL is computed at: :data:`RUL_QUANTILES`, then the answer's
+    (``[health] rul_quantile``) when it is not the median."""
+    return RUL_QUANTILES if answer == 0.5 else (*RUL_QUANTILES, float(answer))
+
+
 #: Fewest learned windows for a sensor's baseline to count (fewer: the sensor is left out).
 MIN_SENSOR_WINDOWS = 5
 #: Smallest health index taken before the logarithm in the degradation model.
@@ -368,6 +376,7 @@ class BearingTracker:
         kept because a late answer costs a failure in service, an early one a planned repair
         (the PHM 2012 score weighs them 4:1 the same way)."""
         pr = self.priors
+        qs = rul_quantiles(self.params.rul_quantile)
         b, e = pr.before_onset, pr.after_onset
         if self._onset_eq is None and b is not None and e is not None:
             # no onset yet, with a prior of the onset age: the time to onset given none by
@@ -375,13 +384,13 @@ class BearingTracker:
             # new one, nor one whose degradation has begun)
             q = (
                 onset_then_episode_quantiles(
-                    self._eq_age, b.scale_s, b.shape, e.scale_s, e.shape, RUL_QUANTILES
+                    self._eq_age, b.scale_s, b.shape, e.scale_s, e.shape, qs
                 )
                 / self._use
             )
         else:
             q = (
-                residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, RUL_QUANTILES)
+                residual_life_quantiles(self._eq_age, pr.life.scale_s, pr.life.shape, qs)
                 / self._use
             )
         source: RulSource = "prior"
@@ -400,20 +409,16 @@ class BearingTracker:
             )
             if ep is not None:
                 since = self._eq_age - self._onset_eq
-                q = np.minimum(
-                    q, residual_life_quantiles(since, ep[0], ep[1], RUL_QUANTILES) / self._use
-                )
+                q = np.minimum(q, residual_life_quantiles(since, ep[0], ep[1], qs) / self._use)
         if self._alarm_eq is not None and pr.after_alarm is not None:
             e = pr.after_alarm
             since = self._eq_age - self._alarm_eq
-            q = np.minimum(
-                q, residual_life_quantiles(since, e.scale_s, e.shape, RUL_QUANTILES) / self._use
-            )
+            q = np.minimum(q, residual_life_quantiles(since, e.scale_s, e.shape, qs) / self._use)
         if self._onset is not None and self._model.n > 0:
             deg = pr.degradation
             mean, cov = self._model.posterior(deg)
             tau = age - self._onset
-            m = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, RUL_QUANTILES)
+            m = time_to_threshold_quantiles(mean, cov, deg.failure_log_hi, tau, qs)
             if np.isfinite(m[1]) and m[1] < q[1]:
                 q = np.minimum(q, m)
                 source = "model"
@@ -424,13 +429,19 @@ class BearingTracker:
             and self._fmodel.n >= FAILURE_MODEL_MIN_WINDOWS
         ):
             mean, cov = self._fmodel.posterior(crit.prior)
-            m = time_to_threshold_quantiles(mean, cov, 0.0, age - self._onset, RUL_QUANTILES)
+            m = time_to_threshold_quantiles(mean, cov, 0.0, age - self._onset, qs)
             if np.isfinite(m[1]) and m[1] < q[1]:
                 q = np.minimum(q, m)
                 source = "model"
+        # the answer: the median, or the quantile rul_quantile names (the last one computed)
+        a = len(qs) - 1 if len(qs) > len(RUL_QUANTILES) else 1
         c = pr.rul_band_scale
         if c == 1.0:
-            return RulDistribution(float(q[1]), float(q[0]), float(q[2]), source)
-        # the band's calibration (learned by leave one out): distances from the median x c
-        low = max(float(q[1] - c * (q[1] - q[0])), 0.0)
-        return RulDistribution(float(q[1]), low, float(q[1] + c * (q[2] - q[1])), source)
+            return RulDistribution(float(q[a]), float(q[0]), float(q[2]), source)
+        # the band's calibration (learned by leave one out): every quantile's distance from
+        # the median x c, the answer's too (the calibrated distribution, stretched about its
+        # median), none below 0
+        med = float(q[1])
+        low = max(med - c * (med - float(q[0])), 0.0)
+        est = max(med - c * (med - float(q[a])), 0.0)
+        return RulDistribution(est, low, med + c * (float(q[2]) - med), source)
