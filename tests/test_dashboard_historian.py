@@ -1,6 +1,7 @@
-"""The dashboard over an API with a historian, in real chromium: three days of 10 s windows
-with one spike show as 1 h buckets whose min-max band keeps the spike's value, and a zoom to
-an hour (or a time range) asks the historian again, down to single windows."""
+"""The dashboard over an API with a historian, in real chromium: a year of windows every
+10 min with one spike shows as 1 d buckets whose min-max band keeps the spike's value, and a
+zoom to a day (or a time range) asks the historian again, down to single windows; the health
+index, state and RUL plots likewise (a zoom on either asks again for both)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from datetime import UTC, datetime
 import pytest
 from _browser import CHROMIUM, FLAGS, page_with_errors, serve_api, wait_js
 from _fixtures import MACHINE
-from _historian_data import HOP_NS, T0
+from _historian_data import T0
 from _util import free_port, wait_for
 from conftest_api import loopback_config
 from playwright import sync_api
@@ -22,8 +23,9 @@ from service import monitor as monitor_mod
 from service import zenoh_io
 from service.historian.url import open_historian
 
-N = 3 * 8640  # three days of 10 s windows
-K_SPIKE = 10_000
+HOP_NS = 600 * 10**9  # a 10 s window every 10 min, as a periodic snapshot system records
+N = 365 * 144  # a year of them
+K_SPIKE = 20_000
 SPIKE = 777.0
 PLOT = "plot-B1-msb_se"
 
@@ -33,15 +35,20 @@ def msb(k: int) -> float:
     return SPIKE if k == K_SPIKE else 1.0 + 0.01 * (k % 7)
 
 
+def rul_of(k: int) -> float:
+    """The RUL (s) after window ``k``: 3.2e7 s at the start, less the time since."""
+    return 3.2e7 - 600.0 * k
+
+
 def record(k: int) -> IndicatorRecord:
     """Bearing B1's record of window ``k`` from sensor acc1: learning for 100 windows, then ok
-    with a health index rising linearly and a RUL falling to 0."""
+    with a health index rising linearly and a RUL falling."""
     learning = k < 100
-    rul = max(0.0, 4e5 - 10.0 * k)
+    rul = rul_of(k)
     health = BearingHealth(
         state="learning" if learning else "ok",
         health_index=None if learning else k / N,
-        age_s=10.0 * k,
+        age_s=600.0 * k,
         rul_s=None if learning else rul,
         rul_low_s=None if learning else 0.5 * rul,
         rul_high_s=None if learning else 2.0 * rul,
@@ -65,7 +72,7 @@ def record(k: int) -> IndicatorRecord:
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """The API over a real (empty) monitor of ``stream-rig`` and an SQLite historian holding
-    bearing B1's three days (rollups of 1 min, 1 h, 1 day)."""
+    bearing B1's year (rollups of 1 min, 1 h, 1 day)."""
     url = f"sqlite:///{tmp_path_factory.mktemp('hist') / 'h.db'}"
     recs = [record(k) for k in range(N)]
     h = open_historian(url)
@@ -101,13 +108,47 @@ def plot_state(page: sync_api.Page) -> dict:
     )
 
 
+def health_plots(page: sync_api.Page) -> dict:
+    """The health index plot (index, state codes, band) and the RUL plot of bearing B1."""
+    return json.loads(
+        page.evaluate(
+            """() => {
+            const hi = document.getElementById("hi-B1");
+            const rul = document.getElementById("rul-B1");
+            const div = Number(rul.dataset.div);
+            return JSON.stringify({
+                resolution: hi.dataset.resolution, rul_resolution: rul.dataset.resolution,
+                title: hi.layout.title.text, xs: hi.data[0].x, index: hi.data[0].y,
+                codes: hi.data[1].customdata, traces: hi.data.length,
+                band_max: hi.data.length > 2 ? hi.data[3].y : null,
+                rul_xs: rul.data[0].x, rul_x_range: rul.layout.xaxis.range || null,
+                rul_s: rul.data[2].y.map((v) => (v === null ? null : v * div)),
+            });
+        }"""
+        )
+    )
+
+
 def buckets(lo_ns: int, hi_ns: int, res_s: int) -> int:
     """Buckets of ``res_s`` holding a window with start in ``[lo_ns, hi_ns]``."""
     ks = [k for k in range(N) if lo_ns <= T0 + k * HOP_NS <= hi_ns]
     return len({(T0 + k * HOP_NS) // (res_s * 10**9) for k in ks})
 
 
-def test_a_rollup_keeps_the_spike_and_a_zoom_fetches_single_windows(served: str) -> None:
+def iso(t_ns: int) -> str:
+    return datetime.fromtimestamp(t_ns // 10**9, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def worst_codes(res_s: int) -> list[int]:
+    """The worst state code of each bucket of ``res_s``: 0 learning (k < 100), else 1 ok."""
+    out: dict[int, int] = {}
+    for k in range(N):
+        b = (T0 + k * HOP_NS) // (res_s * 10**9)
+        out[b] = max(out.get(b, 0), 0 if k < 100 else 1)
+    return [out[b] for b in sorted(out)]
+
+
+def test_a_year_in_buckets_keeps_the_spike_and_a_zoom_fetches_single_windows(served: str) -> None:
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
         try:
@@ -115,50 +156,76 @@ def test_a_rollup_keeps_the_spike_and_a_zoom_fetches_single_windows(served: str)
             page.goto(served + "/")
             wait_js(page, "document.body.dataset.ready === '1'")
             wait_js(page, f"!!document.getElementById('{PLOT}')?.dataset.resolution")
-            # the whole range: 3 days are 4321 minutes, over any budget (1000-2000): 1 h buckets
+            # the whole year: 8761 hours, over any budget (1000-2000): 1 d buckets
             s = plot_state(page)
             budget = int(s["budget"])
             assert 1000 <= budget <= 2000
-            assert s["resolution"] == "3600" and "1 h buckets" in s["title"]
-            assert int(s["points"]) == buckets(T0, T0 + (N - 1) * HOP_NS, 3600) == 73
+            assert s["resolution"] == "86400" and "1 d buckets" in s["title"]
+            assert int(s["points"]) == buckets(T0, T0 + (N - 1) * HOP_NS, 86400) == 366
             mean, lo, hi = s["ys"]
             assert max(hi) == SPIKE  # the band's top is the spike, exactly
-            assert max(mean) < 10.0  # averaged over its bucket's 360 windows
+            assert max(mean) < 10.0  # averaged over its bucket's 144 windows
             assert min(lo) == 1.0
-            # zoom to the hour around the spike: single windows, both edges included
-            a_ms = (T0 + (K_SPIKE - 180) * HOP_NS) // 10**6
-            b_ms = a_ms + 3_600_000
+            # zoom to the day around the spike: single windows, both edges included
+            a_ms = (T0 + (K_SPIKE - 72) * HOP_NS) // 10**6
+            b_ms = a_ms + 86_400_000
             page.evaluate(
                 f"""() => Plotly.relayout(document.getElementById("{PLOT}"), {{
                 "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
             )
             wait_js(page, f"document.getElementById('{PLOT}').dataset.resolution === '0'")
             s = plot_state(page)
-            assert int(s["points"]) == 361 and len(s["ys"]) == 1  # no band of single windows
+            assert int(s["points"]) == 145 and len(s["ys"]) == 1  # no band of single windows
             assert "single windows" in s["title"]
             assert max(s["ys"][0]) == SPIKE
             want = [
                 T0 + k * HOP_NS for k in range(N) if a_ms * 10**6 <= T0 + k * HOP_NS <= b_ms * 10**6
             ]
-            assert s["xs"] == [
-                datetime.fromtimestamp(t // 10**9, UTC).strftime("%Y-%m-%dT%H:%M:%SZ") for t in want
-            ]
+            assert s["xs"] == [iso(t) for t in want]
             assert s["ys"][0] == [msb((t - T0) // HOP_NS) for t in want]
-            # the time range select: the last day asks again, at the finest rollup that fits
-            page.select_option("#range", "86400")
-            wait_js(page, f"document.getElementById('{PLOT}').dataset.resolution !== '0'")
+            # the health plots: 1 d buckets of the year, then the day, single windows
+            wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '86400'")
+            h = health_plots(page)
+            assert len(h["xs"]) == 366 and h["traces"] == 4 and "1 d buckets" in h["title"]
+            # the worst state of every bucket: the first day learned all through (11 windows)
+            assert h["codes"] == worst_codes(86400) == [0] + [1] * 365
+            # the last bucket's max is the last window's index: a bucket's top is kept
+            assert h["band_max"][-1] == pytest.approx((N - 1) / N, rel=1e-12)
+            page.evaluate(
+                f"""() => Plotly.relayout(document.getElementById("hi-B1"), {{
+                "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
+            )
+            wait_js(page, "document.getElementById('hi-B1').dataset.resolution === '0'")
+            h = health_plots(page)
+            ks = [(t - T0) // HOP_NS for t in want]
+            assert h["xs"] == s["xs"] and h["rul_xs"] == s["xs"] and h["traces"] == 2
+            assert h["index"] == pytest.approx([k / N for k in ks], rel=1e-12)
+            assert h["codes"] == [1] * 145
+            assert h["rul_s"] == pytest.approx([rul_of(k) for k in ks], rel=1e-9)
+            assert h["rul_resolution"] == "0" and h["rul_x_range"] is not None
+            assert "single windows" in h["title"]
+            # the time range select: the last week asks again, at the finest that fits
+            page.select_option("#range", "604800")
             end_ms = int(page.evaluate("document.getElementById('range').dataset.end"))
-            wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched !== undefined")
+            lo_ns, hi_ns = (end_ms - 604_800_000) * 10**6, (end_ms + 1) * 10**6 - 1
+            n_week = len([k for k in range(N) if lo_ns <= T0 + k * HOP_NS <= hi_ns])
+            res = 0 if n_week <= budget else 3600
+            week = f"{end_ms - 604_800_000}/{end_ms}"  # the range asked for, in ms
+            wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === '{week}'")
             s = plot_state(page)
-            lo_ns, hi_ns = (end_ms - 86_400_000) * 10**6, (end_ms + 1) * 10**6 - 1
-            res = 60 if buckets(lo_ns, hi_ns, 60) <= budget else 3600
             assert s["resolution"] == str(res)
-            assert int(s["points"]) == buckets(lo_ns, hi_ns, res)
-            # all again: the year-scale view, the spike at the band's top
+            assert int(s["points"]) == (n_week if res == 0 else buckets(lo_ns, hi_ns, res))
+            hb = int(page.evaluate("document.getElementById('hi-B1').dataset.budget"))
+            hres = 0 if n_week <= hb else 3600
+            wait_js(page, f"document.getElementById('hi-B1').dataset.fetched === '{week}'")
+            assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == str(hres)
+            # all again: the year in 1 d buckets, the spike at the band's top
             page.select_option("#range", "all")
             wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === 'all'")
             s = plot_state(page)
-            assert s["resolution"] == "3600" and max(s["ys"][2]) == SPIKE
+            assert s["resolution"] == "86400" and max(s["ys"][2]) == SPIKE
+            wait_js(page, "document.getElementById('hi-B1').dataset.fetched === 'all'")
+            assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == "86400"
             assert errors == []
         finally:
             browser.close()

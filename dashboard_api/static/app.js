@@ -4,8 +4,9 @@
 // its 10-90 % band and its source per point, per-indicator deviations marked as information,
 // trend plots of MSB-SE beside envelope BPFO, RMS and kurtosis in the sensor's units, the
 // Table 11 comparison (the paper's method or rank, ties and shared sensors shown), a time range
-// and a state filter (with a historian each indicator plot asks again for what a zoom or the
-// range shows: a rollup's mean with its min-max band, down to single windows), and live updates
+// and a state filter (with a historian each indicator plot, and the health and RUL plots
+// together, ask again for what a zoom or the range shows: a rollup's mean with its min-max
+// band, down to single windows), and live updates
 // from the API's Server-Sent Events; the notifiers' alarms (active, acknowledged, cleared) with
 // acknowledgement and shelving. No build step, no external resources, nothing the
 // Content-Security-Policy forbids (no inline code, no eval).
@@ -48,7 +49,11 @@ const state = {
   pending: false,
   names: null,
   health: {}, // bearing -> latest health answer
-  hseries: {}, // bearing -> {x, health_index, rul_s, rul_low_s, rul_high_s, state, rul_source}
+  // bearing -> {x, health_index, rul_s, rul_low_s, rul_high_s, state, rul_source, hiLo, hiHi
+  // (a rollup's health index min and max per bucket), resolution (s; null: the monitors'),
+  // range ("all" or [from, to] ms)}
+  hseries: {},
+  hgen: {}, // bearing -> the latest health series request (an older answer is dropped)
   states: {}, // bearing -> state shown
   range: "all",
   started: Date.now(),
@@ -215,6 +220,7 @@ async function selectMachine(machine) {
   state.detail = detail;
   state.health = {};
   state.hseries = {};
+  state.hgen = {};
   state.states = {};
   const head = document.getElementById("machine-head");
   head.replaceChildren(
@@ -619,7 +625,9 @@ function levelOf(v, t) {
 // Trailing windows since the last change of state that satisfy `test`, from the plotted series.
 function trailing(bearing, test) {
   const s = state.hseries[bearing];
-  if (!s) return null;
+  // only over every window up to the latest: a rollup's buckets are no windows to count,
+  // and a zoom into the past does not end at the latest
+  if (!s || s.resolution > 0 || s.range !== "all") return null;
   let n = 0;
   const last = s.state.length ? s.state[s.state.length - 1] : null;
   for (let i = s.x.length - 1; i >= 0; i--) {
@@ -662,7 +670,10 @@ function ruleText(bearing, h) {
         `${LEVELS[level - 1]})`);
     }
   }
-  const counts = now.length ? `Now, in the plotted index: ${now.join("; ")}.` : "";
+  const s = state.hseries[bearing];
+  const counts = now.length ? `Now, in the plotted index: ${now.join("; ")}.`
+    : s && (s.resolution > 0 || s.range !== "all")
+      ? "(Window counts: when the plot holds every window up to the latest.)" : "";
   return [`from the fused health index ${fmt(h.health_index, 2)}.`, rule, counts];
 }
 
@@ -805,28 +816,124 @@ function markHealth(bearing, h) {
   div.dataset.onset = h.onset_time || "";
 }
 
-async function loadHealthTrend(machine, bearing) {
-  const hi = document.getElementById(`hi-${bearing}`);
-  let data;
-  try {
-    data = await Promise.all(HEALTH_SERIES.map((s) => fetchTrend(machine, bearing, s)
-      // a monitor older than the coded series (state, rul_source): drawn without them
-      .catch((e) => { if (CODED.includes(s)) return null; throw e; })));
+// The health series of a bearing over `range` ("all" or [from, to] in ms since the epoch):
+// every window from the monitors; with a historian, within a point budget, the windows or the
+// finest rollup that fits. The six series go on one time axis: a series served finer than the
+// coarsest (its windows fitted the budget, another's did not) is merged into the coarser
+// buckets (a value's mean, a code's worst), and a window or bucket missing from a series (no
+// value there) is a gap in it.
+async function fetchHealthSeries(machine, bearing, range, budget) {
+  const opts = range === "all" ? { budget } : { budget, from: range[0], to: range[1] };
+  let data = await Promise.all(HEALTH_SERIES.map((name) => fetchTrend(machine, bearing, name, opts)
+    // a monitor older than the coded series (state, rul_source): drawn without them
+    .catch((e) => { if (CODED.includes(name)) return null; throw e; })));
+  const served = data.filter((d) => d && d.resolution !== null);
+  const res = served.length ? Math.max(...served.map((d) => d.resolution)) : null;
+  if (res === null) { // the monitors' series: one point per window in each, one axis already
     const x = data[0].x;
-    data = data.map((d) => d || { x, y: x.map(() => null) });
+    data = data.map((d) => d || { x, y: x.map(() => null), lo: [], hi: [] });
+    const s = { x, resolution: res, range, hiLo: data[0].lo, hiHi: data[0].hi };
+    HEALTH_SERIES.forEach((name, i) => { s[name] = data[i].y; });
+    return s;
+  }
+  // a historian's: a series without a value in a window or bucket has no point there
+  const keyOf = (t) => (res ? Math.floor(Date.parse(t) / (res * 1000)) : Date.parse(t));
+  const times = new Map();
+  for (const d of data) if (d) d.x.forEach((t) => { const k = keyOf(t); if (!times.has(k)) times.set(k, t); });
+  const keys = [...times.keys()].sort((a, b) => a - b);
+  const at = new Map(keys.map((k, i) => [k, i]));
+  const s = { x: keys.map((k) => times.get(k)), resolution: res, range };
+  const merge = (d, field, how) => {
+    const acc = keys.map(() => []);
+    if (d) d.x.forEach((t, i) => { const v = d[field][i]; if (v !== null) acc[at.get(keyOf(t))].push(v); });
+    return acc.map((vs) => (vs.length ? how(vs) : null));
+  };
+  const mean = (vs) => vs.reduce((a, b) => a + b, 0) / vs.length;
+  HEALTH_SERIES.forEach((name, i) => {
+    s[name] = merge(data[i], "y", CODED.includes(name) ? (vs) => Math.max(...vs) : mean);
+  });
+  s.hiLo = merge(data[0], "lo", (vs) => Math.min(...vs));
+  s.hiHi = merge(data[0], "hi", (vs) => Math.max(...vs));
+  return s;
+}
+
+async function loadHealthTrend(machine, bearing, range = "all") {
+  const hi = document.getElementById(`hi-${bearing}`);
+  const gen = (state.hgen[bearing] || 0) + 1;
+  state.hgen[bearing] = gen;
+  const budget = budgetOf(hi);
+  let s;
+  try {
+    s = await fetchHealthSeries(machine, bearing, range, budget);
   } catch (e) {
     hi.textContent = e.message;
     return;
   }
-  const s = { x: data[0].x };
-  HEALTH_SERIES.forEach((name, i) => { s[name] = data[i].y; });
+  if (state.hgen[bearing] !== gen) return; // a later zoom asked for another range
   state.hseries[bearing] = s;
+  for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
+    if (range === "all") {
+      delete div.dataset.from;
+      delete div.dataset.to;
+    } else {
+      div.dataset.from = String(range[0]);
+      div.dataset.to = String(range[1]);
+    }
+    div.dataset.fetched = range === "all" ? "all" : range.join("/");
+    if (s.resolution === null) {
+      delete div.dataset.resolution;
+      delete div.dataset.budget;
+    } else {
+      div.dataset.resolution = String(s.resolution);
+      div.dataset.budget = String(budget);
+    }
+  }
   if (!hasPlotly()) {
     hi.textContent = `health index: ${s.x.length} points (chart library unavailable)`;
     return;
   }
   await drawHi(bearing);
   await drawRul(bearing);
+  for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
+    if (!div.dataset.zoom) {
+      div.dataset.zoom = "1";
+      div.on("plotly_relayout", (ev) => onHealthZoom(machine, bearing, ev));
+    }
+  }
+}
+
+// The x range a relayout event asks for: "all", [from, to] in ms, or null (no x change).
+function zoomRange(ev) {
+  let range;
+  if (ev["xaxis.autorange"]) return "all";
+  if (ev["xaxis.range[0]"] !== undefined) range = [ev["xaxis.range[0]"], ev["xaxis.range[1]"]];
+  else if (Array.isArray(ev["xaxis.range"])) range = ev["xaxis.range"];
+  else return null;
+  return range.map(axisMs);
+}
+
+// A zoom, a pan or the time range on a bearing's health or RUL plot served by a historian:
+// both plots ask again for the visible range, debounced; the monitors' series stay as they are.
+function onHealthZoom(machine, bearing, ev) {
+  const s = state.hseries[bearing];
+  if (!s || s.resolution === null) return;
+  const range = zoomRange(ev);
+  if (range === null) return;
+  const key = range === "all" ? "all" : range.join("/");
+  const fetched = s.range === "all" ? "all" : s.range.join("/");
+  if (key === fetched || key === s.wanted) return;
+  s.wanted = key;
+  clearTimeout(s.zoomTimer);
+  s.zoomTimer = setTimeout(async () => {
+    if (state.hseries[bearing] !== s || s.wanted !== key) return; // a later zoom or machine
+    await loadHealthTrend(machine, bearing, range);
+    await loadHealth(machine); // the rule's counts: only over single windows
+  }, ZOOM_DEBOUNCE_MS);
+}
+
+// The x axis of a health plot whose series were asked for a range: that range, fixed.
+function xRange(s) {
+  return s.range === "all" ? {} : { autorange: false, range: s.range.map(plotDate) };
 }
 
 function hopMs(x) {
@@ -842,16 +949,26 @@ async function drawHi(bearing) {
   const s = state.hseries[bearing];
   const h = state.health[bearing];
   const names = s.state.map((c) => (c === null ? "no health" : STATES[c]));
+  const band = s.resolution > 0 ? [ // a rollup: each bucket's min to max, a spike kept
+    { x: s.x, y: s.hiLo, mode: "lines", line: { width: 0 }, name: "bucket min", yaxis: "y",
+      hoverinfo: "skip", showlegend: false },
+    { x: s.x, y: s.hiHi, mode: "lines", line: { width: 0 }, fill: "tonexty", yaxis: "y",
+      fillcolor: "rgba(21, 101, 192, 0.22)", name: "bucket min-max", showlegend: false },
+  ] : [];
+  const res = s.resolution === null ? "" : ` [${resolutionText(s.resolution)}` +
+    `${s.resolution ? ", band: min-max; state: worst per bucket" : ""}]`;
   const traces = [
     { x: s.x, y: s.health_index, mode: "lines", name: "health index",
       line: { color: "#1565c0", width: 1.5 }, yaxis: "y" },
     { type: "bar", x: s.x, y: s.x.map(() => 1), yaxis: "y2", name: "state", width: hopMs(s.x),
       marker: { color: names.map((n) => COLORS[n] || "#eeeeee"), line: { width: 0 } },
       customdata: s.state, text: names, hovertemplate: "%{x}: %{text}<extra></extra>" },
+    ...band,
   ];
   await Plotly.react(hi, traces, {
-    title: { text: "Health index (dashed: watch, alarm; purple: onset)", font: { size: 13 } },
-    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis({ anchor: "y2" }), showlegend: false, bargap: 0,
+    title: { text: `Health index (dashed: watch, alarm; purple: onset)${res}`, font: { size: 13 } },
+    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis({ anchor: "y2", ...xRange(s) }),
+    showlegend: false, bargap: 0,
     yaxis: { domain: [0.2, 1], title: { text: "index (dimensionless)", font: { size: 11 } },
       rangemode: "tozero" },
     yaxis2: { domain: [0, 0.12], range: [0, 1], showticklabels: false, fixedrange: true,
@@ -892,7 +1009,7 @@ async function drawRul(bearing) {
   await Plotly.react(rul, traces, {
     title: { text: `Remaining useful life (${u.name}): median by source, 10-90 % band`,
       font: { size: 13 } },
-    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis(),
+    margin: { ...MARGIN, b: 62 }, xaxis: dateAxis(xRange(s)),
     yaxis: { title: { text: `RUL (${u.name})`, font: { size: 11 } }, rangemode: "tozero" },
     showlegend: true, legend: { orientation: "h", x: 0, y: -0.32, yanchor: "top", font: { size: 10 } },
   }, CONFIG);
@@ -925,7 +1042,7 @@ function fitY(div) {
   if (!div.data || !div.data.length) return;
   const inside = visible(div);
   // an indicator's min-max band counts (its spikes stay in view); the state band does not
-  const trs = div.id.startsWith("hi-") ? [div.data[0]] : div.data;
+  const trs = div.id.startsWith("hi-") ? div.data.filter((tr) => tr.yaxis === "y") : div.data;
   const ys = trs.flatMap((tr) => tr.y.filter((v, i) => v !== null && Number.isFinite(v) && inside(tr.x[i])));
   if (!ys.length || !div.dataset.from) {
     Plotly.relayout(div, { "yaxis.autorange": true });
@@ -1007,6 +1124,7 @@ function extendHealth(rec) {
   const put = (v) => (v === null || v === undefined ? null : v);
   s.x.push(rec.time);
   s.health_index.push(put(h.health_index));
+  if (s.hiLo) { s.hiLo.push(put(h.health_index)); s.hiHi.push(put(h.health_index)); }
   s.rul_s.push(put(h.rul_s));
   s.rul_low_s.push(put(h.rul_low_s));
   s.rul_high_s.push(put(h.rul_high_s));
