@@ -6,7 +6,7 @@ time and speed of every window and, per sensor, the indicators the health layer 
 computes them. Every other indicator of a record is left out (the tests rebuild records with
 them at 0; the health layer reads only the fused indicators). The tests that read the file
 (``tests/test_femto_health.py``) recompute the health, the fitted priors and the
-leave-one-out figures from it in seconds instead of minutes.
+leave-one-out figures from it in seconds instead of minutes; :func:`load_runs` reads it back.
 
 Run from the repository root (about 1 min on one core)::
 
@@ -23,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from schemas.machine import load_machine
-from service.evaluation import read_run
+from schemas.machine import MachineConfig, load_machine
+from schemas.records import INDICATOR_NAMES, BearingIndicators
+from service.evaluation import RunData, health_of, read_run
+from service.readers import femto_condition
 
 RUNS = ("Bearing1_1", "Bearing1_2", "Bearing2_1", "Bearing2_2", "Bearing3_1", "Bearing3_2")
 #: Indicators stored per sensor (those a FEMTO health setting fuses).
@@ -36,6 +38,32 @@ OUT = REPO / "tests" / "data" / "femto_learning_inputs.npz"
 DATA = REPO.parent / "shared" / "data" / "femto" / "learning"
 
 log = logging.getLogger(__name__)
+
+
+def load_runs(machine: MachineConfig, path: Path = OUT) -> list[RunData]:
+    """The six runs rebuilt from the file at ``path``, their health computed with
+    ``machine``'s ``[health]`` and priors (indicators not stored are 0 in the rebuilt records:
+    the health layer does not read them)."""
+    z = np.load(path)
+    stored = sorted({k.split("/")[2] for k in z.files if k.count("/") == 2})
+    runs = []
+    for name in RUNS:
+        cond = femto_condition(name)
+        run = RunData(name, cond[0] if cond else None)
+        run.run_time_s = [float(t) for t in z[f"{name}/run_time_s"]]
+        run.rpm = [float(r) for r in z[f"{name}/rpm"]]
+        cols = {(s, k): z[f"{name}/{s}/{k}"] for s in SENSORS for k in stored}
+        for i in range(len(run.run_time_s)):
+            per = {}
+            for s in SENSORS:
+                vals = dict.fromkeys(INDICATOR_NAMES, 0.0)
+                vals.update({k: float(cols[s, k][i]) for k in stored})
+                per[s] = BearingIndicators(**vals)
+            run.indicators.append({BEARING: per})
+            run.faults.append({BEARING: dict.fromkeys(SENSORS)})
+        run.health = health_of(run, machine, None)
+        runs.append(run)
+    return runs
 
 
 def main(argv: list[str] | None = None) -> int:
