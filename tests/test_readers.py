@@ -198,11 +198,11 @@ class TestRunClock:
             run_clock(t, **kw)
 
 
-def _femto_csv(d, name, tod_row, acc_milli_g):
+def _femto_csv(d, name, tod_row, acc_milli_g, sep=","):
     """One snapshot in the published six-column layout (h, m, s, us, horizontal g, vertical g)."""
     g = acc_milli_g / 1000.0
     lines = [
-        f"{t[0]},{t[1]},{t[2]},{t[3]},{h!r},{v!r}"
+        sep.join(str(v) for v in (t[0], t[1], t[2], t[3], repr(h), repr(v)))
         for t, h, v in zip(tod_row.tolist(), g[:, 0].tolist(), g[:, 1].tolist(), strict=True)
     ]
     (d / name).write_text("\n".join(lines) + "\n")
@@ -226,6 +226,25 @@ def test_femto_directory_glitch_is_not_a_day(tmp_path, caplog):
     glitches = [m for m in caplog.messages if "clock glitch" in m]
     assert len(glitches) == 2 and "acc_00003.csv stamped 09:38:46" in glitches[0]
     assert all(r.rpm == 1800.0 for r in recs)  # condition 1, from the folder's name
+
+
+def test_femto_semicolon_snapshots_keep_their_times_of_day(tmp_path):
+    # the published Bearing1_4 (a test run) separates its columns with semicolons: the same
+    # values and times of day as a comma-separated run, not 0.1 s snapshots back to back
+    runs = {}
+    for sep, name in ((",", "comma"), (";", "semicolon")):
+        d = tmp_path / name / "Bearing1_4"
+        d.mkdir(parents=True)
+        for i, hms in enumerate([(11, 0, 0), (11, 0, 10), (11, 0, 20)], start=1):
+            acc = np.full((256, 2), 100 * i, np.int32)
+            _femto_csv(d, f"acc_{i:05d}.csv", _stamps(*hms), acc, sep=sep)
+        runs[name] = list(read_path(d))
+    semi = runs["semicolon"]
+    assert [r.elapsed_s for r in semi] == [0.0, 10.0, 20.0]
+    assert [r.rpm for r in semi] == [1800.0] * 3  # condition 1, from the folder's name
+    for a, b in zip(runs["comma"], semi, strict=True):
+        np.testing.assert_array_equal(a.data, b.data)
+    assert semi[2].data[0, 4] == 0.3  # horizontal g of the third snapshot
 
 
 def test_femto_directory_skips_the_temperature_files(tmp_path, caplog):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from service.readers.clock import DAY_S, tod_s
 from service.readers.common import RawRecord, ReaderError, as_2d
-from service.readers.text import load_text
+from service.readers.text import delimiter_of, load_text
 
 FEMTO_NAME = re.compile(r"^acc_(\d+)\.csv$")
 #: PRONOSTIA's temperature files beside the acceleration snapshots of a run (10 Hz, one file a
@@ -107,7 +107,10 @@ def femto_time_of_day(path: Path) -> float | None:
             head = fh.readline()
     except (OSError, UnicodeDecodeError) as exc:
         raise ReaderError(path, f"cannot read as text ({exc})") from None
-    fields = head.strip().split(",")
+    # the columns' separator by the loader's own rule: a comma, or a semicolon (the published
+    # Bearing1_4 test run's snapshots); read otherwise it gave no time of day, and a run of
+    # snapshots 10 s apart was taken as 0.1 s records back to back
+    fields = head.strip().split(delimiter_of(head) or ",")
     if len(fields) != 6:
         return None
     try:

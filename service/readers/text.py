@@ -11,13 +11,19 @@ from numpy.typing import NDArray
 from service.readers.common import RawRecord, ReaderError, as_2d
 
 
+def delimiter_of(line: str) -> str | None:
+    """The column separator of a text file, from its first line: a comma, else a semicolon
+    (FEMTO's Bearing1_4 and its temperature files), else None (blanks or tabs)."""
+    return "," if "," in line else (";" if ";" in line else None)
+
+
 def load_text(path: Path) -> NDArray[np.float64]:
     try:
         with path.open("r", encoding="utf-8", errors="strict") as fh:
             head = fh.readline()
     except (OSError, UnicodeDecodeError) as exc:
         raise ReaderError(path, f"cannot read as text ({exc})") from None
-    delim = "," if "," in head else (";" if ";" in head else None)
+    delim = delimiter_of(head)
     try:
         a = np.loadtxt(path, delimiter=delim, ndmin=2)
     except ValueError:
