@@ -38,11 +38,12 @@ from service.evaluation.scores import CHALLENGE_FRACTIONS
 from service.prognostics.life import equivalent_ages
 from service.prognostics.metrics import percent_error, phm2012_score
 
-Series = tuple[NDArray[np.float64], NDArray[np.float64]]
+Series = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
 def index_series(machine: MachineConfig) -> dict[str, Series]:
-    """Per run: equivalent ages (s) and the RUL index (>= 0) of every window."""
+    """Per run: equivalent ages (s), the RUL index (>= 0) and the rate of equivalent time
+    (equivalent s per s: the window's speed and load, as the tracker's) of every window."""
     h = machine.health
     rul_only = h.model_copy(update={"indicators": h.rul_index_indicators, "rul_indicators": None})
     runs = load_runs(machine.model_copy(update={"health": rul_only}))
@@ -53,7 +54,11 @@ def index_series(machine: MachineConfig) -> dict[str, Series]:
         age = np.array([x["age_s"] for x in hs])
         eq = equivalent_ages(age, r.rpm, points, h.load_life_exponent)
         z = np.array([max(x["health_index"] or 0.0, 0.0) for x in hs])
-        out[r.name] = (np.asarray(eq, dtype=np.float64), z)
+        eq = np.asarray(eq, dtype=np.float64)
+        use = np.ones_like(eq)
+        use[1:] = np.diff(eq) / np.diff(age)
+        use[0] = use[1] if len(use) > 1 else 1.0
+        out[r.name] = (eq, z, use)
     return out
 
 
@@ -61,8 +66,10 @@ def neg_log_likelihood(p: NDArray[np.float64], runs: list[Series]) -> float:
     """Minus the log likelihood of runs that each end in a failure at their last window."""
     eta, beta, gamma = math.exp(p[0]), math.exp(p[1]), p[2]
     total = 0.0
-    for t, z in runs:
-        cum = float(np.sum(np.exp(gamma * z[:-1]) * np.diff((t / eta) ** beta)))
+    for t, z, _ in runs:
+        # from age 0 to the first window at its covariate, then window by window
+        u = (np.concatenate(([0.0], t)) / eta) ** beta
+        cum = float(np.sum(np.exp(gamma * np.concatenate(([z[0]], z[:-1]))) * np.diff(u)))
         log_h = math.log(beta / eta) + (beta - 1.0) * math.log(t[-1] / eta) + gamma * z[-1]
         total += cum - log_h
     return total
@@ -106,14 +113,13 @@ def main() -> int:
     alone, earliest, base = [], [], []
     for name in RUNS:
         eta, beta, gamma = fit([series[o] for o in RUNS if o != name])
-        t, z = series[name]
+        t, z, use = series[name]
         zs = []
         for x in by_run[name]:
             i = round(x["fraction"] * (len(t) - 1))
             act = x["actual_rul_s"]
-            # equivalent s to plain s: one condition per run, one factor (the run's remaining
-            # equivalent time over its remaining time)
-            ph = median_residual(float(t[i]), float(z[i]), eta, beta, gamma) * act / (t[-1] - t[i])
+            # equivalent s to plain s at the present rate, as the tracker divides by it
+            ph = median_residual(float(t[i]), float(z[i]), eta, beta, gamma) / float(use[i])
             alone.append(phm2012_score(percent_error(act, ph)))
             earliest.append(phm2012_score(percent_error(act, min(ph, x["rul_s"]))))
             base.append(x["score"])

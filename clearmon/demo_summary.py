@@ -114,7 +114,8 @@ def health_summary(base: str, machine: str, ctx: ssl.SSLContext | None = None) -
     """Each bearing's health after the last window, from the API, headed, as text."""
     lines = [
         f"Health after the last window, {machine} (index in robust-scale units of the "
-        "baseline; RUL median and 10-90 % band; source: prior = life distribution at this "
+        "baseline; RUL (the median, or [health] rul_quantile) and 10-90 % band; source: "
+        "prior = life distribution at this "
         "age, model = degradation model after onset)"
     ]
     for b in get_json(f"{base}/api/machines/{machine}", timeout=30, ctx=ctx)["bearings"]:

@@ -26,7 +26,14 @@ class IndicatorHealthOut(BaseModel):
 
 class HealthThresholdsOut(HealthLevels):
     """The machine's ``[health]`` levels the monitors apply to the health index
-    (:class:`schemas.health.HealthLevels`, the section's own fields)."""
+    (:class:`schemas.health.HealthLevels`, the section's own fields), and which quantile of
+    the remaining life ``rul_s`` is."""
+
+    rul_quantile: float = Field(
+        default=0.5,
+        description="the quantile of the remaining life rul_s gives: 0.5, the median, unless "
+        "[health] rul_quantile says otherwise",
+    )
 
 
 class IsoZoneOut(BaseModel):
@@ -79,6 +86,7 @@ class HealthOut(BearingHealth):
                 "clear": 30,
                 "hysteresis": 0.7,
                 "baseline_windows": 100,
+                "rul_quantile": 0.5,
             },
             "indicators": [
                 {"indicator": "rms", "latest": 1.2, "deviation": 2.9, "state": "watch"},

@@ -147,9 +147,9 @@ class HealthParams(HealthLevels):
         ge=0.1,
         le=0.9,
         description="quantile of the remaining life given as the answer (rul_s): 0.5, the "
-        "median; where a late answer costs k times an early one, 1 / (1 + k) minimises the "
-        "expected cost (a failure in service against a planned repair). The 10-90 % band is "
-        "the same either way",
+        "median; where a late answer costs k times an early one and the cost grows linearly "
+        "with the error, 1 / (1 + k) minimises the expected cost (a failure in service "
+        "against a planned repair). The 10-90 % band is the same either way",
     )
 
     @property

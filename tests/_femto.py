@@ -6,8 +6,10 @@ read them)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the bench/ package
 from bench.femto_health_inputs import BEARING, RUNS, SENSORS, load_runs
 from schemas.machine import MachineConfig
 from service.evaluation import RunData

@@ -298,6 +298,7 @@ class TestHealth:
             "clear": 30,
             "hysteresis": 0.7,
             "baseline_windows": 100,
+            "rul_quantile": 0.5,  # rul_s is the median
         }
         ind = {i["indicator"]: i for i in d["indicators"]}
         assert ind["msb_se"] == {

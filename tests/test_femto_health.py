@@ -109,8 +109,9 @@ def test_the_band_is_calibrated_about_the_median_whatever_the_answers_quantile(r
         update={"health": machine.health.model_copy(update={"rul_quantile": 0.2})}
     )
     fr = CHALLENGE_FRACTIONS
-    assert band_scale(three, q20, BEARING, fr) == band_scale(three, machine, BEARING, fr)
-    assert band_scale(three, machine, BEARING, fr) == pytest.approx(0.848175, abs=5e-7)
+    median = band_scale(three, machine, BEARING, fr)
+    assert median == pytest.approx(0.848175, abs=5e-7)
+    assert band_scale(three, q20, BEARING, fr) == median
 
 
 @pytest.mark.data

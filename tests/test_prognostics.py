@@ -69,12 +69,14 @@ class TestWeibullLife:
 
     def test_many_scales_past_a_steep_life_is_small_and_never_negative(self):
         """A Weibull fitted to two nearly equal lives (shape 81, seen in a nested fold of three
-        FEMTO runs) at 1.5 scales: ``x = 1.5^81 = 1.8e14`` swallows ``h = -ln(1 - q)``, and
-        ``eta (x + h)^(1/k) - t`` came out -1.1e-12 s (a health answer pydantic refused). To
+        FEMTO runs) at 1.52 scales: ``x = 1.52^81 = 5e14`` swallows ``h = -ln(1 - q)``, and
+        ``eta (x + h)^(1/k) - t`` came out -1.8e-12 s (a health answer pydantic refused). To
         first order in ``h / x`` the remaining life is ``t h / (k x)``."""
         eta, k = 8635.0, 81.0
-        t = 1.5 * eta
+        t = 13131.5
         q = np.array([0.1, 0.5, 0.9])
+        plain = eta * ((t / eta) ** k - np.log1p(-q)) ** (1 / k) - t
+        assert np.all(plain < 0)  # the form it replaced, at this age
         got = residual_life_quantiles(t, eta, k, q)
         x = (t / eta) ** k
         want = t * -np.log1p(-q) / (k * x)

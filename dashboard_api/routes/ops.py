@@ -170,7 +170,10 @@ def render_metrics(client: MonitorClient) -> str:
     )
     quantities = {
         "rul_s": _gauge(
-            "clearmon_bearing_rul_seconds", "Median remaining useful life of the bearing.", mb
+            "clearmon_bearing_rul_seconds",
+            "Remaining useful life of the bearing (the health answer's: the median, or the "
+            "quantile [health] rul_quantile names).",
+            mb,
         ),
         "rul_low_s": _gauge(
             "clearmon_bearing_rul_low_seconds", "10 % quantile of the remaining useful life.", mb

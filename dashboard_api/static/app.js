@@ -53,7 +53,9 @@ const state = {
   // (a rollup's health index min and max per bucket), resolution (s; null: the monitors'),
   // range ("all" or [from, to] ms)}
   hseries: {},
-  hgen: {}, // bearing -> the latest health series request (an older answer is dropped)
+  hseq: 0, // health series requests so far (never reset: an answer's number is unique)
+  hlatest: {}, // bearing -> the number of the request whose answer counts (others dropped)
+  hzoom: {}, // bearing -> {key, timer}: the range a zoom waits to ask for
   states: {}, // bearing -> state shown
   range: "all",
   started: Date.now(),
@@ -220,7 +222,9 @@ async function selectMachine(machine) {
   state.detail = detail;
   state.health = {};
   state.hseries = {};
-  state.hgen = {};
+  state.hlatest = {};
+  for (const z of Object.values(state.hzoom)) clearTimeout(z.timer);
+  state.hzoom = {};
   state.states = {};
   const head = document.getElementById("machine-head");
   head.replaceChildren(
@@ -302,6 +306,7 @@ async function fetchTrend(machine, bearing, indicator, opts = {}) {
   const y = [];
   const lo = [];
   const hi = [];
+  const n = []; // windows behind each point (1 for a window)
   let cursor = null;
   let sensor = null;
   let resolution = null;
@@ -318,13 +323,14 @@ async function fetchTrend(machine, bearing, indicator, opts = {}) {
       y.push(p.value);
       lo.push(p.min === undefined ? p.value : p.min);
       hi.push(p.max === undefined ? p.value : p.max);
+      n.push(p.count === undefined ? 1 : p.count);
     }
     sensor = page.sensor;
     if (page.resolution_s !== undefined) { resolution = page.resolution_s; break; }
     cursor = page.next;
     if (!cursor) break;
   }
-  return { x, y, lo, hi, sensor, resolution };
+  return { x, y, lo, hi, n, sensor, resolution };
 }
 
 function budgetOf(div) {
@@ -625,9 +631,9 @@ function levelOf(v, t) {
 // Trailing windows since the last change of state that satisfy `test`, from the plotted series.
 function trailing(bearing, test) {
   const s = state.hseries[bearing];
-  // only over every window up to the latest: a rollup's buckets are no windows to count,
-  // and a zoom into the past does not end at the latest
-  if (!s || s.resolution > 0 || s.range !== "all") return null;
+  // only over single windows that reach the latest: a rollup's buckets are no windows to
+  // count, and a zoom into the past does not end at the latest
+  if (!s || !reachesLatest(bearing, s)) return null;
   let n = 0;
   const last = s.state.length ? s.state[s.state.length - 1] : null;
   for (let i = s.x.length - 1; i >= 0; i--) {
@@ -638,6 +644,14 @@ function trailing(bearing, test) {
     n += 1;
   }
   return n;
+}
+
+// Whether a bearing's plotted health series holds single windows up to its latest answer.
+function reachesLatest(bearing, s) {
+  if (s.resolution > 0) return false;
+  if (s.range === "all") return true;
+  const h = state.health[bearing];
+  return !!(h && h.time && s.range[1] >= Date.parse(h.time));
 }
 
 function ruleText(bearing, h) {
@@ -672,8 +686,8 @@ function ruleText(bearing, h) {
   }
   const s = state.hseries[bearing];
   const counts = now.length ? `Now, in the plotted index: ${now.join("; ")}.`
-    : s && (s.resolution > 0 || s.range !== "all")
-      ? "(Window counts: when the plot holds every window up to the latest.)" : "";
+    : s && !reachesLatest(bearing, s)
+      ? "(Window counts: when the plot holds single windows up to the latest.)" : "";
   return [`from the fused health index ${fmt(h.health_index, 2)}.`, rule, counts];
 }
 
@@ -688,6 +702,22 @@ function rulText(h) {
   };
 }
 
+// The bearing's state, its rule and, over the plotted windows, how far the rule has come.
+function showRule(bearing, h) {
+  const [what, rule, counts] = ruleText(bearing, h);
+  const r = document.getElementById(`rule-${bearing}`);
+  r.replaceChildren(
+    el("strong", {}, `Bearing state ${h.state.toUpperCase()}`),
+    document.createTextNode(` ${what} `),
+    el("span", { class: "muted" }, rule),
+    document.createTextNode(counts ? ` ${counts}` : ""),
+    // watch is the early warning, alarm the confirmed state: the answer says which
+    el("span", { class: "meaning" }, h.confirmed === true || h.confirmed === false
+      ? ` ${h.state}: ${h.meaning}.` : ""),
+  );
+  r.dataset.state = h.state;
+}
+
 async function loadHealth(machine) {
   if (!state.detail) return;
   await Promise.all(state.detail.bearings.map(async (b) => {
@@ -700,18 +730,7 @@ async function loadHealth(machine) {
     state.health[b.id] = h;
     showState(machine, b.id, h.state);
     const t = h.thresholds;
-    const [what, rule, counts] = ruleText(b.id, h);
-    const r = document.getElementById(`rule-${b.id}`);
-    r.replaceChildren(
-      el("strong", {}, `Bearing state ${h.state.toUpperCase()}`),
-      document.createTextNode(` ${what} `),
-      el("span", { class: "muted" }, rule),
-      document.createTextNode(counts ? ` ${counts}` : ""),
-      // watch is the early warning, alarm the confirmed state: the answer says which
-      el("span", { class: "meaning" }, h.confirmed === true || h.confirmed === false
-        ? ` ${h.state}: ${h.meaning}.` : ""),
-    );
-    r.dataset.state = h.state;
+    showRule(b.id, h);
     const parts = [`Health index ${fmt(h.health_index, 2)} (watch ${t.watch}, alarm ${t.alarm}, ` +
       `failure ${t.failure_health_index}; dimensionless: robust-scale units of the baseline)`];
     if (h.onset_time) parts.push(`onset ${new Date(h.onset_time).toISOString().slice(0, 16).replace("T", " ")} UTC`);
@@ -845,31 +864,50 @@ async function fetchHealthSeries(machine, bearing, range, budget) {
   const s = { x: keys.map((k) => times.get(k)), resolution: res, range };
   const merge = (d, field, how) => {
     const acc = keys.map(() => []);
-    if (d) d.x.forEach((t, i) => { const v = d[field][i]; if (v !== null) acc[at.get(keyOf(t))].push(v); });
+    if (d) {
+      d.x.forEach((t, i) => {
+        const v = d[field][i];
+        if (v !== null) acc[at.get(keyOf(t))].push([v, d.n[i]]);
+      });
+    }
     return acc.map((vs) => (vs.length ? how(vs) : null));
   };
-  const mean = (vs) => vs.reduce((a, b) => a + b, 0) / vs.length;
+  // a bucket's mean from finer ones: weighted by the windows behind each
+  const mean = (vs) => vs.reduce((a, [v, w]) => a + v * w, 0) / vs.reduce((a, [, w]) => a + w, 0);
+  const max = (vs) => Math.max(...vs.map(([v]) => v));
+  const min = (vs) => Math.min(...vs.map(([v]) => v));
   HEALTH_SERIES.forEach((name, i) => {
-    s[name] = merge(data[i], "y", CODED.includes(name) ? (vs) => Math.max(...vs) : mean);
+    s[name] = merge(data[i], "y", CODED.includes(name) ? max : mean);
   });
-  s.hiLo = merge(data[0], "lo", (vs) => Math.min(...vs));
-  s.hiHi = merge(data[0], "hi", (vs) => Math.max(...vs));
+  s.hiLo = merge(data[0], "lo", min);
+  s.hiHi = merge(data[0], "hi", max);
   return s;
 }
 
+// A later request for the bearing (or another machine) makes this one's answer stale.
+function healthRequest(bearing) {
+  state.hseq += 1;
+  state.hlatest[bearing] = state.hseq;
+  return state.hseq;
+}
+
+// The bearing's health series over `range`, drawn on both plots; false when the answer was
+// dropped (stale, or an error: shown as a notice over a drawn plot, in place of a new one).
 async function loadHealthTrend(machine, bearing, range = "all") {
   const hi = document.getElementById(`hi-${bearing}`);
-  const gen = (state.hgen[bearing] || 0) + 1;
-  state.hgen[bearing] = gen;
+  const gen = healthRequest(bearing);
   const budget = budgetOf(hi);
   let s;
   try {
     s = await fetchHealthSeries(machine, bearing, range, budget);
   } catch (e) {
-    hi.textContent = e.message;
-    return;
+    if (state.machine !== machine || state.hlatest[bearing] !== gen) return false;
+    if (hi.data) notice(e.message);
+    else hi.textContent = e.message;
+    return false;
   }
-  if (state.hgen[bearing] !== gen) return; // a later zoom asked for another range
+  // a later zoom asked for another range, or another machine is shown
+  if (state.machine !== machine || state.hlatest[bearing] !== gen) return false;
   state.hseries[bearing] = s;
   for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
     if (range === "all") {
@@ -890,16 +928,21 @@ async function loadHealthTrend(machine, bearing, range = "all") {
   }
   if (!hasPlotly()) {
     hi.textContent = `health index: ${s.x.length} points (chart library unavailable)`;
-    return;
+    return true;
   }
   await drawHi(bearing);
   await drawRul(bearing);
   for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
     if (!div.dataset.zoom) {
       div.dataset.zoom = "1";
-      div.on("plotly_relayout", (ev) => onHealthZoom(machine, bearing, ev));
+      div.on("plotly_relayout", (ev) => onHealthZoom(bearing, ev));
     }
   }
+  return true;
+}
+
+function rangeKey(range) {
+  return range === "all" ? "all" : range.join("/");
 }
 
 // The x range a relayout event asks for: "all", [from, to] in ms, or null (no x change).
@@ -913,21 +956,29 @@ function zoomRange(ev) {
 }
 
 // A zoom, a pan or the time range on a bearing's health or RUL plot served by a historian:
-// both plots ask again for the visible range, debounced; the monitors' series stay as they are.
-function onHealthZoom(machine, bearing, ev) {
+// both plots ask again for the visible range, debounced (the last zoom wins: an answer to an
+// earlier one is dropped); the monitors' series stay as they are.
+function onHealthZoom(bearing, ev) {
   const s = state.hseries[bearing];
   if (!s || s.resolution === null) return;
   const range = zoomRange(ev);
   if (range === null) return;
-  const key = range === "all" ? "all" : range.join("/");
-  const fetched = s.range === "all" ? "all" : s.range.join("/");
-  if (key === fetched || key === s.wanted) return;
-  s.wanted = key;
-  clearTimeout(s.zoomTimer);
-  s.zoomTimer = setTimeout(async () => {
-    if (state.hseries[bearing] !== s || s.wanted !== key) return; // a later zoom or machine
-    await loadHealthTrend(machine, bearing, range);
-    await loadHealth(machine); // the rule's counts: only over single windows
+  const key = rangeKey(range);
+  const z = state.hzoom[bearing] || (state.hzoom[bearing] = { key: null, timer: null });
+  if (key === z.key) return; // already waiting for it
+  clearTimeout(z.timer);
+  healthRequest(bearing); // whatever is in flight is for another range now
+  if (key === rangeKey(s.range)) { // back to what is drawn
+    z.key = null;
+    return;
+  }
+  z.key = key;
+  const machine = state.machine;
+  z.timer = setTimeout(async () => {
+    if (state.machine !== machine || z.key !== key) return;
+    const ok = await loadHealthTrend(machine, bearing, range);
+    if (z.key === key) z.key = null;
+    if (ok && state.health[bearing]) showRule(bearing, state.health[bearing]);
   }, ZOOM_DEBOUNCE_MS);
 }
 
@@ -991,23 +1042,25 @@ async function drawRul(bearing) {
   const conv = (ys) => ys.map((v) => (v === null ? null : v / u.div));
   const med = conv(s.rul_s);
   const bySource = (k) => med.map((v, i) => (s.rul_source[i] === k ? v : null));
+  const q = h && h.thresholds ? h.thresholds.rul_quantile : 0.5;
+  const answer = q === undefined || q === 0.5 ? "median" : `${Math.round(q * 100)} % quantile`;
   const traces = [
     { x: s.x, y: conv(s.rul_low_s), mode: "lines", line: { width: 0 }, name: "10 %",
       showlegend: false, hoverinfo: "skip" },
     { x: s.x, y: conv(s.rul_high_s), mode: "lines", line: { width: 0 }, fill: "tonexty",
       fillcolor: "rgba(33, 150, 243, 0.18)", name: "10-90 % band" },
-    { x: s.x, y: bySource(0), mode: "lines+markers", name: "median: life prior",
+    { x: s.x, y: bySource(0), mode: "lines+markers", name: `${answer}: life prior`,
       line: { color: SOURCE_COLORS.prior, width: 1.5 }, marker: { size: 4 } },
-    { x: s.x, y: bySource(1), mode: "lines+markers", name: "median: degradation model",
+    { x: s.x, y: bySource(1), mode: "lines+markers", name: `${answer}: degradation model`,
       line: { color: SOURCE_COLORS.model, width: 1.5 }, marker: { size: 4, symbol: "diamond" } },
   ];
   const unknown = bySource(null);
   if (unknown.some((v) => v !== null)) { // a monitor that serves no rul_source series
-    traces.push({ x: s.x, y: unknown, mode: "lines", name: "median (source not served)",
+    traces.push({ x: s.x, y: unknown, mode: "lines", name: `${answer} (source not served)`,
       line: { color: "#1565c0", width: 1.5 } });
   }
   await Plotly.react(rul, traces, {
-    title: { text: `Remaining useful life (${u.name}): median by source, 10-90 % band`,
+    title: { text: `Remaining useful life (${u.name}): ${answer} by source, 10-90 % band`,
       font: { size: 13 } },
     margin: { ...MARGIN, b: 62 }, xaxis: dateAxis(xRange(s)),
     yaxis: { title: { text: `RUL (${u.name})`, font: { size: 11 } }, rangemode: "tozero" },
@@ -1119,6 +1172,11 @@ function extendHealth(rec) {
   const h = rec.health;
   const s = state.hseries[rec.bearing];
   if (!h || !s) return;
+  state.dirty = state.dirty || new Set();
+  if (s.resolution > 0) { // a rollup takes no single window: asked again on the refresh
+    state.dirty.add(rec.bearing);
+    return;
+  }
   const n = s.x.length;
   if (n && s.x[n - 1] === rec.time) return; // the other sensor's record of the window
   const put = (v) => (v === null || v === undefined ? null : v);
@@ -1130,7 +1188,6 @@ function extendHealth(rec) {
   s.rul_high_s.push(put(h.rul_high_s));
   s.state.push(STATES.indexOf(h.state));
   s.rul_source.push(h.rul_source ? SOURCES.indexOf(h.rul_source) : null);
-  state.dirty = state.dirty || new Set();
   state.dirty.add(rec.bearing);
 }
 
@@ -1175,7 +1232,12 @@ function scheduleRefresh() {
     state.dirty = new Set();
     await loadHealth(state.machine);
     for (const b of dirty) {
-      if (!state.hseries[b]) continue;
+      const s = state.hseries[b];
+      if (!s) continue;
+      if (s.resolution > 0) { // a rollup: the range again, with the new windows in it
+        await loadHealthTrend(state.machine, b, s.range);
+        continue;
+      }
       await drawHi(b);
       await drawRul(b);
     }

@@ -127,10 +127,10 @@ def residual_life_quantiles(
     Notes
     -----
     ``S(t + r) / S(t) = 1 - q`` gives ``r = eta ((t / eta)^k + h)^(1/k) - t`` with ``h = -ln(1
-    - q)``. Written so, the difference of two nearly equal numbers once the age is many
-    scales (``h`` << ``(t / eta)^k``) rounds to below 0 (-1e-12 s seen with an episode prior
-    of 0.4 h at 2.4 h since onset); it is computed as ``t expm1(ln(1 + h / x) / k)``,
-    ``x = (t / eta)^k``, which is never negative.
+    - q)``. Written so, the difference of two nearly equal numbers once ``h`` << ``(t /
+    eta)^k`` rounds to 0 or below it (-1.8e-12 s seen with a life prior of scale 2.4 h and
+    shape 81, fitted to two nearly equal lives, at 1.5-3 scales); it is computed as
+    ``t expm1(ln(1 + h / x) / k)``, ``x = (t / eta)^k``, equal to it and never negative.
 
     Examples
     --------
@@ -139,10 +139,12 @@ def residual_life_quantiles(
     >>> float(residual_life_quantiles(0.0, 100.0, 1.0, [0.5])[0])  # doctest: +ELLIPSIS
     69.31...
 
-    Memoryless at any age, also far beyond the scale:
+    Far beyond a steep life's scale the remaining life is small, not negative (the plain
+    form gave -1.8e-12 s here); to first order ``t h / (k x)``:
 
-    >>> float(residual_life_quantiles(1e4, 1.0, 1.0, [0.5])[0])  # doctest: +ELLIPSIS
-    0.6931...
+    >>> r = residual_life_quantiles(13131.5, 8635.0, 81.0, [0.5])[0]
+    >>> bool(r > 0), f"{r / (13131.5 * math.log(2) / (81 * (13131.5 / 8635.0) ** 81)):.12f}"
+    (True, '1.000000000000')
     """
     qa = np.asarray(q, dtype=np.float64)
     h = -np.log1p(-qa)
