@@ -377,6 +377,17 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             assert x_range_ms(page) == [[None, None]] * 28
 
             # ---- a live record extends B1's plots, and text and chart agree again ---------
+            # (with B1's kurtosis and health index zoomed by the user: the refresh keeps both
+            # zooms, the RUL plot following its health index; the others follow the range)
+            ids = page.evaluate(
+                "Array.from(document.querySelectorAll('.plot, .hplot')).map(d => d.id)"
+            )
+            zoom = [last_ms - 1800e3, last_ms - 600e3]
+            for pid in ("plot-B1-kurtosis", "hi-B1"):
+                page.evaluate(
+                    f"""() => Plotly.relayout(document.getElementById("{pid}"), {{
+                    "xaxis.range": [plotDate({zoom[0]}), plotDate({zoom[1]})] }})"""
+                )
             wait_js(page, "document.getElementById('live').textContent === 'live'")
             time.sleep(0.3)
             fake.publish_record("B1", N_WINDOWS)
@@ -391,6 +402,11 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
                 timeout=15_000,
             )
             wait_js(page, "document.getElementById('hsum-B1').dataset.rul === '100'")
+            time.sleep(0.5)  # the refresh's time range applied after the redraw
+            kept = dict(zip(ids, x_range_ms(page), strict=True))
+            zoomed = {"plot-B1-kurtosis", "hi-B1", "rul-B1"}
+            assert {k: kept[k] for k in zoomed} == dict.fromkeys(zoomed, zoom)
+            assert all(kept[k] == [None, None] for k in ids if k not in zoomed)
             value, unit, source, (chart_unit, _, traces) = rul_shown(page, "B1")
             assert (value, unit, chart_unit) == (100.0, "s", "s")
             assert dict(traces)["median: degradation model"] == pytest.approx(100.0)
@@ -398,6 +414,10 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             assert page.evaluate(
                 "document.getElementById('hi-B1').data[1].x.slice(-1)[0]"
             ) == stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
+            # choosing a time range again resets the zooms
+            page.select_option("#range", "3600")
+            page.select_option("#range", "all")
+            assert x_range_ms(page) == [[None, None]] * 28
             ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(ARTIFACT), full_page=True)
         finally:

@@ -405,7 +405,10 @@ async function loadIndicator(machine, bearing, ind, shapes = []) {
   await Plotly.newPlot(div, indicatorTraces(ind, data), layout, CONFIG);
   div.dataset.points = String(data.y.length);
   div.dataset.fetched = "all";
-  div.on("plotly_relayout", (ev) => onZoom(machine, bearing, ind, div, ev));
+  div.on("plotly_relayout", (ev) => {
+    markUserZoom(div, ev);
+    onZoom(machine, bearing, ind, div, ev);
+  });
 }
 
 function markResolution(div, data) {
@@ -935,7 +938,10 @@ async function loadHealthTrend(machine, bearing, range = "all") {
   for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
     if (!div.dataset.zoom) {
       div.dataset.zoom = "1";
-      div.on("plotly_relayout", (ev) => onHealthZoom(bearing, ev));
+      div.on("plotly_relayout", (ev) => {
+        markUserZoom(div, ev);
+        onHealthZoom(bearing, ev);
+      });
     }
   }
   return true;
@@ -1019,7 +1025,7 @@ async function drawHi(bearing) {
   await Plotly.react(hi, traces, {
     title: { text: `Health index (dashed: watch, alarm; purple: onset)${res}`, font: { size: 13 } },
     margin: { ...MARGIN, b: 62 }, xaxis: dateAxis({ anchor: "y2", ...xRange(s) }),
-    showlegend: false, bargap: 0,
+    showlegend: false, bargap: 0, uirevision: rangeKey(s.range),
     yaxis: { domain: [0.2, 1], title: { text: "index (dimensionless)", font: { size: 11 } },
       rangemode: "tozero" },
     yaxis2: { domain: [0, 0.12], range: [0, 1], showticklabels: false, fixedrange: true,
@@ -1063,6 +1069,9 @@ async function drawRul(bearing) {
     title: { text: `Remaining useful life (${u.name}): ${answer} by source, 10-90 % band`,
       font: { size: 13 } },
     margin: { ...MARGIN, b: 62 }, xaxis: dateAxis(xRange(s)),
+    // a redraw with new windows keeps a zoom (Plotly keeps what the user changed while
+    // uirevision stays); the series of another range replace it
+    uirevision: rangeKey(s.range),
     yaxis: { title: { text: `RUL (${u.name})`, font: { size: 11 } }, rangemode: "tozero" },
     showlegend: true, legend: { orientation: "h", x: 0, y: -0.32, yanchor: "top", font: { size: 10 } },
   }, CONFIG);
@@ -1132,19 +1141,55 @@ function fitRul(div) {
   div.dataset.ymax = String(top * 1.15);
 }
 
-function applyRange() {
+// The plots a zoom moves together: a bearing's health index and RUL plots; any other alone.
+function zoomPartners(div) {
+  const m = /^(hi|rul)-(.*)$/.exec(div.id);
+  if (!m) return [div];
+  return [`hi-${m[2]}`, `rul-${m[2]}`].map((id) => document.getElementById(id)).filter(Boolean);
+}
+
+// A zoom or a pan by the user (not the time range's own relayout, which marks itself): kept
+// through the refreshes that live records bring, until the time range is chosen again or
+// the plot is reset (double-click: autorange); a health index plot and its RUL plot move
+// together.
+function markUserZoom(div, ev) {
+  const range = zoomRange(ev);
+  if (range === null) return;
+  const key = rangeKey(range);
+  if (div.dataset.applying === key) { // the time range's own relayout
+    delete div.dataset.applying;
+    return;
+  }
+  for (const d of zoomPartners(div)) {
+    if (range === "all") delete d.dataset.userZoom;
+    else d.dataset.userZoom = "1";
+    if (d === div || !d.data) continue;
+    // the partner shows the same range (its own relayout marked as not the user's)
+    d.dataset.applying = key;
+    Plotly.relayout(d, range === "all" ? { "xaxis.autorange": true }
+      : { "xaxis.range": range.map(plotDate) });
+  }
+}
+
+// Every plot's x range from the time range select. `keepZoom` (a refresh after live records,
+// a new plot) leaves the plots the user zoomed as they are; choosing a range resets them.
+function applyRange(keepZoom = true) {
   if (!hasPlotly()) return;
   const span = state.range === "all" ? null : Number(state.range) * 1000;
   const end = latestMs();
   for (const div of document.querySelectorAll(".plot, .hplot")) {
     if (!div.data) continue;
+    if (keepZoom && div.dataset.userZoom) continue;
+    delete div.dataset.userZoom;
     if (span === null || end === null) {
       delete div.dataset.from;
       delete div.dataset.to;
+      div.dataset.applying = "all";
       Plotly.relayout(div, { "xaxis.autorange": true });
     } else {
       div.dataset.from = String(end - span);
       div.dataset.to = String(end);
+      div.dataset.applying = rangeKey([end - span, end]);
       Plotly.relayout(div, { "xaxis.range": [plotDate(end - span), plotDate(end)] });
     }
     if (div.id.startsWith("rul-")) fitRul(div); else fitY(div);
@@ -1698,7 +1743,7 @@ window.addEventListener("load", async () => {
   if (!hasPlotly()) notice("The chart library is not installed (pip install plotly).");
   document.getElementById("range").addEventListener("change", (ev) => {
     state.range = ev.target.value;
-    applyRange();
+    applyRange(false);
   });
   for (const box of document.querySelectorAll("#state-filter input")) {
     box.addEventListener("change", applyFilter);
