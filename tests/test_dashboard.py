@@ -414,10 +414,21 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             assert page.evaluate(
                 "document.getElementById('hi-B1').data[1].x.slice(-1)[0]"
             ) == stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
-            # choosing a time range again resets the zooms
-            page.select_option("#range", "3600")
+            # choosing a time range again resets the zooms; under a range every plot follows
+            # the latest window through a refresh (none frozen by the range's own relayouts)
             page.select_option("#range", "all")
             assert x_range_ms(page) == [[None, None]] * 28
+            page.select_option("#range", "3600")
+            fake.publish_record("B1", N_WINDOWS + 1)
+            wait_js(
+                page,
+                f"document.getElementById('hi-B1').data[0].x.length === {N_WINDOWS + 2}",
+                timeout=15_000,
+            )
+            new_last = (T0_NS + (N_WINDOWS + 1) * HOP_NS) / 1e6
+            want = [[new_last - 3600e3, new_last]] * 28
+            assert wait_for(lambda: x_range_ms(page) == want, timeout=10.0), x_range_ms(page)
+            page.select_option("#range", "all")
             ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(ARTIFACT), full_page=True)
         finally:

@@ -454,6 +454,17 @@ async function refetchIndicator(machine, bearing, ind, div, range, key) {
   markResolution(div, data);
   const xaxis = range === "all" ? { ...div.layout.xaxis, autorange: true }
     : { ...div.layout.xaxis, autorange: false, range: range.map(plotDate) };
+  markShown(div, range);
+  const layout = { ...div.layout, xaxis, title: { ...div.layout.title, text: plotTitle(div) } };
+  await Plotly.react(div, indicatorTraces(ind, data), layout, CONFIG);
+  div.dataset.points = String(data.y.length);
+  div.dataset.fetched = key;
+  delete div.dataset.wanted;
+  fitY(div);
+}
+
+// The range a plot's data was asked for ("all" or [from, to] ms): what fitY and fitRul fit.
+function markShown(div, range) {
   if (range === "all") {
     delete div.dataset.from;
     delete div.dataset.to;
@@ -461,12 +472,6 @@ async function refetchIndicator(machine, bearing, ind, div, range, key) {
     div.dataset.from = String(range[0]);
     div.dataset.to = String(range[1]);
   }
-  const layout = { ...div.layout, xaxis, title: { ...div.layout.title, text: plotTitle(div) } };
-  await Plotly.react(div, indicatorTraces(ind, data), layout, CONFIG);
-  div.dataset.points = String(data.y.length);
-  div.dataset.fetched = key;
-  delete div.dataset.wanted;
-  fitY(div);
 }
 
 function plotTitle(div) {
@@ -913,13 +918,7 @@ async function loadHealthTrend(machine, bearing, range = "all") {
   if (state.machine !== machine || state.hlatest[bearing] !== gen) return false;
   state.hseries[bearing] = s;
   for (const div of [hi, document.getElementById(`rul-${bearing}`)]) {
-    if (range === "all") {
-      delete div.dataset.from;
-      delete div.dataset.to;
-    } else {
-      div.dataset.from = String(range[0]);
-      div.dataset.to = String(range[1]);
-    }
+    markShown(div, range);
     div.dataset.fetched = range === "all" ? "all" : range.join("/");
     if (s.resolution === null) {
       delete div.dataset.resolution;
@@ -1148,7 +1147,8 @@ function zoomPartners(div) {
   return [`hi-${m[2]}`, `rul-${m[2]}`].map((id) => document.getElementById(id)).filter(Boolean);
 }
 
-// A zoom or a pan by the user (not the time range's own relayout, which marks itself): kept
+// A zoom or a pan by the user (not the time range's own relayout: its range is the one the
+// time range applied last): kept
 // through the refreshes that live records bring, until the time range is chosen again or
 // the plot is reset (double-click: autorange); a health index plot and its RUL plot move
 // together.
@@ -1156,19 +1156,22 @@ function markUserZoom(div, ev) {
   const range = zoomRange(ev);
   if (range === null) return;
   const key = rangeKey(range);
-  if (div.dataset.applying === key) { // the time range's own relayout
-    delete div.dataset.applying;
-    return;
-  }
+  if (range !== "all" && key === div.dataset.applied) return; // the time range's own
   for (const d of zoomPartners(div)) {
-    if (range === "all") delete d.dataset.userZoom;
+    if (range === "all") delete d.dataset.userZoom; // reset: follows the time range again
     else d.dataset.userZoom = "1";
-    if (d === div || !d.data) continue;
-    // the partner shows the same range (its own relayout marked as not the user's)
-    d.dataset.applying = key;
+    // the partner shows the same range (once: its own event finds this one there already)
+    if (d === div || !d.data || shownKey(d) === key) continue;
     Plotly.relayout(d, range === "all" ? { "xaxis.autorange": true }
       : { "xaxis.range": range.map(plotDate) });
   }
+}
+
+// The x range a plot shows, as rangeKey writes it.
+function shownKey(div) {
+  const ax = div.layout && div.layout.xaxis;
+  if (!ax || ax.autorange || !Array.isArray(ax.range)) return "all";
+  return rangeKey(ax.range.map(axisMs));
 }
 
 // Every plot's x range from the time range select. `keepZoom` (a refresh after live records,
@@ -1184,12 +1187,12 @@ function applyRange(keepZoom = true) {
     if (span === null || end === null) {
       delete div.dataset.from;
       delete div.dataset.to;
-      div.dataset.applying = "all";
+      div.dataset.applied = "all";
       Plotly.relayout(div, { "xaxis.autorange": true });
     } else {
       div.dataset.from = String(end - span);
       div.dataset.to = String(end);
-      div.dataset.applying = rangeKey([end - span, end]);
+      div.dataset.applied = rangeKey([end - span, end]);
       Plotly.relayout(div, { "xaxis.range": [plotDate(end - span), plotDate(end)] });
     }
     if (div.id.startsWith("rul-")) fitRul(div); else fitY(div);
