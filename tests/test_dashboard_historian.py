@@ -229,3 +229,66 @@ def test_a_year_in_buckets_keeps_the_spike_and_a_zoom_fetches_single_windows(ser
             assert errors == []
         finally:
             browser.close()
+
+
+# ---- the rule's window counts over a rollup: the latest windows asked for apart -------------
+N_FAKE = 3000  # windows of the fake run: over any budget, so the health plots are a rollup
+
+
+@pytest.fixture(scope="module")
+def served_fake(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The API over a fake monitor of ``paper-spur`` (3000 windows of 10 s, its health in
+    closed form: ``conftest_api.fake_health``; its parameters give the hop) and an SQLite
+    historian holding the same records of B1-B3."""
+    from conftest_api import FakeMonitor
+    from conftest_api import record as fake_record
+
+    url = f"sqlite:///{tmp_path_factory.mktemp('hist-fake') / 'h.db'}"
+    recs = [fake_record("paper-spur", b, k) for k in range(N_FAKE) for b in ("B1", "B2", "B3")]
+    h = open_historian(url)
+    try:
+        assert h.write(recs) == len(recs)
+    finally:
+        h.close()
+    with FakeMonitor("paper-spur", windows=N_FAKE) as fm:
+        fm.extra_info = {"params": {"window_s": 10.0, "indicator": {"hop_s": 10.0}}}
+        client = MonitorClient.open(loopback_config([], [fm.endpoint]), timeout_s=2.0)
+        try:
+            assert wait_for(lambda: client.monitor_infos("paper-spur"))
+            fm.publish_status()
+            with serve_api(client, historian_url=url) as base:
+                yield base
+        finally:
+            client.close()
+
+
+def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> None:
+    """The health plots hold 1 min buckets of the 3000 windows; the rule's counts come from
+    the latest 32 windows asked for apart (the longer of confirm 5 and clear 30, and two):
+    B1 in alarm (index 0.002 k^2), B3 in watch (index 3), B2 ok (0.4-0.6), each 0 windows
+    into its next change, as fake_health gives them. Without the latest windows apart the
+    rule says only when it can count."""
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
+        try:
+            page, errors = page_with_errors(browser)
+            page.goto(served_fake + "/")
+            wait_js(page, "document.body.dataset.ready === '1'")
+            wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '60'")
+            wait_js(page, "document.getElementById('rule-B3').textContent.includes('Now,')")
+            rule = {
+                b: page.evaluate(f"document.getElementById('rule-{b}').textContent")
+                for b in ("B1", "B2", "B3")
+            }
+            now = "Now, over the latest windows: "
+            # the paper-spur preset's levels: watch 2, alarm 4, hysteresis 0.7
+            assert now + "0 of 30 windows below 2.8 (to fall to watch)." in rule["B1"]
+            assert (
+                now + "0 of 5 windows above 4 (to rise to alarm); "
+                "0 of 30 windows below 1.4 (to fall to ok)." in rule["B3"]
+            )
+            assert now + "0 of 5 windows above 2 (to rise to watch)." in rule["B2"]
+            assert "Window counts" not in "".join(rule.values())
+            assert errors == []
+        finally:
+            browser.close()

@@ -56,6 +56,7 @@ const state = {
   hseq: 0, // health series requests so far (never reset: an answer's number is unique)
   hlatest: {}, // bearing -> the number of the request whose answer counts (others dropped)
   hzoom: {}, // bearing -> {key, timer}: the range a zoom waits to ask for
+  htail: {}, // bearing -> its latest single windows {x, health_index, state} (rule counts)
   states: {}, // bearing -> state shown
   range: "all",
   started: Date.now(),
@@ -223,6 +224,7 @@ async function selectMachine(machine) {
   state.health = {};
   state.hseries = {};
   state.hlatest = {};
+  state.htail = {};
   for (const z of Object.values(state.hzoom)) clearTimeout(z.timer);
   state.hzoom = {};
   state.states = {};
@@ -636,12 +638,20 @@ function levelOf(v, t) {
   return v > t.alarm ? 2 : v > t.watch ? 1 : 0;
 }
 
-// Trailing windows since the last change of state that satisfy `test`, from the plotted series.
-function trailing(bearing, test) {
+// The single windows the rule's counts read: the plotted series when it holds them up to the
+// latest answer, else the latest windows asked for apart (a rollup, a zoom into the past).
+function countedSeries(bearing) {
   const s = state.hseries[bearing];
-  // only over single windows that reach the latest: a rollup's buckets are no windows to
-  // count, and a zoom into the past does not end at the latest
-  if (!s || !reachesLatest(bearing, s)) return null;
+  if (s && reachesLatest(bearing, s)) return { s, plotted: true };
+  const t = state.htail[bearing];
+  return t ? { s: t, plotted: false } : null;
+}
+
+// Trailing windows since the last change of state that satisfy `test` (see countedSeries).
+function trailing(bearing, test) {
+  const c = countedSeries(bearing);
+  if (!c) return null;
+  const s = c.s;
   let n = 0;
   const last = s.state.length ? s.state[s.state.length - 1] : null;
   for (let i = s.x.length - 1; i >= 0; i--) {
@@ -692,9 +702,10 @@ function ruleText(bearing, h) {
         `${LEVELS[level - 1]})`);
     }
   }
-  const s = state.hseries[bearing];
-  const counts = now.length ? `Now, in the plotted index: ${now.join("; ")}.`
-    : s && !reachesLatest(bearing, s)
+  const c = countedSeries(bearing);
+  const where = c && !c.plotted ? "over the latest windows" : "in the plotted index";
+  const counts = now.length ? `Now, ${where}: ${now.join("; ")}.`
+    : state.hseries[bearing] && !c
       ? "(Window counts: when the plot holds single windows up to the latest.)" : "";
   return [`from the fused health index ${fmt(h.health_index, 2)}.`, rule, counts];
 }
@@ -708,6 +719,46 @@ function rulText(h) {
     value: h.rul_s / u.div,
     unit: u.name,
   };
+}
+
+// The monitors' window hop (s), from their parameters (null when none says).
+function hopS() {
+  const params = state.detail && state.detail.params ? Object.values(state.detail.params) : [];
+  for (const p of params) {
+    const hop = p && p.indicator ? Number(p.indicator.hop_s) : NaN;
+    if (Number.isFinite(hop) && hop > 0) return hop;
+  }
+  return null;
+}
+
+// The latest single windows of a bearing's index and state, for the rule's counts where the
+// plotted series does not hold them: the span of the longer of confirm and clear (and two
+// windows more) before the latest answer, asked for with the smallest budget (single windows
+// when the hop is what the monitors say). Dropped when not single windows, or on an error.
+async function loadTail(machine, bearing, h) {
+  const s = state.hseries[bearing];
+  const hop = hopS();
+  if (!s || reachesLatest(bearing, s) || h.state === "learning" || !h.time || !hop) {
+    delete state.htail[bearing];
+    return;
+  }
+  const end = Date.parse(h.time);
+  const n = Math.max(h.thresholds.confirm, h.thresholds.clear) + 2;
+  const opts = { budget: BUDGET_MIN, from: end - n * hop * 1000, to: end };
+  try {
+    const [hi, st] = await Promise.all(["health_index", "state"].map((k) => fetchTrend(machine,
+      bearing, k, opts)));
+    if (state.machine !== machine || hi.resolution !== 0 || st.resolution !== 0) {
+      delete state.htail[bearing];
+      return;
+    }
+    const codes = new Map(st.x.map((x, i) => [x, st.y[i]]));
+    state.htail[bearing] = {
+      x: hi.x, health_index: hi.y, state: hi.x.map((x) => (codes.has(x) ? codes.get(x) : null)),
+    };
+  } catch (e) {
+    delete state.htail[bearing];
+  }
 }
 
 // The bearing's state, its rule and, over the plotted windows, how far the rule has come.
@@ -738,6 +789,7 @@ async function loadHealth(machine) {
     state.health[b.id] = h;
     showState(machine, b.id, h.state);
     const t = h.thresholds;
+    await loadTail(machine, b.id, h);
     showRule(b.id, h);
     const parts = [`Health index ${fmt(h.health_index, 2)} (watch ${t.watch}, alarm ${t.alarm}, ` +
       `failure ${t.failure_health_index}; dimensionless: robust-scale units of the baseline)`];
@@ -983,7 +1035,11 @@ function onHealthZoom(bearing, ev) {
     if (state.machine !== machine || z.key !== key) return;
     const ok = await loadHealthTrend(machine, bearing, range);
     if (z.key === key) z.key = null;
-    if (ok && state.health[bearing]) showRule(bearing, state.health[bearing]);
+    const h = state.health[bearing];
+    if (ok && h) {
+      await loadTail(machine, bearing, h);
+      showRule(bearing, h);
+    }
   }, ZOOM_DEBOUNCE_MS);
 }
 
