@@ -31,7 +31,7 @@ FLAGS = [
     "--no-first-run",
 ]
 
-__all__ = ["CHROMIUM", "FLAGS", "page_with_errors", "serve_api", "wait_js"]
+__all__ = ["CHROMIUM", "FLAGS", "dashboard_page", "page_with_errors", "serve_api", "wait_js"]
 
 
 @contextmanager
@@ -84,3 +84,18 @@ def page_with_errors(browser: sync_api.Browser) -> tuple[sync_api.Page, list[str
         lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None,
     )
     return page, errors
+
+
+@contextmanager
+def dashboard_page(url: str) -> Iterator[tuple[sync_api.Page, list[str]]]:
+    """The dashboard at ``url`` in headless chromium, once it says it is ready: the page and
+    its list of errors (:func:`page_with_errors`); the browser closes on exit."""
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
+        try:
+            page, errors = page_with_errors(browser)
+            page.goto(url + "/")
+            wait_js(page, "document.body.dataset.ready === '1'")
+            yield page, errors
+        finally:
+            browser.close()

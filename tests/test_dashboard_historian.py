@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from datetime import UTC, datetime
 
 import pytest
-from _browser import CHROMIUM, FLAGS, page_with_errors, serve_api, wait_js
+from _browser import dashboard_page, serve_api, wait_js
 from _fixtures import MACHINE
 from _historian_data import T0
 from _util import free_port, wait_for
@@ -149,86 +149,79 @@ def worst_codes(res_s: int) -> list[int]:
 
 
 def test_a_year_in_buckets_keeps_the_spike_and_a_zoom_fetches_single_windows(served: str) -> None:
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
-        try:
-            page, errors = page_with_errors(browser)
-            page.goto(served + "/")
-            wait_js(page, "document.body.dataset.ready === '1'")
-            wait_js(page, f"!!document.getElementById('{PLOT}')?.dataset.resolution")
-            # the whole year: 8761 hours, over any budget (1000-2000): 1 d buckets
-            s = plot_state(page)
-            budget = int(s["budget"])
-            assert 1000 <= budget <= 2000
-            assert s["resolution"] == "86400" and "1 d buckets" in s["title"]
-            assert int(s["points"]) == buckets(T0, T0 + (N - 1) * HOP_NS, 86400) == 366
-            mean, lo, hi = s["ys"]
-            assert max(hi) == SPIKE  # the band's top is the spike, exactly
-            assert max(mean) < 10.0  # averaged over its bucket's 144 windows
-            assert min(lo) == 1.0
-            # zoom to the day around the spike: single windows, both edges included
-            a_ms = (T0 + (K_SPIKE - 72) * HOP_NS) // 10**6
-            b_ms = a_ms + 86_400_000
-            page.evaluate(
-                f"""() => Plotly.relayout(document.getElementById("{PLOT}"), {{
-                "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
-            )
-            wait_js(page, f"document.getElementById('{PLOT}').dataset.resolution === '0'")
-            s = plot_state(page)
-            assert int(s["points"]) == 145 and len(s["ys"]) == 1  # no band of single windows
-            assert "single windows" in s["title"]
-            assert max(s["ys"][0]) == SPIKE
-            want = [
-                T0 + k * HOP_NS for k in range(N) if a_ms * 10**6 <= T0 + k * HOP_NS <= b_ms * 10**6
-            ]
-            assert s["xs"] == [iso(t) for t in want]
-            assert s["ys"][0] == [msb((t - T0) // HOP_NS) for t in want]
-            # the health plots: 1 d buckets of the year, then the day, single windows
-            wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '86400'")
-            h = health_plots(page)
-            assert len(h["xs"]) == 366 and h["traces"] == 4 and "1 d buckets" in h["title"]
-            # the worst state of every bucket: the first day learned all through (11 windows)
-            assert h["codes"] == worst_codes(86400) == [0] + [1] * 365
-            # the last bucket's max is the last window's index: a bucket's top is kept
-            assert h["band_max"][-1] == pytest.approx((N - 1) / N, rel=1e-12)
-            page.evaluate(
-                f"""() => Plotly.relayout(document.getElementById("hi-B1"), {{
-                "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
-            )
-            wait_js(page, "document.getElementById('hi-B1').dataset.resolution === '0'")
-            h = health_plots(page)
-            ks = [(t - T0) // HOP_NS for t in want]
-            assert h["xs"] == s["xs"] and h["rul_xs"] == s["xs"] and h["traces"] == 2
-            assert h["index"] == pytest.approx([k / N for k in ks], rel=1e-12)
-            assert h["codes"] == [1] * 145
-            assert h["rul_s"] == pytest.approx([rul_of(k) for k in ks], rel=1e-9)
-            assert h["rul_resolution"] == "0" and h["rul_x_range"] is not None
-            assert "single windows" in h["title"]
-            # the time range select: the last week asks again, at the finest that fits
-            page.select_option("#range", "604800")
-            end_ms = int(page.evaluate("document.getElementById('range').dataset.end"))
-            lo_ns, hi_ns = (end_ms - 604_800_000) * 10**6, (end_ms + 1) * 10**6 - 1
-            n_week = len([k for k in range(N) if lo_ns <= T0 + k * HOP_NS <= hi_ns])
-            res = 0 if n_week <= budget else 3600
-            week = f"{end_ms - 604_800_000}/{end_ms}"  # the range asked for, in ms
-            wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === '{week}'")
-            s = plot_state(page)
-            assert s["resolution"] == str(res)
-            assert int(s["points"]) == (n_week if res == 0 else buckets(lo_ns, hi_ns, res))
-            hb = int(page.evaluate("document.getElementById('hi-B1').dataset.budget"))
-            hres = 0 if n_week <= hb else 3600
-            wait_js(page, f"document.getElementById('hi-B1').dataset.fetched === '{week}'")
-            assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == str(hres)
-            # all again: the year in 1 d buckets, the spike at the band's top
-            page.select_option("#range", "all")
-            wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === 'all'")
-            s = plot_state(page)
-            assert s["resolution"] == "86400" and max(s["ys"][2]) == SPIKE
-            wait_js(page, "document.getElementById('hi-B1').dataset.fetched === 'all'")
-            assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == "86400"
-            assert errors == []
-        finally:
-            browser.close()
+    with dashboard_page(served) as (page, errors):
+        wait_js(page, f"!!document.getElementById('{PLOT}')?.dataset.resolution")
+        # the whole year: 8761 hours, over any budget (1000-2000): 1 d buckets
+        s = plot_state(page)
+        budget = int(s["budget"])
+        assert 1000 <= budget <= 2000
+        assert s["resolution"] == "86400" and "1 d buckets" in s["title"]
+        assert int(s["points"]) == buckets(T0, T0 + (N - 1) * HOP_NS, 86400) == 366
+        mean, lo, hi = s["ys"]
+        assert max(hi) == SPIKE  # the band's top is the spike, exactly
+        assert max(mean) < 10.0  # averaged over its bucket's 144 windows
+        assert min(lo) == 1.0
+        # zoom to the day around the spike: single windows, both edges included
+        a_ms = (T0 + (K_SPIKE - 72) * HOP_NS) // 10**6
+        b_ms = a_ms + 86_400_000
+        page.evaluate(
+            f"""() => Plotly.relayout(document.getElementById("{PLOT}"), {{
+            "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
+        )
+        wait_js(page, f"document.getElementById('{PLOT}').dataset.resolution === '0'")
+        s = plot_state(page)
+        assert int(s["points"]) == 145 and len(s["ys"]) == 1  # no band of single windows
+        assert "single windows" in s["title"]
+        assert max(s["ys"][0]) == SPIKE
+        want = [
+            T0 + k * HOP_NS for k in range(N) if a_ms * 10**6 <= T0 + k * HOP_NS <= b_ms * 10**6
+        ]
+        assert s["xs"] == [iso(t) for t in want]
+        assert s["ys"][0] == [msb((t - T0) // HOP_NS) for t in want]
+        # the health plots: 1 d buckets of the year, then the day, single windows
+        wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '86400'")
+        h = health_plots(page)
+        assert len(h["xs"]) == 366 and h["traces"] == 4 and "1 d buckets" in h["title"]
+        # the worst state of every bucket: the first day learned all through (11 windows)
+        assert h["codes"] == worst_codes(86400) == [0] + [1] * 365
+        # the last bucket's max is the last window's index: a bucket's top is kept
+        assert h["band_max"][-1] == pytest.approx((N - 1) / N, rel=1e-12)
+        page.evaluate(
+            f"""() => Plotly.relayout(document.getElementById("hi-B1"), {{
+            "xaxis.range": [plotDate({a_ms}), plotDate({b_ms})] }})"""
+        )
+        wait_js(page, "document.getElementById('hi-B1').dataset.resolution === '0'")
+        h = health_plots(page)
+        ks = [(t - T0) // HOP_NS for t in want]
+        assert h["xs"] == s["xs"] and h["rul_xs"] == s["xs"] and h["traces"] == 2
+        assert h["index"] == pytest.approx([k / N for k in ks], rel=1e-12)
+        assert h["codes"] == [1] * 145
+        assert h["rul_s"] == pytest.approx([rul_of(k) for k in ks], rel=1e-9)
+        assert h["rul_resolution"] == "0" and h["rul_x_range"] is not None
+        assert "single windows" in h["title"]
+        # the time range select: the last week asks again, at the finest that fits
+        page.select_option("#range", "604800")
+        end_ms = int(page.evaluate("document.getElementById('range').dataset.end"))
+        lo_ns, hi_ns = (end_ms - 604_800_000) * 10**6, (end_ms + 1) * 10**6 - 1
+        n_week = len([k for k in range(N) if lo_ns <= T0 + k * HOP_NS <= hi_ns])
+        res = 0 if n_week <= budget else 3600
+        week = f"{end_ms - 604_800_000}/{end_ms}"  # the range asked for, in ms
+        wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === '{week}'")
+        s = plot_state(page)
+        assert s["resolution"] == str(res)
+        assert int(s["points"]) == (n_week if res == 0 else buckets(lo_ns, hi_ns, res))
+        hb = int(page.evaluate("document.getElementById('hi-B1').dataset.budget"))
+        hres = 0 if n_week <= hb else 3600
+        wait_js(page, f"document.getElementById('hi-B1').dataset.fetched === '{week}'")
+        assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == str(hres)
+        # all again: the year in 1 d buckets, the spike at the band's top
+        page.select_option("#range", "all")
+        wait_js(page, f"document.getElementById('{PLOT}').dataset.fetched === 'all'")
+        s = plot_state(page)
+        assert s["resolution"] == "86400" and max(s["ys"][2]) == SPIKE
+        wait_js(page, "document.getElementById('hi-B1').dataset.fetched === 'all'")
+        assert page.evaluate("document.getElementById('hi-B1').dataset.resolution") == "86400"
+        assert errors == []
 
 
 # ---- the rule's window counts over a rollup: the latest windows asked for apart -------------
@@ -268,27 +261,20 @@ def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> 
     B1 in alarm (index 0.002 k^2), B3 in watch (index 3), B2 ok (0.4-0.6), each 0 windows
     into its next change, as fake_health gives them. Without the latest windows apart the
     rule says only when it can count."""
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
-        try:
-            page, errors = page_with_errors(browser)
-            page.goto(served_fake + "/")
-            wait_js(page, "document.body.dataset.ready === '1'")
-            wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '60'")
-            wait_js(page, "document.getElementById('rule-B3').textContent.includes('Now,')")
-            rule = {
-                b: page.evaluate(f"document.getElementById('rule-{b}').textContent")
-                for b in ("B1", "B2", "B3")
-            }
-            now = "Now, over the latest windows: "
-            # the paper-spur preset's levels: watch 2, alarm 4, hysteresis 0.7
-            assert now + "0 of 30 windows below 2.8 (to fall to watch)." in rule["B1"]
-            assert (
-                now + "0 of 5 windows above 4 (to rise to alarm); "
-                "0 of 30 windows below 1.4 (to fall to ok)." in rule["B3"]
-            )
-            assert now + "0 of 5 windows above 2 (to rise to watch)." in rule["B2"]
-            assert "Window counts" not in "".join(rule.values())
-            assert errors == []
-        finally:
-            browser.close()
+    with dashboard_page(served_fake) as (page, errors):
+        wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '60'")
+        wait_js(page, "document.getElementById('rule-B3').textContent.includes('Now,')")
+        rule = {
+            b: page.evaluate(f"document.getElementById('rule-{b}').textContent")
+            for b in ("B1", "B2", "B3")
+        }
+        now = "Now, over the latest windows: "
+        # the paper-spur preset's levels: watch 2, alarm 4, hysteresis 0.7
+        assert now + "0 of 30 windows below 2.8 (to fall to watch)." in rule["B1"]
+        assert (
+            now + "0 of 5 windows above 4 (to rise to alarm); "
+            "0 of 30 windows below 1.4 (to fall to ok)." in rule["B3"]
+        )
+        assert now + "0 of 5 windows above 2 (to rise to watch)." in rule["B2"]
+        assert "Window counts" not in "".join(rule.values())
+        assert errors == []
