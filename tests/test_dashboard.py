@@ -402,7 +402,9 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
                 timeout=15_000,
             )
             wait_js(page, "document.getElementById('hsum-B1').dataset.rul === '100'")
-            time.sleep(0.5)  # the refresh's time range applied after the redraw
+            # the refresh's time range, applied after the redraw, ends at the new window
+            end_ms = (T0_NS + N_WINDOWS * HOP_NS) // 10**6
+            wait_js(page, f"document.getElementById('range').dataset.end === '{end_ms}'")
             kept = dict(zip(ids, x_range_ms(page), strict=True))
             zoomed = {"plot-B1-kurtosis", "hi-B1", "rul-B1"}
             assert {k: kept[k] for k in zoomed} == dict.fromkeys(zoomed, zoom)

@@ -226,6 +226,7 @@ def test_a_year_in_buckets_keeps_the_spike_and_a_zoom_fetches_single_windows(ser
 
 # ---- the rule's window counts over a rollup: the latest windows asked for apart -------------
 N_FAKE = 3000  # windows of the fake run: over any budget, so the health plots are a rollup
+B3_LOW = 7  # B3's last windows whose index the historian holds at 1.0
 
 
 @pytest.fixture(scope="module")
@@ -238,6 +239,13 @@ def served_fake(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 
     url = f"sqlite:///{tmp_path_factory.mktemp('hist-fake') / 'h.db'}"
     recs = [fake_record("paper-spur", b, k) for k in range(N_FAKE) for b in ("B1", "B2", "B3")]
+    # B3's last 7 windows below its watch level's floor (1.4), still in watch: 7 of 30 to ok
+    for i, r in enumerate(recs):
+        k = (r.window_start_ns - recs[0].window_start_ns) // (10 * 10**9)
+        if r.bearing == "B3" and k >= N_FAKE - B3_LOW and r.health is not None:
+            recs[i] = r.model_copy(
+                update={"health": r.health.model_copy(update={"health_index": 1.0})}
+            )
     h = open_historian(url)
     try:
         assert h.write(recs) == len(recs)
@@ -258,9 +266,10 @@ def served_fake(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> None:
     """The health plots hold 1 min buckets of the 3000 windows; the rule's counts come from
     the latest 32 windows asked for apart (the longer of confirm 5 and clear 30, and two):
-    B1 in alarm (index 0.002 k^2), B3 in watch (index 3), B2 ok (0.4-0.6), each 0 windows
-    into its next change, as fake_health gives them. Without the latest windows apart the
-    rule says only when it can count."""
+    B1 in alarm (index 0.002 k^2), B2 ok (0.4-0.6), each 0 windows into its next change, as
+    fake_health gives them; B3 in watch with its last 7 windows at 1.0 in the historian (below
+    the floor 1.4): 7 of 30. Without the latest windows apart the rule says only when it can
+    count."""
     with dashboard_page(served_fake) as (page, errors):
         wait_js(page, "document.getElementById('hi-B1')?.dataset.resolution === '60'")
         wait_js(page, "document.getElementById('rule-B3').textContent.includes('Now,')")
@@ -273,7 +282,7 @@ def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> 
         assert now + "0 of 30 windows below 2.8 (to fall to watch)." in rule["B1"]
         assert (
             now + "0 of 5 windows above 4 (to rise to alarm); "
-            "0 of 30 windows below 1.4 (to fall to ok)." in rule["B3"]
+            f"{B3_LOW} of 30 windows below 1.4 (to fall to ok)." in rule["B3"]
         )
         assert now + "0 of 5 windows above 2 (to rise to watch)." in rule["B2"]
         assert "Window counts" not in "".join(rule.values())

@@ -644,7 +644,7 @@ function countedSeries(bearing) {
   const s = state.hseries[bearing];
   if (s && reachesLatest(bearing, s)) return { s, plotted: true };
   const t = state.htail[bearing];
-  return t ? { s: t, plotted: false } : null;
+  return t && !t.pending ? { s: t, plotted: false } : null;
 }
 
 // Trailing windows since the last change of state that satisfy `test` (see countedSeries).
@@ -735,30 +735,43 @@ function hopS() {
 // plotted series does not hold them: the span of the longer of confirm and clear (and two
 // windows more) before the latest answer, asked for with the smallest budget (single windows
 // when the hop is what the monitors say). Dropped when not single windows, or on an error.
+// Returns whether the tail changed (the rule is to be shown again).
 async function loadTail(machine, bearing, h) {
   const s = state.hseries[bearing];
   const hop = hopS();
+  const old = state.htail[bearing];
   if (!s || reachesLatest(bearing, s) || h.state === "learning" || !h.time || !hop) {
     delete state.htail[bearing];
-    return;
+    return old !== undefined;
   }
+  if (old && old.time === h.time) return false; // asked for this answer already
+  const gen = ++state.hseq;
+  state.htail[bearing] = { time: h.time, gen, x: [], health_index: [], state: [], pending: true };
   const end = Date.parse(h.time);
   const n = Math.max(h.thresholds.confirm, h.thresholds.clear) + 2;
   const opts = { budget: BUDGET_MIN, from: end - n * hop * 1000, to: end };
+  let tail = null;
   try {
     const [hi, st] = await Promise.all(["health_index", "state"].map((k) => fetchTrend(machine,
       bearing, k, opts)));
-    if (state.machine !== machine || hi.resolution !== 0 || st.resolution !== 0) {
-      delete state.htail[bearing];
-      return;
+    const codes = new Map(st.x.map((x, i) => [Date.parse(x), st.y[i]]));
+    const codeOf = (x) => (codes.has(Date.parse(x)) ? codes.get(Date.parse(x)) : null);
+    const last = hi.x.length ? hi.x[hi.x.length - 1] : null;
+    // single windows, the latest answer's own last (not a historian behind the monitor), in
+    // its state, and as many as asked for (fewer: a hop not the monitors' real one)
+    if (hi.resolution === 0 && st.resolution === 0 && last !== null &&
+        Date.parse(last) === end && codeOf(last) === STATES.indexOf(h.state) &&
+        hi.x.length >= n) {
+      tail = { time: h.time, gen, x: hi.x, health_index: hi.y, state: hi.x.map(codeOf) };
     }
-    const codes = new Map(st.x.map((x, i) => [x, st.y[i]]));
-    state.htail[bearing] = {
-      x: hi.x, health_index: hi.y, state: hi.x.map((x) => (codes.has(x) ? codes.get(x) : null)),
-    };
   } catch (e) {
-    delete state.htail[bearing];
+    tail = null;
   }
+  const cur = state.htail[bearing];
+  if (state.machine !== machine || !cur || cur.gen !== gen) return false; // a newer one
+  if (tail) state.htail[bearing] = tail;
+  else delete state.htail[bearing];
+  return true;
 }
 
 // The bearing's state, its rule and, over the plotted windows, how far the rule has come.
@@ -789,8 +802,14 @@ async function loadHealth(machine) {
     state.health[b.id] = h;
     showState(machine, b.id, h.state);
     const t = h.thresholds;
-    await loadTail(machine, b.id, h);
     showRule(b.id, h);
+    // the rule's counts over the latest windows, when the plot does not hold them: shown
+    // when they come (the panel does not wait for them)
+    loadTail(machine, b.id, h).then((changed) => {
+      if (changed && state.machine === machine && state.health[b.id]) {
+        showRule(b.id, state.health[b.id]);
+      }
+    });
     const parts = [`Health index ${fmt(h.health_index, 2)} (watch ${t.watch}, alarm ${t.alarm}, ` +
       `failure ${t.failure_health_index}; dimensionless: robust-scale units of the baseline)`];
     if (h.onset_time) parts.push(`onset ${new Date(h.onset_time).toISOString().slice(0, 16).replace("T", " ")} UTC`);
@@ -1037,8 +1056,8 @@ function onHealthZoom(bearing, ev) {
     if (z.key === key) z.key = null;
     const h = state.health[bearing];
     if (ok && h) {
-      await loadTail(machine, bearing, h);
       showRule(bearing, h);
+      if (await loadTail(machine, bearing, h) && state.machine === machine) showRule(bearing, h);
     }
   }, ZOOM_DEBOUNCE_MS);
 }
@@ -1213,11 +1232,25 @@ function markUserZoom(div, ev) {
   if (range === null) return;
   const key = rangeKey(range);
   if (range !== "all" && key === div.dataset.applied) return; // the time range's own
-  for (const d of zoomPartners(div)) {
-    if (range === "all") delete d.dataset.userZoom; // reset: follows the time range again
-    else d.dataset.userZoom = "1";
+  const partners = zoomPartners(div);
+  if (range === "all") { // a reset (double-click): the time range again, at once
+    for (const d of partners) delete d.dataset.userZoom;
+    if (state.range !== "all") {
+      const end = latestMs();
+      for (const d of partners) if (d.data) applyRangeTo(d, end);
+      return;
+    }
+  }
+  for (const d of partners) {
+    if (range !== "all") d.dataset.userZoom = "1";
+    if (!d.data) continue;
+    // the health plots' y axes fit what they show (and keep it through redraws)
+    if (zoomPartners(d).length > 1) {
+      markShown(d, range);
+      fitPlot(d);
+    }
     // the partner shows the same range (once: its own event finds this one there already)
-    if (d === div || !d.data || shownKey(d) === key) continue;
+    if (d === div || shownKey(d) === key) continue;
     Plotly.relayout(d, range === "all" ? { "xaxis.autorange": true }
       : { "xaxis.range": range.map(plotDate) });
   }
@@ -1234,26 +1267,32 @@ function shownKey(div) {
 // a new plot) leaves the plots the user zoomed as they are; choosing a range resets them.
 function applyRange(keepZoom = true) {
   if (!hasPlotly()) return;
-  const span = state.range === "all" ? null : Number(state.range) * 1000;
   const end = latestMs();
   for (const div of document.querySelectorAll(".plot, .hplot")) {
-    if (!div.data) continue;
     if (keepZoom && div.dataset.userZoom) continue;
     delete div.dataset.userZoom;
-    if (span === null || end === null) {
-      delete div.dataset.from;
-      delete div.dataset.to;
-      div.dataset.applied = "all";
-      Plotly.relayout(div, { "xaxis.autorange": true });
-    } else {
-      div.dataset.from = String(end - span);
-      div.dataset.to = String(end);
-      div.dataset.applied = rangeKey([end - span, end]);
-      Plotly.relayout(div, { "xaxis.range": [plotDate(end - span), plotDate(end)] });
-    }
-    if (div.id.startsWith("rul-")) fitRul(div); else fitY(div);
+    if (div.data) applyRangeTo(div, end);
   }
   document.getElementById("range").dataset.end = end === null ? "" : String(end);
+}
+
+// One plot's x range from the time range select, ending at `end` (ms; null: automatic).
+function applyRangeTo(div, end) {
+  const span = state.range === "all" ? null : Number(state.range) * 1000;
+  if (span === null || end === null) {
+    markShown(div, "all");
+    div.dataset.applied = "all";
+    Plotly.relayout(div, { "xaxis.autorange": true });
+  } else {
+    markShown(div, [end - span, end]);
+    div.dataset.applied = rangeKey([end - span, end]);
+    Plotly.relayout(div, { "xaxis.range": [plotDate(end - span), plotDate(end)] });
+  }
+  fitPlot(div);
+}
+
+function fitPlot(div) {
+  if (div.id.startsWith("rul-")) fitRul(div); else fitY(div);
 }
 
 function applyFilter() {
@@ -1339,7 +1378,8 @@ function scheduleRefresh() {
       const s = state.hseries[b];
       if (!s) continue;
       if (s.resolution > 0) { // a rollup: the range again, with the new windows in it
-        await loadHealthTrend(state.machine, b, s.range);
+        // (not while a zoom waits for its own answer: that one holds them)
+        if (!(state.hzoom[b] && state.hzoom[b].key)) await loadHealthTrend(state.machine, b, s.range);
         continue;
       }
       await drawHi(b);
