@@ -14,7 +14,8 @@ from _browser import dashboard_page, serve_api, wait_js
 from _fixtures import MACHINE
 from _historian_data import T0
 from _util import free_port, wait_for
-from conftest_api import loopback_config
+from conftest_api import HOP_NS as FAKE_HOP_NS
+from conftest_api import T0_NS, loopback_config
 from playwright import sync_api
 
 from dashboard_api.zenoh_client import MonitorClient
@@ -286,4 +287,9 @@ def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> 
         )
         assert now + "0 of 5 windows above 2 (to rise to watch)." in rule["B2"]
         assert "Window counts" not in "".join(rule.values())
+        # the last hour ends at the latest window (the answers'), not at the start of the
+        # last 1 min bucket 50 s before it
+        page.select_option("#range", "3600")
+        last_ms = (T0_NS + (N_FAKE - 1) * FAKE_HOP_NS) // 10**6
+        assert page.evaluate("document.getElementById('range').dataset.end") == str(last_ms)
         assert errors == []

@@ -1156,8 +1156,13 @@ async function drawRul(bearing) {
 }
 
 // ---- time range and filter -----------------------------------------------------------------
+// The latest window (ms): the latest health answers' windows and the plots' last points (of
+// a rollup, a bucket's start: up to a bucket before the latest window, which the answers know).
 function latestMs() {
   let end = -Infinity;
+  for (const h of Object.values(state.health)) {
+    if (h && h.time) end = Math.max(end, Date.parse(h.time));
+  }
   for (const div of document.querySelectorAll(".plot, .hplot")) {
     if (!div.data) continue;
     for (const tr of div.data) {
