@@ -1,6 +1,8 @@
 # One-line entry points. `make demo` and `make test` each build .venv from nothing first.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
+# test processes for make test (pytest-xdist; one file at a time per process); 0: one process
+TEST_WORKERS ?= 2
 BIN    := $(VENV)/bin
 
 .PHONY: demo test lint bench venv clean
@@ -17,7 +19,7 @@ demo: venv
 	$(BIN)/clearmon demo $(ARGS)
 
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: venv
 	$(BIN)/ruff check . && $(BIN)/ruff format --check . && $(BIN)/mypy
