@@ -22,3 +22,27 @@ def shared_data() -> Path:
     """The real datasets; skips when absent (a user's clone), fails under ``CI=true``."""
     require(SHARED_DATA.is_dir(), f"the datasets are not present ({SHARED_DATA})")
     return SHARED_DATA
+
+
+# The test files that take longest (`pytest --durations=20`), run first: under `make test`'s
+# two processes (pytest-xdist, --dist loadfile, which hands out files in collection order) the
+# last files to finish are then short ones, not a minute-long one started near the end.
+LONGEST_FIRST = (
+    "test_demo_browser.py",
+    "test_reliability_faults.py",
+    "test_evaluate.py",
+    "test_synth_table11.py",
+    "test_femto_health.py",
+    "test_demo.py",
+    "test_physics_response.py",
+    "test_dashboard.py",
+    "test_scaleout_secure.py",
+    "test_scaleout.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Put the files of :data:`LONGEST_FIRST` first, in that order (a stable sort: the tests of
+    each file, and the other files, keep theirs)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(LONGEST_FIRST)))

@@ -416,10 +416,12 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             assert page.evaluate(
                 "document.getElementById('hi-B1').data[1].x.slice(-1)[0]"
             ) == stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
-            # choosing a time range again resets the zooms; under a range every plot follows
-            # the latest window through a refresh (none frozen by the range's own relayouts)
-            page.select_option("#range", "all")
-            assert x_range_ms(page) == [[None, None]] * 28
+            # "Reset zooms" under the range shown ("all": choosing it again would fire no
+            # change in a browser) puts every plot back to it
+            page.click("#reset-zoom")
+            assert wait_for(lambda: x_range_ms(page) == [[None, None]] * 28, timeout=5.0)
+            # under a range every plot follows the latest window through a refresh (none
+            # frozen by the range's own relayouts)
             page.select_option("#range", "3600")
             fake.publish_record("B1", N_WINDOWS + 1)
             wait_js(

@@ -293,3 +293,38 @@ def test_the_rule_counts_the_latest_windows_under_a_rollup(served_fake: str) -> 
         last_ms = (T0_NS + (N_FAKE - 1) * FAKE_HOP_NS) // 10**6
         assert page.evaluate("document.getElementById('range').dataset.end") == str(last_ms)
         assert errors == []
+
+
+MERGE_JS = """async () => {
+  const iso = (s) => new Date(s * 1000).toISOString().replace(".000Z", "Z");
+  const t0 = 1767225600;  // 2026-01-01T00:00:00Z, a multiple of 120 s
+  const fine = { resolution: 60, x: [0, 60, 120, 180].map((d) => iso(t0 + d)),
+    y: [1, 3, 5, 7], n: [1, 3, 2, 2], lo: [0.5, 2, 4, 6], hi: [1.5, 4, 6, 8] };
+  const coarse = (y) => ({ resolution: 120, x: [iso(t0), iso(t0 + 120)], y, n: [4, 4],
+    lo: y, hi: y });
+  const answers = { health_index: fine, rul_s: coarse([100, 50]), rul_low_s: coarse([10, 5]),
+    rul_high_s: coarse([1000, 500]), state: coarse([1, 2]), rul_source: coarse([0, 1]) };
+  const saved = window.fetchTrend;
+  window.fetchTrend = async (machine, bearing, name) => answers[name];
+  try {
+    return await fetchHealthSeries("m", "B1", "all", 1000);
+  } finally {
+    window.fetchTrend = saved;
+  }
+}"""
+
+
+def test_health_series_at_two_resolutions_merge_into_the_coarser(served: str) -> None:
+    """The six health series answered at two resolutions (the index in 60 s buckets, the
+    others in 120 s) are drawn on the 120 s buckets: the index's mean weighted by the windows
+    behind each finer bucket ((1 x 1 + 3 x 3) / 4 = 2.5, (5 x 2 + 7 x 2) / 4 = 6), its band
+    the finer buckets' min and max, the coded series as answered."""
+    with dashboard_page(served) as (page, errors):
+        s = page.evaluate(MERGE_JS)
+        assert s["resolution"] == 120
+        assert s["x"] == ["2026-01-01T00:00:00Z", "2026-01-01T00:02:00Z"]
+        assert s["health_index"] == [2.5, 6.0]
+        assert (s["hiLo"], s["hiHi"]) == ([0.5, 4.0], [4.0, 8.0])
+        assert (s["rul_s"], s["rul_low_s"], s["rul_high_s"]) == ([100, 50], [10, 5], [1000, 500])
+        assert (s["state"], s["rul_source"]) == ([1, 2], [0, 1])
+        assert errors == []

@@ -1849,6 +1849,8 @@ window.addEventListener("load", async () => {
     state.range = ev.target.value;
     applyRange(false);
   });
+  // choosing the shown range again fires no change: the zooms are reset here
+  document.getElementById("reset-zoom").addEventListener("click", () => applyRange(false));
   for (const box of document.querySelectorAll("#state-filter input")) {
     box.addEventListener("change", applyFilter);
   }
