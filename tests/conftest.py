@@ -38,6 +38,9 @@ LONGEST_FIRST = (
     "test_dashboard.py",
     "test_scaleout_secure.py",
     "test_scaleout.py",
+    "test_types.py",
+    "test_reliability_load.py",
+    "test_femto_replay.py",
 )
 
 
