@@ -128,3 +128,15 @@ def test_stored_inputs_are_the_pipelines(machine):
         for k in ("rms", "peak", "hf_energy"):
             got = np.array([getattr(w[BEARING][s], k) for w in run.indicators])
             assert np.allclose(z[f"Bearing3_1/{s}/{k}"], got, rtol=1e-12, atol=0), (s, k)
+
+
+def test_the_rul_choice_scores_as_evaluate_does(runs, machine, report):
+    """``bench.femto_rul_choice`` scores a candidate by the leave one out of ``evaluate``: on
+    the six runs with the preset's ``rms, peak`` its mean is the report's 0.1625."""
+    from bench.femto_rul_choice import loo_scores, with_rul_indicators
+
+    assert with_rul_indicators(machine, ("rms", "peak")).health.rul_indicators == ["rms", "peak"]
+    scores = loo_scores(runs, machine)
+    assert len(scores) == 66
+    assert np.mean(scores) == pytest.approx(report["rul"]["mean_score_challenge_fractions"])
+    assert np.mean(scores) == pytest.approx(0.1625, abs=5e-5)
