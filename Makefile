@@ -1,7 +1,8 @@
 # One-line entry points. `make demo` and `make test` each build .venv from nothing first.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
-# test processes for make test (pytest-xdist; one file at a time per process); 0: one process
+# test processes for make test (pytest-xdist; one file at a time per process, in collection
+# order: tests/conftest.py puts the longest first); 0: one process
 TEST_WORKERS ?= 2
 BIN    := $(VENV)/bin
 
@@ -19,7 +20,7 @@ demo: venv
 	$(BIN)/clearmon demo $(ARGS)
 
 test: venv
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 lint: venv
 	$(BIN)/ruff check . && $(BIN)/ruff format --check . && $(BIN)/mypy

@@ -6,8 +6,9 @@ fixed list by the nested protocol: for each held-out run, every candidate is sco
 mean PHM 2012 score of its leave-one-out estimates on the other five runs (each of those with
 priors fitted on four, at the challenge's truncation fractions), the best is taken, and the
 held-out run is scored with it (priors fitted on the five, the band's factor nested from the
-five's own leave one out, as ``clearmon evaluate``). The candidates, fixed before any figure,
-each for a physical reason:
+five's own leave one out, as ``clearmon evaluate``). The candidates, fixed before this
+script's figures (two of them had been scored by leave one out before: ``rms, peak`` 0.162,
+``hf_energy`` 0.047), each for a physical reason:
 
 - ``rms``: the broadband level, what a vibration-severity rule reads;
 - ``peak``: the impacts of a spall, which rise before the broadband level in many runs;
@@ -24,7 +25,6 @@ core, from the stored inputs)::
 from __future__ import annotations
 
 import dataclasses
-import logging
 from typing import Any
 
 import numpy as np
@@ -34,12 +34,11 @@ from schemas.machine import MachineConfig, load_machine
 from service.evaluation import RunData
 from service.evaluation.scores import (
     CHALLENGE_FRACTIONS,
-    _run_estimates,
+    EXTRA_FRACTIONS,
     band_scale,
     fold_priors,
+    run_estimates,
 )
-
-log = logging.getLogger(__name__)
 
 CANDIDATES: tuple[tuple[str, ...], ...] = (
     ("rms",),
@@ -52,30 +51,31 @@ CANDIDATES: tuple[tuple[str, ...], ...] = (
 
 def with_rul_indicators(machine: MachineConfig, names: tuple[str, ...]) -> MachineConfig:
     """``machine`` with ``[health] rul_indicators`` set to ``names``."""
-    health = machine.health.model_copy(update={"rul_indicators": list(names)})
+    health = machine.health.model_copy(update={"rul_indicators": tuple(names)})
     return machine.model_copy(update={"health": health})
 
 
 def loo_scores(runs: list[RunData], machine: MachineConfig) -> list[float]:
     """The PHM 2012 scores of the leave-one-out estimates of ``runs`` at the challenge's
     fractions (each run's with priors fitted on the others; the band, which does not move the
-    median, left as fitted)."""
+    median, not calibrated)."""
     folds = fold_priors(runs, machine, BEARING)
     rows = [
         x
         for r in runs
-        for x in _run_estimates(r, machine, BEARING, folds[r.name], CHALLENGE_FRACTIONS)
+        for x in run_estimates(r, machine, BEARING, folds[r.name], CHALLENGE_FRACTIONS)
     ]
     return [x["score"] for x in rows]
 
 
 def held_out(run: RunData, others: list[RunData], machine: MachineConfig) -> list[dict[str, Any]]:
-    """``run``'s estimates with priors fitted on ``others`` and the band's factor from their
-    own leave one out (what ``clearmon evaluate`` does in its fold)."""
+    """``run``'s estimates at the challenge's fractions with priors fitted on ``others`` and
+    the band's factor from their own leave one out at the challenge's fractions and the extra
+    ones (what ``clearmon evaluate`` does in its fold: the same estimates, tested)."""
     priors = fold_priors([*others, run], machine, BEARING)[run.name]
-    scale = band_scale(others, machine, BEARING, CHALLENGE_FRACTIONS)
+    scale = band_scale(others, machine, BEARING, CHALLENGE_FRACTIONS + EXTRA_FRACTIONS)
     priors = dataclasses.replace(priors, rul_band_scale=scale)
-    return _run_estimates(run, machine, BEARING, priors, CHALLENGE_FRACTIONS)
+    return run_estimates(run, machine, BEARING, priors, CHALLENGE_FRACTIONS)
 
 
 def main() -> None:

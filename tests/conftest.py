@@ -1,4 +1,5 @@
-"""Shared fixtures, and the CI rule on skips (hooks in ``_ci.py``)."""
+"""Shared fixtures, the CI rule on skips (hooks in ``_ci.py``), and the order of the test
+files (the longest first)."""
 
 from __future__ import annotations
 
@@ -25,8 +26,9 @@ def shared_data() -> Path:
 
 
 # The test files that take longest (`pytest --durations=20`), run first: under `make test`'s
-# two processes (pytest-xdist, --dist loadfile, which hands out files in collection order) the
-# last files to finish are then short ones, not a minute-long one started near the end.
+# two processes (pytest-xdist, --dist loadfile --no-loadscope-reorder: files handed out in
+# collection order, not by their number of tests) the last files to finish are then short
+# ones, not a minute-long one started near the end (tests/test_helpers.py: each is a file).
 LONGEST_FIRST = (
     "test_demo_browser.py",
     "test_reliability_faults.py",

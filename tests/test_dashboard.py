@@ -420,8 +420,14 @@ def test_dashboard(chromium: str, served: tuple[str, FakeMonitor]) -> None:
             # change in a browser) puts every plot back to it
             page.click("#reset-zoom")
             assert wait_for(lambda: x_range_ms(page) == [[None, None]] * 28, timeout=5.0)
-            # under a range every plot follows the latest window through a refresh (none
-            # frozen by the range's own relayouts)
+            # choosing another range resets a zoom (B1's kurtosis zoomed again); under a range
+            # every plot follows the latest window through a refresh (none frozen by the
+            # range's own relayouts)
+            page.evaluate(
+                f"""() => Plotly.relayout(document.getElementById("plot-B1-kurtosis"), {{
+                "xaxis.range": [plotDate({zoom[0]}), plotDate({zoom[1]})] }})"""
+            )
+            assert wait_for(lambda: x_range_ms(page)[ids.index("plot-B1-kurtosis")] == zoom)
             page.select_option("#range", "3600")
             fake.publish_record("B1", N_WINDOWS + 1)
             wait_js(

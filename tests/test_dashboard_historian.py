@@ -303,7 +303,8 @@ MERGE_JS = """async () => {
   const coarse = (y) => ({ resolution: 120, x: [iso(t0), iso(t0 + 120)], y, n: [4, 4],
     lo: y, hi: y });
   const answers = { health_index: fine, rul_s: coarse([100, 50]), rul_low_s: coarse([10, 5]),
-    rul_high_s: coarse([1000, 500]), state: coarse([1, 2]), rul_source: coarse([0, 1]) };
+    rul_high_s: coarse([1000, 500]), rul_source: coarse([0, 1]),
+    state: { ...fine, y: [0, 2, 1, 1] } };  // the worst state of each 120 s bucket: 2, 1
   const saved = window.fetchTrend;
   window.fetchTrend = async (machine, bearing, name) => answers[name];
   try {
@@ -315,10 +316,11 @@ MERGE_JS = """async () => {
 
 
 def test_health_series_at_two_resolutions_merge_into_the_coarser(served: str) -> None:
-    """The six health series answered at two resolutions (the index in 60 s buckets, the
-    others in 120 s) are drawn on the 120 s buckets: the index's mean weighted by the windows
-    behind each finer bucket ((1 x 1 + 3 x 3) / 4 = 2.5, (5 x 2 + 7 x 2) / 4 = 6), its band
-    the finer buckets' min and max, the coded series as answered."""
+    """The six health series answered at two resolutions (the index and the state in 60 s
+    buckets, the others in 120 s) are drawn on the 120 s buckets: the index's mean weighted
+    by the windows behind each finer bucket ((1 x 1 + 3 x 3) / 4 = 2.5, (5 x 2 + 7 x 2) / 4
+    = 6), its band the finer buckets' min and max, the state (also at 60 s) the worst of
+    each bucket."""
     with dashboard_page(served) as (page, errors):
         s = page.evaluate(MERGE_JS)
         assert s["resolution"] == 120
@@ -326,5 +328,5 @@ def test_health_series_at_two_resolutions_merge_into_the_coarser(served: str) ->
         assert s["health_index"] == [2.5, 6.0]
         assert (s["hiLo"], s["hiHi"]) == ([0.5, 4.0], [4.0, 8.0])
         assert (s["rul_s"], s["rul_low_s"], s["rul_high_s"]) == ([100, 50], [10, 5], [1000, 500])
-        assert (s["state"], s["rul_source"]) == ([1, 2], [0, 1])
+        assert (s["state"], s["rul_source"]) == ([2, 1], [0, 1])
         assert errors == []

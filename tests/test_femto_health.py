@@ -132,11 +132,18 @@ def test_stored_inputs_are_the_pipelines(machine):
 
 def test_the_rul_choice_scores_as_evaluate_does(runs, machine, report):
     """``bench.femto_rul_choice`` scores a candidate by the leave one out of ``evaluate``: on
-    the six runs with the preset's ``rms, peak`` its mean is the report's 0.1625."""
-    from bench.femto_rul_choice import loo_scores, with_rul_indicators
+    the six runs with the preset's ``rms, peak`` its mean is the report's 0.1625, and its
+    held-out run (priors from the other five, the band nested) gets the report's estimates."""
+    from bench.femto_rul_choice import held_out, loo_scores, with_rul_indicators
 
-    assert with_rul_indicators(machine, ("rms", "peak")).health.rul_indicators == ["rms", "peak"]
+    assert with_rul_indicators(machine, ("rms", "peak")).health.rul_indicators == ("rms", "peak")
     scores = loo_scores(runs, machine)
     assert len(scores) == 66
     assert np.mean(scores) == pytest.approx(report["rul"]["mean_score_challenge_fractions"])
     assert np.mean(scores) == pytest.approx(0.1625, abs=5e-5)
+    run = next(r for r in runs if r.name == "Bearing2_2")
+    got = held_out(run, [r for r in runs if r is not run], machine)
+    want = [x for x in report["rul"]["estimates"] if x["run"] == run.name and x["challenge"]]
+    keys = ("fraction", "rul_s", "rul_low_s", "rul_high_s", "in_band", "score")
+    assert [[x[k] for k in keys] for x in got] == [[x[k] for k in keys] for x in want]
+    assert sum(x["in_band"] for x in got) == 6  # Bearing2_2: 6 of 11 (docs/health.md)

@@ -80,3 +80,22 @@ class TestStopProcess:
         p = subprocess.Popen([sys.executable, "-c", "raise SystemExit(5)"])
         p.wait()
         assert stop_process(p, timeout_s=0.0) == 5
+
+
+def test_the_longest_files_run_first_and_exist():
+    """Every name in conftest's LONGEST_FIRST is a test file (a renamed one would silently
+    lose its place), and the collection hook puts them first, in that order."""
+    import conftest
+
+    here = Path(__file__).resolve().parent
+    assert all((here / name).is_file() for name in conftest.LONGEST_FIRST)
+
+    class Item:
+        def __init__(self, name: str) -> None:
+            self.path = here / name
+
+    items = [Item(n) for n in ("test_a.py", "test_dashboard.py", "test_b.py", "test_demo.py")]
+    conftest.pytest_collection_modifyitems(items)  # type: ignore[arg-type]
+    assert [i.path.name for i in items] == [
+        "test_demo.py", "test_dashboard.py", "test_a.py", "test_b.py",
+    ]  # fmt: skip

@@ -172,7 +172,7 @@ def fold_priors(runs: Sequence[RunData], machine: MachineConfig, bearing: str) -
     }
 
 
-def _run_estimates(
+def run_estimates(
     r: RunData, machine: MachineConfig, b: str, priors: Priors, fractions: Sequence[float]
 ) -> list[dict[str, Any]]:
     """The run's RUL estimates at each fraction of its life, with ``priors``."""
@@ -218,7 +218,7 @@ def band_scale(
         health = machine.health.model_copy(update={"rul_quantile": 0.5})
         machine = machine.model_copy(update={"health": health})
     folds = fold_priors(runs, machine, bearing)
-    rows = [x for r in runs for x in _run_estimates(r, machine, bearing, folds[r.name], fractions)]
+    rows = [x for r in runs for x in run_estimates(r, machine, bearing, folds[r.name], fractions)]
     return fit_band_scale(
         [(x["rul_low_s"], x["rul_s"], x["rul_high_s"], x["actual_rul_s"]) for x in rows]
     )
@@ -235,7 +235,7 @@ def _leave_one_out(
         # nested: the band's calibration comes from the other runs' own leave one out
         scales[r.name] = band_scale(others, machine, b, fractions) if len(others) >= 3 else 1.0
         priors = dataclasses.replace(folds[r.name], rul_band_scale=scales[r.name])
-        rows += _run_estimates(r, machine, b, priors, fractions)
+        rows += run_estimates(r, machine, b, priors, fractions)
     ch = [x["score"] for x in rows if x["challenge"]]
     by_cond: dict[str, float] = {}
     for c in sorted({x["condition"] for x in rows}, key=str):
