@@ -249,6 +249,10 @@ def test_alarm_list_acknowledge_and_shelve(rig: Rig) -> None:
             page.fill(f"{form} input[name=by]", "k.lee")
             page.fill(f"{form} input[name=comment]", "stop planned")
             page.select_option(f"{form} select[name=for]", "86400")
+            # what was typed is still there (a second press of shelve keeps the open form)
+            page.click(f'tr[data-alarm="{B4}"] button[data-action="shelve"]')
+            assert page.input_value(f"{form} input[name=by]") == "k.lee"
+            assert page.input_value(f"{form} input[name=comment]") == "stop planned"
             t0 = time.time()
             page.click(f"{form} button[type=submit]")
             wait_js(page, f"document.querySelector('tr[data-alarm=\"{B4}\"]').dataset.shelved"

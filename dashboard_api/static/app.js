@@ -1592,8 +1592,14 @@ function actionButton(a, action) {
   return b;
 }
 
-// The form of one command under its alarm's row: who, a comment, for shelving how long.
+// The form of one command under its alarm's row: who, a comment, for shelving how long. The
+// same command's form already open stays as it is (what was typed in it is kept).
 function openForm(a, action) {
+  const open = alarms.forms.get(a.id);
+  if (open && open.dataset.action === action && open.isConnected) {
+    open.querySelector("input[name=by]").focus();
+    return;
+  }
   const tr = el("tr", { class: "alarm-form", "data-form-for": a.id, "data-action": action });
   const td = el("td", { colspan: "11" });
   const form = el("form", {});
