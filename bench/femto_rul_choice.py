@@ -24,18 +24,15 @@ core, from the stored inputs)::
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
 from bench.femto_health_inputs import BEARING, load_runs
 from schemas.machine import MachineConfig, load_machine
-from service.evaluation import RunData
+from service.evaluation import RunData, fit_machine_priors
 from service.evaluation.scores import (
     CHALLENGE_FRACTIONS,
-    EXTRA_FRACTIONS,
-    band_scale,
     fold_priors,
     run_estimates,
 )
@@ -71,10 +68,9 @@ def loo_scores(runs: list[RunData], machine: MachineConfig) -> list[float]:
 def held_out(run: RunData, others: list[RunData], machine: MachineConfig) -> list[dict[str, Any]]:
     """``run``'s estimates at the challenge's fractions with priors fitted on ``others`` and
     the band's factor from their own leave one out at the challenge's fractions and the extra
-    ones (what ``clearmon evaluate`` does in its fold: the same estimates, tested)."""
-    priors = fold_priors([*others, run], machine, BEARING)[run.name]
-    scale = band_scale(others, machine, BEARING, CHALLENGE_FRACTIONS + EXTRA_FRACTIONS)
-    priors = dataclasses.replace(priors, rul_band_scale=scale)
+    ones (``fit_machine_priors``: what ``clearmon evaluate`` does in its fold, the same
+    estimates, tested)."""
+    priors = fit_machine_priors(others, machine, BEARING)
     return run_estimates(run, machine, BEARING, priors, CHALLENGE_FRACTIONS)
 
 
