@@ -147,3 +147,18 @@ def test_the_rul_choice_scores_as_evaluate_does(runs, machine, report):
     keys = ("fraction", "rul_s", "rul_low_s", "rul_high_s", "in_band", "score")
     assert [[x[k] for k in keys] for x in got] == [[x[k] for k in keys] for x in want]
     assert sum(x["in_band"] for x in got) == 6  # Bearing2_2: 6 of 11 (docs/health.md)
+
+
+def test_the_leads_rest_on_the_baselines_length(machine):
+    """``bench.femto_baseline``: with the preset's 100 windows the alarm leads are the golden
+    ones; with 200 (the run-in measured against a longer baseline) Bearing1_2's alarm comes
+    at 4.7 % of its life instead of 83.3 %, and the median falls from 63.5 to 12.3 %
+    (printed by ``.venv/bin/python -m bench.femto_baseline``; docs/health.md)."""
+    from bench.femto_baseline import figures, with_baseline
+
+    rows = figures(machine)
+    assert [round(r["alarm"], 1) for r in rows] == list(ALARM_LEAD_PCT)
+    longer = figures(with_baseline(machine, 200))
+    assert [round(r["alarm"], 1) for r in longer] == [12.2, 4.7, 77.8, 74.6, 3.7, 12.3]
+    assert [r["after_learning"] for r in longer] == [2261, 629, 2, 2, 295, 1234]
+    assert sum(r["alarm_nuisance"] for r in longer) == 3
