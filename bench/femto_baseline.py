@@ -1,16 +1,16 @@
 """How the femto preset's warnings depend on the baseline's length: a sensitivity check.
 
 The baseline (``[health] baseline_windows``, 100 windows: 1000 s of FEMTO's snapshots every
-10 s) was held at 100 in every grid of docs/health.md, never tuned, and is not chosen here.
-On three of the six learning runs (Bearing1_2, 2_1, 2_2) the high band's alarm comes 23-77
-windows after the baseline and holds to the end, a lead of 78-87 % of the life; the high
-band also rises through the first 20-30 % of every run (a run-in). If those early alarms are the run-in
-measured against a baseline taken inside it, a longer baseline moves them later; if they
-are a departure the bearing keeps, they stay. This script prints, for baselines of 50, 100,
-200 and 300 windows (the last is 58 % of Bearing3_1's 515), the alarm and watch lead of each
-run (% of life, the first alarm that holds to the end), the windows between the end of
-learning and that alarm, and the nuisance episodes, with the preset otherwise as it is. It
-chooses nothing: the figures say how much of the lead rests on where the baseline sits.
+10 s) was held at 100 in every grid of docs/health.md, never tuned, and is not chosen here. On
+three of the six learning runs (Bearing1_2, 2_1, 2_2) the high band's alarm comes 23-77 windows
+after the baseline and holds to the end, a lead of 78-87 % of the life; the high band also
+rises through the first 20-30 % of every run (a run-in). If those early alarms are the run-in
+measured against a baseline taken inside it, a longer baseline moves them later; if they are a
+departure the bearing keeps, they stay. This script prints, for baselines of 50, 100, 200 and
+300 windows (the last is 58 % of Bearing3_1's 515), the alarm and watch lead of each run (% of
+life, the first alarm that holds to the end), the windows between the end of learning and that
+alarm, and the nuisance episodes, with the preset otherwise as it is. It chooses nothing: the
+figures say how much of the lead rests on where the baseline sits.
 
 Run from the repository root (seconds, from the stored inputs)::
 
